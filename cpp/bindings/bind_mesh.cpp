@@ -1,0 +1,56 @@
+#include <pybind11/eigen.h>
+#include <pybind11/stl.h>
+
+#include "bindings.hpp"
+#include "rigidseg/mesh.hpp"
+#include "rigidseg/mesh_io.hpp"
+
+namespace py = pybind11;
+using namespace rigidseg;
+
+namespace {
+// A mesh's connectivity, computed once and shared by every frame of a dynamic mesh.
+struct MeshTopology {
+  Index num_vertices;
+  RowMatrixX2i edges;
+  Adjacency rings;
+  MeshTopology(const Eigen::Ref<const RowMatrixX3i>& faces, Index n)
+      : num_vertices(n), edges(mesh_edges(faces, n)), rings(vertex_adjacency(edges, n)) {}
+};
+}  // namespace
+
+namespace rigidseg::bindings {
+const Adjacency& topology_rings(const py::object& topology) {
+  return topology.cast<const MeshTopology&>().rings;
+}
+
+void bind_mesh(py::module_& m) {
+  py::class_<MeshTopology>(m, "MeshTopology",
+                           "Edges and one-rings of a triangle mesh (built once, reused per frame).")
+      .def(py::init<const Eigen::Ref<const RowMatrixX3i>&, Index>(), py::arg("faces"),
+           py::arg("num_vertices"), py::call_guard<py::gil_scoped_release>())
+      .def_readonly("num_vertices", &MeshTopology::num_vertices)
+      .def_readonly("edges", &MeshTopology::edges, "(E, 2) int64, i < j")
+      .def_property_readonly("degrees", [](const MeshTopology& t) {
+        VectorXi d(t.num_vertices);
+        for (Index v = 0; v < t.num_vertices; ++v) d[v] = t.rings.offsets[v + 1] - t.rings.offsets[v];
+        return d;
+      });
+  m.def("mesh_edges", &mesh_edges, py::arg("faces"), py::arg("num_vertices"),
+        "Unique undirected edges (i < j) of a triangle mesh.");
+  m.def("connected_pieces", &connected_pieces, py::arg("labels"), py::arg("edges"),
+        py::call_guard<py::gil_scoped_release>(),
+        "Split a labelling into connected pieces; returns the piece index per vertex.");
+  m.def(
+      "read_mesh",
+      [](const std::string& path) {
+        MeshArrays mesh;
+        {
+          py::gil_scoped_release release;
+          mesh = read_mesh(path);
+        }
+        return py::make_tuple(std::move(mesh.vertices), std::move(mesh.faces));
+      },
+      py::arg("path"), "Read a mesh file with OpenMesh; returns (vertices (V,3), faces (F,3)).");
+}
+}  // namespace rigidseg::bindings

@@ -1,0 +1,111 @@
+#include <pybind11/eigen.h>
+#include <pybind11/numpy.h>
+#include <pybind11/stl.h>
+
+#include <stdexcept>
+
+#include "bindings.hpp"
+#include "rigidseg/motion.hpp"
+
+namespace py = pybind11;
+using namespace rigidseg;
+
+namespace rigidseg::bindings {
+const Adjacency& topology_rings(const py::object& topology);
+
+namespace {
+DistanceKind parse_kind(const std::string& name) {
+  if (name == "log") return DistanceKind::Log;
+  if (name == "frobenius") return DistanceKind::Frobenius;
+  if (name == "residual") return DistanceKind::Residual;
+  throw std::invalid_argument("distance must be 'log', 'frobenius' or 'residual', got '" + name + "'");
+}
+
+DistanceOptions make_options(const std::string& kind, double unit, bool local) {
+  DistanceOptions o;
+  o.kind = parse_kind(kind);
+  o.length_unit = unit;
+  o.local_frame = local;
+  return o;
+}
+
+// (count, m) transforms stored [c * m + f] (or [f * n + v] with frame_major) -> array.
+py::array_t<double> stack_transforms(const std::vector<Eigen::Matrix4d>& T, Index outer, Index inner,
+                                     bool swap) {
+  py::array_t<double> out({outer, inner, Index{4}, Index{4}});
+  auto a = out.mutable_unchecked<4>();
+  for (Index o = 0; o < outer; ++o)
+    for (Index i = 0; i < inner; ++i) {
+      const Eigen::Matrix4d& M = swap ? T[i * outer + o] : T[o * inner + i];
+      for (int r = 0; r < 4; ++r)
+        for (int c = 0; c < 4; ++c) a(o, i, r, c) = M(r, c);
+    }
+  return out;
+}
+}  // namespace
+
+void bind_motion(py::module_& m) {
+  m.def(
+      "fit_vertex_motions",
+      [](const py::object& topology, const Eigen::Ref<const RowMatrixX3d>& reference,
+         const Eigen::Ref<const RowMatrixX3d>& targets) {
+        const Adjacency& rings = topology_rings(topology);
+        VertexMotions vm;
+        {
+          py::gil_scoped_release release;
+          vm = fit_vertex_motions(reference, targets, rings);
+        }
+        Eigen::Map<const Eigen::Matrix<double, -1, -1, Eigen::RowMajor>> rms(
+            vm.rms.data(), vm.num_frames, vm.num_vertices);
+        return py::make_tuple(stack_transforms(vm.transforms, vm.num_frames, vm.num_vertices, false),
+                              Eigen::MatrixXd(rms));
+      },
+      py::arg("topology"), py::arg("reference"), py::arg("targets"),
+      "One-ring rigid motions: targets (m*V, 3) -> (transforms (m, V, 4, 4), rms (m, V)).");
+  m.def(
+      "window_edge_distances",
+      [](const py::object& topology, const Eigen::Ref<const RowMatrixX3d>& reference,
+         const Eigen::Ref<const RowMatrixX3d>& targets, const Eigen::Ref<const RowMatrixX2i>& edges,
+         const std::string& distance, double length_unit, bool local_frame) {
+        const Adjacency& rings = topology_rings(topology);
+        const DistanceOptions options = make_options(distance, length_unit, local_frame);
+        py::gil_scoped_release release;
+        const VertexMotions vm = fit_vertex_motions(reference, targets, rings);
+        return edge_motion_distances(reference, targets, vm, edges, options);
+      },
+      py::arg("topology"), py::arg("reference"), py::arg("targets"), py::arg("edges"),
+      py::arg("distance") = "log", py::arg("length_unit") = 1.0, py::arg("local_frame") = true,
+      "Per-edge motion distance d_ij summed over the window (one-ring fits done inside).");
+  m.def(
+      "fit_cluster_motions",
+      [](const Eigen::Ref<const RowMatrixX3d>& reference, const Eigen::Ref<const RowMatrixX3d>& targets,
+         const Eigen::Ref<const VectorXi>& labels, Index num_clusters) {
+        ClusterMotions cm;
+        {
+          py::gil_scoped_release release;
+          cm = fit_cluster_motions(reference, targets, labels, num_clusters);
+        }
+        using RowMat = Eigen::Matrix<double, -1, -1, Eigen::RowMajor>;
+        Eigen::Map<const RowMat> rms(cm.rms.data(), cm.num_clusters, cm.num_frames);
+        Eigen::Map<const RowMat> mean(cm.mean_residual.data(), cm.num_clusters, cm.num_frames);
+        return py::make_tuple(stack_transforms(cm.transforms, cm.num_clusters, cm.num_frames, false),
+                              RowMat(rms), RowMat(mean));
+      },
+      py::arg("reference"), py::arg("targets"), py::arg("labels"), py::arg("num_clusters"),
+      "Cluster rigid motions: -> (transforms (C, m, 4, 4), rms (C, m), mean_residual (C, m)).");
+  m.def(
+      "cluster_pair_distances",
+      [](const Eigen::Ref<const RowMatrixX3d>& reference, const Eigen::Ref<const RowMatrixX3d>& targets,
+         const Eigen::Ref<const VectorXi>& labels, Index num_clusters,
+         const Eigen::Ref<const RowMatrixX2i>& pairs, const Eigen::Ref<const RowMatrixX3d>& centers,
+         const std::string& distance, double length_unit, bool local_frame) {
+        const DistanceOptions options = make_options(distance, length_unit, local_frame);
+        py::gil_scoped_release release;
+        const ClusterMotions cm = fit_cluster_motions(reference, targets, labels, num_clusters);
+        return cluster_pair_distances(cm, pairs, centers, options);
+      },
+      py::arg("reference"), py::arg("targets"), py::arg("labels"), py::arg("num_clusters"),
+      py::arg("pairs"), py::arg("centers"), py::arg("distance") = "log", py::arg("length_unit") = 1.0,
+      py::arg("local_frame") = true, "Merge distance between cluster motions, summed over the window.");
+}
+}  // namespace rigidseg::bindings

@@ -1,0 +1,65 @@
+#include <pybind11/eigen.h>
+#include <pybind11/stl.h>
+
+#include <stdexcept>
+
+#include "bindings.hpp"
+#include "rigidseg/graph.hpp"
+#include "rigidseg/spectral.hpp"
+
+namespace py = pybind11;
+using namespace rigidseg;
+
+namespace rigidseg::bindings {
+void bind_spectral(py::module_& m) {
+  m.def("motion_weights", &motion_weights, py::arg("distances"), py::arg("eps"),
+        "Edge weights 1 / (d + eps).");
+  m.def(
+      "spectral_split",
+      [](const Eigen::Ref<const RowMatrixX2i>& edges, const Eigen::Ref<const Eigen::VectorXd>& weights,
+         const Eigen::Ref<const Eigen::VectorXd>& distances, Index num_vertices, int max_clusters,
+         int num_clusters, const std::string& eigengap_mode, double eigengap_threshold,
+         Index min_cluster_vertices, std::uint64_t seed, int kmeans_restarts) {
+        SpectralOptions o;
+        o.max_clusters = max_clusters;
+        o.num_clusters = num_clusters;
+        if (eigengap_mode == "relative") o.eigengap_mode = EigengapMode::Relative;
+        else if (eigengap_mode == "absolute") o.eigengap_mode = EigengapMode::Absolute;
+        else throw std::invalid_argument("eigengap_mode must be 'relative' or 'absolute'");
+        o.eigengap_threshold = eigengap_threshold;
+        o.min_cluster_vertices = min_cluster_vertices;
+        o.seed = seed;
+        o.kmeans_restarts = kmeans_restarts;
+        SpectralResult r;
+        {
+          py::gil_scoped_release release;
+          r = spectral_split(edges, weights, distances, num_vertices, o);
+        }
+        py::dict out;
+        out["labels"] = r.labels;
+        out["num_pieces"] = r.num_pieces;
+        out["chosen_k"] = r.chosen_k;
+        out["best_score"] = r.best_score;
+        out["eigenvalues"] = r.eigenvalues;
+        out["pieces_before_absorption"] = r.pieces_before_absorption;
+        out["converged"] = r.converged;
+        out["message"] = r.message;
+        return out;
+      },
+      py::arg("edges"), py::arg("weights"), py::arg("distances"), py::arg("num_vertices"),
+      py::arg("max_clusters") = 12, py::arg("num_clusters") = 0, py::arg("eigengap_mode") = "relative",
+      py::arg("eigengap_threshold") = 20.0, py::arg("min_cluster_vertices") = 1, py::arg("seed") = 0,
+      py::arg("kmeans_restarts") = 4,
+      "Normalized spectral split of one connected graph; returns a dict (labels, eigenvalues, ...).");
+  m.def(
+      "kmeans",
+      [](const Eigen::Ref<const Eigen::MatrixXd>& points, int k, std::uint64_t seed, int restarts,
+         int max_iterations) {
+        double inertia = 0.0;
+        VectorXi labels = kmeans(points, k, seed, restarts, max_iterations, &inertia);
+        return py::make_tuple(labels, inertia);
+      },
+      py::arg("points"), py::arg("k"), py::arg("seed") = 0, py::arg("restarts") = 4,
+      py::arg("max_iterations") = 100, "Seeded k-means++ / Lloyd; returns (labels, inertia).");
+}
+}  // namespace rigidseg::bindings

@@ -1,0 +1,105 @@
+#pragma once
+/// @file motion.hpp
+/// Per-vertex and per-cluster rigid motions over a time window, and the distances
+/// between motions that weight the segmentation graph (paper Sections 5.1.1, 5.2, 6.3.2).
+///
+/// A window at frame k holds the reference positions (frame k) and @c m target frames
+/// (k+1 .. k+m). Targets are passed stacked, @c size = [m * #V, 3], frame-major, which
+/// is a (m, #V, 3) C-contiguous numpy array reshaped without a copy.
+///
+/// Thread-safety: all functions are pure; they use OpenMP threads internally.
+#include <vector>
+
+#include "rigidseg/mesh.hpp"
+#include "rigidseg/rigid.hpp"
+#include "rigidseg/types.hpp"
+
+namespace rigidseg {
+
+/// How two rigid motions are compared (paper Section 6.3.2).
+enum class DistanceKind {
+  Log,        ///< |log(Ti^-1 Tj)|^2 on SE(3), the paper's choice [MSZ94]
+  Frobenius,  ///< |Ri - Rj|_F^2 + |ti - tj|^2 of the relative motion
+  Residual    ///< cross residual: how badly each motion moves the other's points
+};
+
+/// How translations enter a distance.
+struct DistanceOptions {
+  DistanceKind kind = DistanceKind::Log;
+  /// Length unit: translations are divided by it so that one threshold fits every model
+  /// scale (rotations are in radians, already scale-free).
+  double length_unit = 1.0;
+  /// Express the relative motion about the edge midpoint (or the clusters' shared
+  /// boundary) rather than about the world origin. Without it a pure rotation
+  /// difference turns into a translation proportional to the distance to the origin.
+  bool local_frame = true;
+};
+
+/// Rigid motion of every vertex's closed one-ring from the reference to each target.
+struct VertexMotions {
+  Index num_vertices = 0;
+  Index num_frames = 0;
+  /// transforms[f * num_vertices + v]: one-ring of v from the reference to target f
+  std::vector<Eigen::Matrix4d> transforms;
+  /// rms[f * num_vertices + v]: the fit's rms residual
+  std::vector<double> rms;
+};
+
+/// Fit the rigid motion of each closed one-ring {v} + N(v) (paper Section 5.1.1).
+/// Isolated vertices (no neighbours) get the identity rotation and their displacement.
+/// @param reference @c size = [#V, 3]
+/// @param targets   @c size = [m * #V, 3]
+/// @throws std::invalid_argument on inconsistent sizes
+VertexMotions fit_vertex_motions(const Eigen::Ref<const RowMatrixX3d>& reference,
+                                 const Eigen::Ref<const RowMatrixX3d>& targets,
+                                 const Adjacency& rings);
+
+/// Squared distance between two rigid motions @p a and @p b (same source frame),
+/// with translations expressed about @p center when options.local_frame is set.
+/// For DistanceKind::Residual, use edge_motion_distances (it needs the points).
+double transform_distance_sq(const Eigen::Matrix4d& a, const Eigen::Matrix4d& b,
+                             const Eigen::Vector3d& center, const DistanceOptions& options);
+
+/// d_ij = sum over the window's target frames of the distance between the one-ring
+/// motions of the edge's two vertices (paper Eq. 1, before inversion).
+/// @param edges @c size = [#E, 2]
+/// @return @c size = [#E], dimensionless (rotations in radians, lengths in length_unit)
+Eigen::VectorXd edge_motion_distances(const Eigen::Ref<const RowMatrixX3d>& reference,
+                                      const Eigen::Ref<const RowMatrixX3d>& targets,
+                                      const VertexMotions& motions,
+                                      const Eigen::Ref<const RowMatrixX2i>& edges,
+                                      const DistanceOptions& options);
+
+/// Rigid motion of every cluster over the window (Horn's fit on all its vertices).
+struct ClusterMotions {
+  Index num_clusters = 0;
+  Index num_frames = 0;
+  /// moments[c * num_frames + f], additive: the union of clusters sums them
+  std::vector<PairMoments> moments;
+  /// transforms[c * num_frames + f]
+  std::vector<Eigen::Matrix4d> transforms;
+  /// rms residual |T p - q| over the cluster's vertices, [c * num_frames + f]
+  std::vector<double> rms;
+  /// mean residual distance |T p - q| (the paper's residual error), [c * num_frames + f]
+  std::vector<double> mean_residual;
+};
+
+/// Fit each cluster's rigid motion to each target frame.
+/// @param labels @c size = [#V], values in [0, num_clusters) or negative (ignored)
+ClusterMotions fit_cluster_motions(const Eigen::Ref<const RowMatrixX3d>& reference,
+                                   const Eigen::Ref<const RowMatrixX3d>& targets,
+                                   const Eigen::Ref<const VectorXi>& labels,
+                                   Index num_clusters);
+
+/// Distance between the motions of cluster pairs, summed over the window's frames: the
+/// merge criterion of Section 5.2. For DistanceKind::Residual it is the squared rms
+/// residual of the union's own rigid fit (in length units).
+/// @param pairs   @c size = [#P, 2] cluster indices
+/// @param centers @c size = [#P, 3] where each pair's relative motion is expressed
+///                (e.g. the centroid of the vertices on their shared boundary)
+Eigen::VectorXd cluster_pair_distances(const ClusterMotions& motions,
+                                       const Eigen::Ref<const RowMatrixX2i>& pairs,
+                                       const Eigen::Ref<const RowMatrixX3d>& centers,
+                                       const DistanceOptions& options);
+
+}  // namespace rigidseg

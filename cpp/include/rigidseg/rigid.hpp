@@ -1,0 +1,78 @@
+#pragma once
+/// @file rigid.hpp
+/// Closed-form rigid fits (the SVD form of Horn's absolute orientation) and the SE(3)
+/// exponential and logarithm. Pure functions, thread-safe.
+#include <Eigen/Core>
+
+#include "rigidseg/types.hpp"
+
+namespace rigidseg {
+
+using Vector6d = Eigen::Matrix<double, 6, 1>;
+
+/// Result of a rigid fit.
+struct RigidFit {
+  Eigen::Matrix4d transform = Eigen::Matrix4d::Identity();  ///< maps source to target
+  double rms = 0.0;  ///< root mean square residual |T p - q| over the points
+  int rank = 0;      ///< affine rank of the source points: 0 (one point), 1 (collinear), 2, 3
+};
+
+/// Accumulated first and second moments of a set of point pairs (p_i, q_i): enough to
+/// fit the rigid transform, so callers can sum them over any subset in one pass.
+struct PairMoments {
+  double count = 0.0;
+  Eigen::Vector3d sum_p = Eigen::Vector3d::Zero();
+  Eigen::Vector3d sum_q = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d sum_pq = Eigen::Matrix3d::Zero();  ///< sum p q^T
+  Eigen::Matrix3d sum_pp = Eigen::Matrix3d::Zero();  ///< sum p p^T
+  double sum_qq = 0.0;                                ///< sum |q|^2
+  void add(const Eigen::Vector3d& p, const Eigen::Vector3d& q) {
+    count += 1.0;
+    sum_p += p;
+    sum_q += q;
+    sum_pq.noalias() += p * q.transpose();
+    sum_pp.noalias() += p * p.transpose();
+    sum_qq += q.squaredNorm();
+  }
+};
+
+/// Best rigid transform (least squares) from accumulated moments.
+///
+/// Degenerate sources get documented, finite answers:
+/// - rank 0 (a single point, or all points equal): identity rotation, the translation
+///   moves the centroid onto the target centroid;
+/// - rank 1 (collinear points, e.g. a two-point one-ring): the smallest rotation that
+///   turns the source line onto the fitted target direction (the spin about the line
+///   is not observable and is taken as zero);
+/// - rank 2 (planar, including three points) and 3: the SVD solution with the
+///   reflection guard (det R = +1).
+/// The rms residual is computed from the moments (exact up to round-off).
+RigidFit fit_rigid(const PairMoments& moments);
+
+/// Same, for moments accumulated from points shifted by -origin (p - o, q - o), which
+/// keeps the moments well conditioned far from the world origin; the returned
+/// transform acts on unshifted points.
+RigidFit fit_rigid(const PairMoments& moments, const Eigen::Vector3d& origin);
+
+/// Best rigid transform mapping @p source onto @p target (row i to row i).
+/// @param source @c size = [#P, 3]
+/// @param target @c size = [#P, 3]
+/// @throws std::invalid_argument if the sizes differ or there are no points
+RigidFit fit_rigid(const Eigen::Ref<const RowMatrixX3d>& source,
+                   const Eigen::Ref<const RowMatrixX3d>& target);
+
+/// SE(3) logarithm: the twist (omega, u) with T = exp([omega]x, u), where omega is the
+/// rotation vector (|omega| in [0, pi]) and u = V(omega)^-1 t [Murray, Li, Sastry 94].
+/// Accurate near the identity and near half turns.
+Vector6d se3_log(const Eigen::Matrix4d& transform);
+
+/// SE(3) exponential, the inverse of se3_log.
+Eigen::Matrix4d se3_exp(const Vector6d& twist);
+
+/// SO(3) logarithm as a rotation vector.
+Eigen::Vector3d so3_log(const Eigen::Matrix3d& rotation);
+
+/// Inverse of a rigid transform (R^T, -R^T t).
+Eigen::Matrix4d rigid_inverse(const Eigen::Matrix4d& transform);
+
+}  // namespace rigidseg

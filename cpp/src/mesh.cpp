@@ -1,0 +1,110 @@
+#include "rigidseg/mesh.hpp"
+
+#include <algorithm>
+#include <numeric>
+#include <stdexcept>
+#include <string>
+#include <utility>
+
+namespace rigidseg {
+
+namespace {
+void check_index(Index v, Index n, const char* what) {
+  if (v < 0 || v >= n) {
+    throw std::invalid_argument(std::string(what) + " index " + std::to_string(v) +
+                                " out of range: must satisfy 0 <= index < " + std::to_string(n));
+  }
+}
+
+// Union-find with path halving; small and cache friendly.
+struct DisjointSets {
+  std::vector<Index> parent;
+  explicit DisjointSets(Index n) : parent(static_cast<size_t>(n)) {
+    std::iota(parent.begin(), parent.end(), Index{0});
+  }
+  Index find(Index x) {
+    while (parent[x] != x) {
+      parent[x] = parent[parent[x]];
+      x = parent[x];
+    }
+    return x;
+  }
+  void unite(Index a, Index b) {
+    a = find(a);
+    b = find(b);
+    if (a == b) return;
+    if (a < b) std::swap(a, b);
+    parent[a] = b;  // the smaller index stays root: deterministic numbering
+  }
+};
+}  // namespace
+
+RowMatrixX2i mesh_edges(const Eigen::Ref<const RowMatrixX3i>& faces, Index num_vertices) {
+  std::vector<std::pair<Index, Index>> pairs;
+  pairs.reserve(static_cast<size_t>(faces.rows()) * 3);
+  for (Index f = 0; f < faces.rows(); ++f) {
+    for (int c = 0; c < 3; ++c) {
+      Index a = faces(f, c), b = faces(f, (c + 1) % 3);
+      check_index(a, num_vertices, "face vertex");
+      check_index(b, num_vertices, "face vertex");
+      if (a == b) continue;  // degenerate face corner: no edge
+      if (a > b) std::swap(a, b);
+      pairs.emplace_back(a, b);
+    }
+  }
+  std::sort(pairs.begin(), pairs.end());
+  pairs.erase(std::unique(pairs.begin(), pairs.end()), pairs.end());
+  RowMatrixX2i edges(static_cast<Index>(pairs.size()), 2);
+  for (size_t e = 0; e < pairs.size(); ++e) {
+    edges(static_cast<Index>(e), 0) = pairs[e].first;
+    edges(static_cast<Index>(e), 1) = pairs[e].second;
+  }
+  return edges;
+}
+
+Adjacency vertex_adjacency(const Eigen::Ref<const RowMatrixX2i>& edges, Index num_vertices) {
+  Adjacency adj;
+  adj.offsets.assign(static_cast<size_t>(num_vertices) + 1, 0);
+  for (Index e = 0; e < edges.rows(); ++e) {
+    check_index(edges(e, 0), num_vertices, "edge vertex");
+    check_index(edges(e, 1), num_vertices, "edge vertex");
+    ++adj.offsets[edges(e, 0) + 1];
+    ++adj.offsets[edges(e, 1) + 1];
+  }
+  for (Index v = 0; v < num_vertices; ++v) adj.offsets[v + 1] += adj.offsets[v];
+  adj.neighbors.resize(static_cast<size_t>(adj.offsets.back()));
+  std::vector<Index> fill(adj.offsets.begin(), adj.offsets.end() - 1);
+  for (Index e = 0; e < edges.rows(); ++e) {
+    const Index a = edges(e, 0), b = edges(e, 1);
+    adj.neighbors[fill[a]++] = b;
+    adj.neighbors[fill[b]++] = a;
+  }
+  for (Index v = 0; v < num_vertices; ++v) {
+    std::sort(adj.neighbors.begin() + adj.offsets[v], adj.neighbors.begin() + adj.offsets[v + 1]);
+  }
+  return adj;
+}
+
+VectorXi connected_pieces(const Eigen::Ref<const VectorXi>& labels,
+                          const Eigen::Ref<const RowMatrixX2i>& edges) {
+  const Index n = labels.size();
+  DisjointSets sets(n);
+  for (Index e = 0; e < edges.rows(); ++e) {
+    const Index a = edges(e, 0), b = edges(e, 1);
+    check_index(a, n, "edge vertex");
+    check_index(b, n, "edge vertex");
+    if (labels[a] >= 0 && labels[a] == labels[b]) sets.unite(a, b);
+  }
+  VectorXi pieces = VectorXi::Constant(n, -1);
+  std::vector<Index> root_piece(static_cast<size_t>(n), -1);
+  Index next = 0;
+  for (Index v = 0; v < n; ++v) {
+    if (labels[v] < 0) continue;
+    const Index r = sets.find(v);
+    if (root_piece[r] < 0) root_piece[r] = next++;
+    pieces[v] = root_piece[r];
+  }
+  return pieces;
+}
+
+}  // namespace rigidseg

@@ -1,0 +1,235 @@
+#include "rigidseg/motion.hpp"
+
+#include <cmath>
+#include <stdexcept>
+#include <string>
+
+namespace rigidseg {
+
+namespace {
+Index check_window(const Eigen::Ref<const RowMatrixX3d>& reference,
+                   const Eigen::Ref<const RowMatrixX3d>& targets) {
+  const Index n = reference.rows();
+  if (n == 0) throw std::invalid_argument("reference frame has no vertices");
+  if (targets.rows() % n != 0) {
+    throw std::invalid_argument("targets must hold m * #V rows: got " +
+                                std::to_string(targets.rows()) + " rows for #V = " +
+                                std::to_string(n));
+  }
+  return targets.rows() / n;
+}
+
+// Conjugate a relative motion so that its translation is taken about `center`:
+// Tr(-c) M Tr(c). Rotation unchanged; t' = R c + t - c.
+Eigen::Vector3d local_translation(const Eigen::Matrix4d& M, const Eigen::Vector3d& center) {
+  return M.topLeftCorner<3, 3>() * center + M.topRightCorner<3, 1>() - center;
+}
+}  // namespace
+
+VertexMotions fit_vertex_motions(const Eigen::Ref<const RowMatrixX3d>& reference,
+                                 const Eigen::Ref<const RowMatrixX3d>& targets,
+                                 const Adjacency& rings) {
+  const Index n = reference.rows();
+  const Index m = check_window(reference, targets);
+  if (rings.num_vertices() != n) {
+    throw std::invalid_argument("one-ring adjacency has " + std::to_string(rings.num_vertices()) +
+                                " vertices, the frame has " + std::to_string(n));
+  }
+  VertexMotions out;
+  out.num_vertices = n;
+  out.num_frames = m;
+  out.transforms.resize(static_cast<size_t>(n * m));
+  out.rms.resize(static_cast<size_t>(n * m));
+#pragma omp parallel for schedule(static)
+  for (Index v = 0; v < n; ++v) {
+    const Eigen::Vector3d origin = reference.row(v).transpose();
+    for (Index f = 0; f < m; ++f) {
+      const Index base = f * n;
+      PairMoments mom;
+      mom.add(Eigen::Vector3d::Zero(), targets.row(base + v).transpose() - origin);
+      for (Index k = rings.offsets[v]; k < rings.offsets[v + 1]; ++k) {
+        const Index u = rings.neighbors[k];
+        mom.add(reference.row(u).transpose() - origin, targets.row(base + u).transpose() - origin);
+      }
+      const RigidFit fit = fit_rigid(mom, origin);
+      out.transforms[f * n + v] = fit.transform;
+      out.rms[f * n + v] = fit.rms;
+    }
+  }
+  return out;
+}
+
+double transform_distance_sq(const Eigen::Matrix4d& a, const Eigen::Matrix4d& b,
+                             const Eigen::Vector3d& center, const DistanceOptions& options) {
+  Eigen::Matrix4d rel = rigid_inverse(a) * b;
+  if (options.local_frame) {
+    rel.topRightCorner<3, 1>() = local_translation(rel, center);
+  }
+  const double inv_unit = 1.0 / options.length_unit;
+  switch (options.kind) {
+    case DistanceKind::Log: {
+      Vector6d xi = se3_log(rel);
+      xi.tail<3>() *= inv_unit;
+      return xi.squaredNorm();
+    }
+    case DistanceKind::Frobenius:
+    case DistanceKind::Residual: {
+      const double rot = (rel.topLeftCorner<3, 3>() - Eigen::Matrix3d::Identity()).squaredNorm();
+      return rot + (rel.topRightCorner<3, 1>() * inv_unit).squaredNorm();
+    }
+  }
+  return 0.0;
+}
+
+Eigen::VectorXd edge_motion_distances(const Eigen::Ref<const RowMatrixX3d>& reference,
+                                      const Eigen::Ref<const RowMatrixX3d>& targets,
+                                      const VertexMotions& motions,
+                                      const Eigen::Ref<const RowMatrixX2i>& edges,
+                                      const DistanceOptions& options) {
+  const Index n = reference.rows();
+  const Index m = check_window(reference, targets);
+  if (motions.num_vertices != n || motions.num_frames != m) {
+    throw std::invalid_argument("vertex motions do not match the window's size");
+  }
+  if (!(options.length_unit > 0.0) || !std::isfinite(options.length_unit)) {
+    throw std::invalid_argument("length_unit must be positive and finite");
+  }
+  const Index num_edges = edges.rows();
+  for (Index e = 0; e < num_edges; ++e) {
+    if (edges(e, 0) < 0 || edges(e, 0) >= n || edges(e, 1) < 0 || edges(e, 1) >= n) {
+      throw std::invalid_argument("edge " + std::to_string(e) + " has a vertex index out of range [0, " +
+                                  std::to_string(n) + ")");
+    }
+  }
+  Eigen::VectorXd d = Eigen::VectorXd::Zero(num_edges);
+  const double inv_unit_sq = 1.0 / (options.length_unit * options.length_unit);
+#pragma omp parallel for schedule(static)
+  for (Index e = 0; e < num_edges; ++e) {
+    const Index i = edges(e, 0), j = edges(e, 1);
+    const Eigen::Vector3d pi = reference.row(i).transpose(), pj = reference.row(j).transpose();
+    const Eigen::Vector3d center = 0.5 * (pi + pj);
+    double sum = 0.0;
+    for (Index f = 0; f < m; ++f) {
+      const Eigen::Matrix4d& Ti = motions.transforms[f * n + i];
+      const Eigen::Matrix4d& Tj = motions.transforms[f * n + j];
+      if (options.kind == DistanceKind::Residual) {
+        // How far each vertex lands from its true position when moved by the other's
+        // motion: zero iff both motions agree on both points.
+        const Eigen::Vector3d qi = targets.row(f * n + i).transpose();
+        const Eigen::Vector3d qj = targets.row(f * n + j).transpose();
+        const Eigen::Vector3d ri = Tj.topLeftCorner<3, 3>() * pi + Tj.topRightCorner<3, 1>() - qi;
+        const Eigen::Vector3d rj = Ti.topLeftCorner<3, 3>() * pj + Ti.topRightCorner<3, 1>() - qj;
+        sum += 0.5 * (ri.squaredNorm() + rj.squaredNorm()) * inv_unit_sq;
+      } else {
+        sum += transform_distance_sq(Ti, Tj, center, options);
+      }
+    }
+    d[e] = sum;
+  }
+  return d;
+}
+
+ClusterMotions fit_cluster_motions(const Eigen::Ref<const RowMatrixX3d>& reference,
+                                   const Eigen::Ref<const RowMatrixX3d>& targets,
+                                   const Eigen::Ref<const VectorXi>& labels,
+                                   Index num_clusters) {
+  const Index n = reference.rows();
+  const Index m = check_window(reference, targets);
+  if (labels.size() != n) {
+    throw std::invalid_argument("labels has " + std::to_string(labels.size()) +
+                                " entries, the frame has " + std::to_string(n) + " vertices");
+  }
+  if (num_clusters < 0) throw std::invalid_argument("num_clusters must be >= 0");
+  for (Index v = 0; v < n; ++v) {
+    if (labels[v] >= num_clusters) {
+      throw std::invalid_argument("label " + std::to_string(labels[v]) + " at vertex " +
+                                  std::to_string(v) + " must be < num_clusters = " +
+                                  std::to_string(num_clusters));
+    }
+  }
+  ClusterMotions out;
+  out.num_clusters = num_clusters;
+  out.num_frames = m;
+  const size_t cm = static_cast<size_t>(num_clusters * m);
+  out.moments.assign(cm, PairMoments{});
+  out.transforms.assign(cm, Eigen::Matrix4d::Identity());
+  out.rms.assign(cm, 0.0);
+  out.mean_residual.assign(cm, 0.0);
+  // One origin for all clusters keeps the moments additive (the union of two clusters
+  // is the sum of their moments) and well conditioned.
+  const Eigen::Vector3d origin = reference.colwise().mean().transpose();
+#pragma omp parallel for schedule(static)
+  for (Index f = 0; f < m; ++f) {
+    for (Index v = 0; v < n; ++v) {
+      const Index c = labels[v];
+      if (c < 0) continue;
+      out.moments[c * m + f].add(reference.row(v).transpose() - origin,
+                                 targets.row(f * n + v).transpose() - origin);
+    }
+    for (Index c = 0; c < num_clusters; ++c) {
+      const RigidFit fit = fit_rigid(out.moments[c * m + f], origin);
+      out.transforms[c * m + f] = fit.transform;
+    }
+    std::vector<double> sum_sq(static_cast<size_t>(num_clusters), 0.0);
+    std::vector<double> sum_abs(static_cast<size_t>(num_clusters), 0.0);
+    for (Index v = 0; v < n; ++v) {
+      const Index c = labels[v];
+      if (c < 0) continue;
+      const Eigen::Matrix4d& T = out.transforms[c * m + f];
+      const Eigen::Vector3d r = T.topLeftCorner<3, 3>() * reference.row(v).transpose() +
+                                T.topRightCorner<3, 1>() - targets.row(f * n + v).transpose();
+      const double r2 = r.squaredNorm();
+      sum_sq[c] += r2;
+      sum_abs[c] += std::sqrt(r2);
+    }
+    for (Index c = 0; c < num_clusters; ++c) {
+      const double cnt = out.moments[c * m + f].count;
+      if (cnt > 0) {
+        out.rms[c * m + f] = std::sqrt(sum_sq[c] / cnt);
+        out.mean_residual[c * m + f] = sum_abs[c] / cnt;
+      }
+    }
+  }
+  return out;
+}
+
+Eigen::VectorXd cluster_pair_distances(const ClusterMotions& motions,
+                                       const Eigen::Ref<const RowMatrixX2i>& pairs,
+                                       const Eigen::Ref<const RowMatrixX3d>& centers,
+                                       const DistanceOptions& options) {
+  if (centers.rows() != pairs.rows()) {
+    throw std::invalid_argument("centers must have one row per pair");
+  }
+  const Index m = motions.num_frames;
+  Eigen::VectorXd d = Eigen::VectorXd::Zero(pairs.rows());
+  for (Index p = 0; p < pairs.rows(); ++p) {
+    const Index a = pairs(p, 0), b = pairs(p, 1);
+    if (a < 0 || a >= motions.num_clusters || b < 0 || b >= motions.num_clusters) {
+      throw std::invalid_argument("cluster pair " + std::to_string(p) + " is out of range [0, " +
+                                  std::to_string(motions.num_clusters) + ")");
+    }
+    double sum = 0.0;
+    for (Index f = 0; f < m; ++f) {
+      if (options.kind == DistanceKind::Residual) {
+        // The union's own rigid fit: how far the two clusters are from moving as one.
+        PairMoments u = motions.moments[a * m + f];
+        const PairMoments& mb = motions.moments[b * m + f];
+        u.count += mb.count;
+        u.sum_p += mb.sum_p;
+        u.sum_q += mb.sum_q;
+        u.sum_pq += mb.sum_pq;
+        u.sum_pp += mb.sum_pp;
+        u.sum_qq += mb.sum_qq;
+        const double rms = fit_rigid(u).rms / options.length_unit;
+        sum += rms * rms;
+      } else {
+        sum += transform_distance_sq(motions.transforms[a * m + f], motions.transforms[b * m + f],
+                                     centers.row(p).transpose(), options);
+      }
+    }
+    d[p] = sum;
+  }
+  return d;
+}
+
+}  // namespace rigidseg

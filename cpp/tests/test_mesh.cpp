@@ -1,0 +1,29 @@
+#include <catch2/catch.hpp>
+
+#include "rigidseg/mesh.hpp"
+
+using namespace rigidseg;
+
+TEST_CASE("edges of two triangles sharing an edge", "[mesh]") {
+  RowMatrixX3i f(2, 3);
+  f << 0, 1, 2, 2, 1, 3;
+  const RowMatrixX2i e = mesh_edges(f, 4);
+  REQUIRE(e.rows() == 5);
+  for (Index i = 0; i < e.rows(); ++i) CHECK(e(i, 0) < e(i, 1));
+  const Adjacency adj = vertex_adjacency(e, 4);
+  CHECK(adj.offsets[2] - adj.offsets[1] == 3);  // vertex 1 sees 0, 2, 3
+  CHECK_THROWS_AS(mesh_edges(f, 3), std::invalid_argument);
+}
+
+TEST_CASE("connected pieces split a label that is not connected", "[mesh]") {
+  // Path 0-1-2-3-4 with labels a a b a a: label a has two pieces.
+  RowMatrixX2i e(4, 2);
+  e << 0, 1, 1, 2, 2, 3, 3, 4;
+  VectorXi labels(5);
+  labels << 0, 0, 1, 0, 0;
+  const VectorXi p = connected_pieces(labels, e);
+  CHECK(p[0] == p[1]);
+  CHECK(p[3] == p[4]);
+  CHECK(p[0] != p[3]);
+  CHECK(p.maxCoeff() == 2);
+}

@@ -1,0 +1,113 @@
+#include <catch2/catch.hpp>
+
+#include <Eigen/Geometry>
+
+#include "rigidseg/graph.hpp"
+#include "rigidseg/motion.hpp"
+
+using namespace rigidseg;
+
+namespace {
+// A strip of quads along x, triangulated: vertices (i, j) for i in 0..nx, j in 0..1.
+struct Strip {
+  RowMatrixX3d points;
+  RowMatrixX3i faces;
+};
+Strip make_strip(int nx) {
+  Strip s;
+  s.points.resize(2 * (nx + 1), 3);
+  for (int i = 0; i <= nx; ++i) {
+    s.points.row(2 * i) << i, 0, 0.1 * (i % 2);
+    s.points.row(2 * i + 1) << i, 1, 0.0;
+  }
+  s.faces.resize(2 * nx, 3);
+  for (int i = 0; i < nx; ++i) {
+    s.faces.row(2 * i) << 2 * i, 2 * i + 2, 2 * i + 1;
+    s.faces.row(2 * i + 1) << 2 * i + 1, 2 * i + 2, 2 * i + 3;
+  }
+  return s;
+}
+Eigen::Matrix4d rotation_about(double angle, const Eigen::Vector3d& axis, const Eigen::Vector3d& pivot) {
+  Eigen::Matrix4d T = Eigen::Matrix4d::Identity();
+  const Eigen::Matrix3d R = Eigen::AngleAxisd(angle, axis.normalized()).toRotationMatrix();
+  T.topLeftCorner<3, 3>() = R;
+  T.topRightCorner<3, 1>() = pivot - R * pivot;
+  return T;
+}
+}  // namespace
+
+TEST_CASE("a rigidly moving mesh has zero motion distance and finite weights", "[motion]") {
+  const Strip s = make_strip(10);
+  const Index n = s.points.rows();
+  const RowMatrixX2i edges = mesh_edges(s.faces, n);
+  const Adjacency rings = vertex_adjacency(edges, n);
+  const Eigen::Matrix4d T = rotation_about(0.4, {0, 1, 1}, {100, 0, 0});  // far pivot
+  RowMatrixX3d targets(2 * n, 3);
+  targets.topRows(n) = (s.points * T.topLeftCorner<3, 3>().transpose()).rowwise() +
+                       T.topRightCorner<3, 1>().transpose();
+  targets.bottomRows(n) = s.points.rowwise() + Eigen::RowVector3d(0, 0, 5);
+  const VertexMotions vm = fit_vertex_motions(s.points, targets, rings);
+  for (DistanceKind kind : {DistanceKind::Log, DistanceKind::Frobenius, DistanceKind::Residual}) {
+    DistanceOptions opt;
+    opt.kind = kind;
+    const Eigen::VectorXd d = edge_motion_distances(s.points, targets, vm, edges, opt);
+    CHECK(d.maxCoeff() < 1e-12);
+    const Eigen::VectorXd w = motion_weights(d, 1e-6);
+    CHECK(w.allFinite());
+  }
+}
+
+TEST_CASE("an articulated strip has large distances only at the joint", "[motion]") {
+  const Strip s = make_strip(20);
+  const Index n = s.points.rows();
+  const RowMatrixX2i edges = mesh_edges(s.faces, n);
+  const Adjacency rings = vertex_adjacency(edges, n);
+  // Right half (x > 10) rotates about the joint line x = 10 (axis y).
+  const Eigen::Matrix4d T = rotation_about(0.5, {0, 1, 0}, {10, 0, 0});
+  RowMatrixX3d targets = s.points;
+  for (Index v = 0; v < n; ++v) {
+    if (s.points(v, 0) > 10.5) {
+      targets.row(v) = (T.topLeftCorner<3, 3>() * s.points.row(v).transpose() + T.topRightCorner<3, 1>()).transpose();
+    }
+  }
+  const VertexMotions vm = fit_vertex_motions(s.points, targets, rings);
+  DistanceOptions opt;
+  opt.length_unit = 20.0;
+  const Eigen::VectorXd d = edge_motion_distances(s.points, targets, vm, edges, opt);
+  double far_max = 0.0, joint_max = 0.0;
+  for (Index e = 0; e < edges.rows(); ++e) {
+    const double x = 0.5 * (s.points(edges(e, 0), 0) + s.points(edges(e, 1), 0));
+    if (std::abs(x - 10.75) > 3.0) far_max = std::max(far_max, d[e]);
+    else joint_max = std::max(joint_max, d[e]);
+  }
+  CHECK(far_max < 1e-12);
+  CHECK(joint_max > 1e-3);
+}
+
+TEST_CASE("cluster motions recover each part's transform; merge distance separates them", "[motion]") {
+  const Strip s = make_strip(20);
+  const Index n = s.points.rows();
+  const Eigen::Matrix4d A = rotation_about(0.2, {0, 0, 1}, {0, 0, 0});
+  const Eigen::Matrix4d B = rotation_about(-0.6, {0, 1, 0}, {10, 0, 0});
+  RowMatrixX3d targets(n, 3);
+  VectorXi labels(n);
+  for (Index v = 0; v < n; ++v) {
+    const bool right = s.points(v, 0) > 10.5;
+    const Eigen::Matrix4d& T = right ? B : A;
+    labels[v] = right ? 1 : 0;
+    targets.row(v) = (T.topLeftCorner<3, 3>() * s.points.row(v).transpose() + T.topRightCorner<3, 1>()).transpose();
+  }
+  const ClusterMotions cm = fit_cluster_motions(s.points, targets, labels, 2);
+  CHECK((cm.transforms[0] - A).cwiseAbs().maxCoeff() < 1e-9);
+  CHECK((cm.transforms[1] - B).cwiseAbs().maxCoeff() < 1e-9);
+  CHECK(cm.rms[0] < 1e-9);
+  RowMatrixX2i pairs(1, 2);
+  pairs << 0, 1;
+  RowMatrixX3d centers(1, 3);
+  centers << 10.75, 0.5, 0;
+  DistanceOptions opt;
+  const Eigen::VectorXd d = cluster_pair_distances(cm, pairs, centers, opt);
+  CHECK(d[0] > 0.1);
+  opt.kind = DistanceKind::Residual;
+  CHECK(cluster_pair_distances(cm, pairs, centers, opt)[0] > 1e-3);
+}

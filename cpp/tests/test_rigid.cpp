@@ -1,0 +1,100 @@
+#include <catch2/catch.hpp>
+
+#include <Eigen/Geometry>
+#include <random>
+
+#include "rigidseg/rigid.hpp"
+
+using namespace rigidseg;
+
+namespace {
+RowMatrixX3d random_points(int n, unsigned seed) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> g;
+  RowMatrixX3d p(n, 3);
+  for (int i = 0; i < n; ++i) p.row(i) << g(rng), g(rng), g(rng);
+  return p;
+}
+RowMatrixX3d apply(const Eigen::Matrix4d& T, const RowMatrixX3d& p) {
+  return (p * T.topLeftCorner<3, 3>().transpose()).rowwise() + T.topRightCorner<3, 1>().transpose();
+}
+Eigen::Matrix4d make_transform(double angle, Eigen::Vector3d axis, Eigen::Vector3d t) {
+  Eigen::Matrix4d T = Eigen::Matrix4d::Identity();
+  T.topLeftCorner<3, 3>() = Eigen::AngleAxisd(angle, axis.normalized()).toRotationMatrix();
+  T.topRightCorner<3, 1>() = t;
+  return T;
+}
+}  // namespace
+
+TEST_CASE("fit_rigid recovers a known transform to 1e-9", "[rigid]") {
+  const RowMatrixX3d p = random_points(30, 1);
+  for (double angle : {0.0, 0.3, 2.0, 3.1}) {
+    const Eigen::Matrix4d T = make_transform(angle, {1, -2, 0.5}, {3, -1, 7});
+    const RigidFit fit = fit_rigid(p, apply(T, p));
+    CHECK((fit.transform - T).cwiseAbs().maxCoeff() < 1e-9);
+    CHECK(fit.rms < 1e-9);
+    CHECK(fit.rank == 3);
+  }
+}
+
+TEST_CASE("fit_rigid works far from the origin and on planar points", "[rigid]") {
+  RowMatrixX3d p = random_points(12, 2);
+  p.col(2).setZero();                     // planar
+  p.rowwise() += Eigen::RowVector3d(1e4, -2e4, 5e3);
+  const Eigen::Matrix4d T = make_transform(1.2, {0, 0.3, 1}, {1, 2, 3});
+  const RigidFit fit = fit_rigid(p, apply(T, p));
+  CHECK(fit.rank == 2);
+  CHECK((fit.transform.topLeftCorner<3, 3>() - T.topLeftCorner<3, 3>()).cwiseAbs().maxCoeff() < 1e-9);
+  CHECK(fit.transform.topLeftCorner<3, 3>().determinant() == Approx(1.0).margin(1e-12));
+}
+
+TEST_CASE("a reflected target still gives a proper rotation", "[rigid]") {
+  const RowMatrixX3d p = random_points(10, 3);
+  RowMatrixX3d q = p;
+  q.col(0) *= -1.0;  // mirror image: no rotation fits exactly
+  const RigidFit fit = fit_rigid(p, q);
+  CHECK(fit.transform.topLeftCorner<3, 3>().determinant() == Approx(1.0).margin(1e-12));
+  CHECK(fit.rms > 0.1);
+}
+
+TEST_CASE("degenerate sources give finite, documented results", "[rigid]") {
+  SECTION("single point: identity rotation, displacement") {
+    RowMatrixX3d p(1, 3), q(1, 3);
+    p << 1, 2, 3;
+    q << 4, 6, 8;
+    const RigidFit fit = fit_rigid(p, q);
+    CHECK(fit.rank == 0);
+    CHECK((fit.transform.topLeftCorner<3, 3>() - Eigen::Matrix3d::Identity()).norm() < 1e-12);
+    CHECK((fit.transform.topRightCorner<3, 1>() - Eigen::Vector3d(3, 4, 5)).norm() < 1e-12);
+  }
+  SECTION("collinear points: smallest rotation onto the target line") {
+    RowMatrixX3d p(3, 3);
+    p << 0, 0, 0, 1, 0, 0, 2, 0, 0;
+    const Eigen::Matrix4d T = make_transform(0.8, {0, 0, 1}, {1, 1, 0});
+    const RigidFit fit = fit_rigid(p, apply(T, p));
+    CHECK(fit.rank == 1);
+    CHECK(fit.transform.allFinite());
+    CHECK(fit.rms < 1e-9);
+    // Rotation about the z axis by 0.8 is the smallest one for a line in the xy plane.
+    CHECK((fit.transform - T).cwiseAbs().maxCoeff() < 1e-9);
+  }
+  SECTION("coincident points") {
+    RowMatrixX3d p = RowMatrixX3d::Ones(4, 3), q = RowMatrixX3d::Zero(4, 3);
+    const RigidFit fit = fit_rigid(p, q);
+    CHECK(fit.rank == 0);
+    CHECK(fit.transform.allFinite());
+  }
+}
+
+TEST_CASE("SE(3) log/exp round trip, including near identity and half turns", "[rigid]") {
+  for (double angle : {0.0, 1e-9, 1e-5, 0.5, 2.5, 3.14159, M_PI - 1e-9}) {
+    const Eigen::Matrix4d T = make_transform(angle, {0.2, 1, -0.4}, {0.3, -2, 1});
+    const Vector6d xi = se3_log(T);
+    CHECK(xi.allFinite());
+    CHECK(xi.head<3>().norm() == Approx(angle).margin(1e-9));
+    CHECK((se3_exp(xi) - T).cwiseAbs().maxCoeff() < 1e-8);
+  }
+  Vector6d xi;
+  xi << 0.1, -0.2, 0.3, 1, 2, 3;
+  CHECK((se3_log(se3_exp(xi)) - xi).norm() < 1e-12);
+}

@@ -1,0 +1,49 @@
+"""The ``rigidseg`` command line. Each subcommand lives in ``rigidseg/commands/<name>.py``
+and exposes ``add_parser(subparsers)`` and ``run(args) -> int``."""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from typing import List, Optional
+
+from .errors import InputError
+
+# Subcommand modules, in the order `rigidseg --help` lists them.
+COMMANDS = ["segment", "demo", "animate", "evaluate"]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from . import __version__
+
+    parser = argparse.ArgumentParser(
+        prog="rigidseg",
+        description="Split an animated mesh into the parts that move rigidly (Arcila et al., INRIA RR-7856).",
+        epilog="Run 'rigidseg COMMAND --help' for a command's options and examples.",
+    )
+    parser.add_argument("--version", action="version", version=f"rigidseg {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMANDS:
+        module = importlib.import_module(f".commands.{name}", __package__)
+        module.add_parser(sub)
+    return parser
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "run", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.run(args) or 0)
+    except InputError as exc:
+        print(f"rigidseg: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("rigidseg: interrupted; no result was written", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,249 @@
+"""The per-frame segmentation policy: merge (time-varying), then refine (paper 5.1-5.2).
+
+Everything here works on one frame's *context* (the window's positions, the mesh
+edges and their motion distances) and a :class:`ClusterState` that the frame loop
+passes from frame to frame. The heavy lifting is in the C++ kernels of ``_core``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Dict, List, Optional, Tuple
+
+import numpy as np
+
+from . import _core
+from .params import Params
+
+
+@dataclass
+class FrameContext:
+    """What one frame's segmentation step needs.
+
+    Attributes
+    ----------
+    frame : int
+    key : str
+    reference : (V, 3) float64
+        Positions in frame k.
+    targets : (m * V, 3) float64
+        Positions of the same vertices in frames k+1 .. k+m, frame-major.
+    edges : (E, 2) int64
+    distances : (E,) float64
+        Motion distance d_ij summed over the window.
+    weights : (E,) float64
+        1 / (d_ij + eps).
+    length_unit : float
+        Unit of translations in distances.
+    mean_edge : float
+        Mean edge length, the unit of residual tolerances.
+    min_vertices : int
+        Minimum cluster size in vertices.
+    """
+
+    frame: int
+    key: str
+    reference: np.ndarray
+    targets: np.ndarray
+    edges: np.ndarray
+    distances: np.ndarray
+    weights: np.ndarray
+    length_unit: float
+    mean_edge: float
+    min_vertices: int
+
+
+@dataclass
+class ClusterState:
+    """Cluster ids carried along the sequence.
+
+    ``labels`` holds a cluster id per vertex (-1: not on any face); ``next_id`` is the
+    next unused id (ids are never reused); ``confirmed`` remembers, per cluster id, the
+    residual at which a spectral split last left it whole.
+    """
+
+    labels: np.ndarray
+    next_id: int
+    confirmed: Dict[int, float] = field(default_factory=dict)
+    events: List[dict] = field(default_factory=list)
+
+    @classmethod
+    def from_components(cls, edges: np.ndarray, num_vertices: int) -> "ClusterState":
+        """One cluster per connected component of the mesh (vertices on no edge: -1)."""
+        on_edge = np.zeros(num_vertices, dtype=bool)
+        on_edge[edges.ravel()] = True
+        labels = _core.connected_pieces(np.where(on_edge, 0, -1).astype(np.int64), edges)
+        return cls(labels=labels.astype(np.int64), next_id=int(labels.max()) + 1)
+
+
+def dense_labels(labels: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+    """Cluster ids present (ascending) and each vertex's index into them (-1 stays -1)."""
+    valid = labels >= 0
+    ids, inv = np.unique(labels[valid], return_inverse=True)
+    dense = np.full(labels.shape, -1, dtype=np.int64)
+    dense[valid] = inv
+    return ids, dense
+
+
+def cluster_motions(ctx: FrameContext, labels: np.ndarray):
+    """Each cluster's rigid motion over the window.
+
+    Returns
+    -------
+    ids : (C,) int64
+    transforms : (C, m, 4, 4)
+    rms : (C, m)
+        RMS residual of the fit.
+    mean_residual : (C, m)
+        Mean residual distance (the paper's residual error).
+    """
+    ids, dense = dense_labels(labels)
+    T, rms, mean = _core.fit_cluster_motions(ctx.reference, ctx.targets, dense, len(ids))
+    return ids, T, rms, mean
+
+
+def cluster_adjacency(dense: np.ndarray, edges: np.ndarray, points: np.ndarray, num_clusters: int):
+    """Pairs of clusters that share mesh edges, with the centroid of their shared edges.
+
+    Returns
+    -------
+    pairs : (P, 2) int64 dense cluster indices, a < b
+    centers : (P, 3) float64
+    counts : (P,) int64 shared edges
+    members : (E_cross,) int64 pair index of each crossing edge, and the edge indices
+    """
+    a, b = dense[edges[:, 0]], dense[edges[:, 1]]
+    cross = (a != b) & (a >= 0) & (b >= 0)
+    idx = np.flatnonzero(cross)
+    lo, hi = np.minimum(a[idx], b[idx]), np.maximum(a[idx], b[idx])
+    keys, inv = np.unique(lo * num_clusters + hi, return_inverse=True)
+    pairs = np.stack([keys // num_clusters, keys % num_clusters], axis=1).astype(np.int64)
+    counts = np.bincount(inv, minlength=len(keys))
+    mid = 0.5 * (points[edges[idx, 0]] + points[edges[idx, 1]])
+    centers = np.zeros((len(keys), 3))
+    np.add.at(centers, inv, mid)
+    centers /= np.maximum(counts, 1)[:, None]
+    return pairs, centers, counts, (inv, idx)
+
+
+def spectral_split(ctx: FrameContext, mask: np.ndarray, params: Params, num_clusters: int = 0,
+                   weights: Optional[np.ndarray] = None, distances: Optional[np.ndarray] = None):
+    """Spectral clustering of the vertices in ``mask`` (one connected cluster).
+
+    Returns the C++ result dict (``labels`` local to ``vertices``) and ``vertices``.
+    """
+    weights = ctx.weights if weights is None else weights
+    distances = ctx.distances if distances is None else distances
+    vertices = np.flatnonzero(mask)
+    local = np.full(mask.shape[0], -1, dtype=np.int64)
+    local[vertices] = np.arange(len(vertices))
+    inside = mask[ctx.edges[:, 0]] & mask[ctx.edges[:, 1]]
+    result = _core.spectral_split(
+        local[ctx.edges[inside]], weights[inside], distances[inside], len(vertices),
+        max_clusters=params.max_clusters, num_clusters=num_clusters,
+        eigengap_mode=params.eigengap_mode, eigengap_threshold=params.eigengap_threshold,
+        min_cluster_vertices=ctx.min_vertices, seed=params.seed,
+        kmeans_restarts=params.kmeans_restarts,
+    )
+    return result, vertices
+
+
+def apply_split(state: ClusterState, cluster_id: int, vertices: np.ndarray, result: dict,
+                ctx_frame: int, key: str) -> List[int]:
+    """Relabel a split cluster: its largest piece keeps the id, the others get new ids."""
+    pieces = np.asarray(result["labels"])
+    count = int(result["num_pieces"])
+    new_ids = np.array([cluster_id] + list(range(state.next_id, state.next_id + count - 1)), dtype=np.int64)
+    state.next_id += count - 1
+    state.labels[vertices] = new_ids[pieces]
+    state.confirmed.pop(cluster_id, None)
+    state.events.append({
+        "frame": ctx_frame, "key": key, "type": "split", "cluster": int(cluster_id),
+        "into": [int(i) for i in new_ids], "sizes": [int(s) for s in np.bincount(pieces, minlength=count)],
+    })
+    return [int(i) for i in new_ids]
+
+
+def refine(ctx: FrameContext, state: ClusterState, params: Params) -> None:
+    """Spectral clustering inside each cluster (paper 5.1), skipping rigid ones."""
+    ids, _, rms, _ = cluster_motions(ctx, state.labels)
+    sizes = np.bincount(dense_labels(state.labels)[1][state.labels >= 0], minlength=len(ids))
+    for ci, cid in enumerate(ids):
+        cid = int(cid)
+        if sizes[ci] < 2 * ctx.min_vertices or sizes[ci] < 3:
+            continue
+        residual = float(rms[ci].max()) / ctx.mean_edge
+        if params.skip_rigid:
+            if residual <= params.rigid_tolerance:
+                continue
+            before = state.confirmed.get(cid)
+            if before is not None and params.recheck_growth > 0 and residual <= params.recheck_growth * before:
+                continue
+        result, vertices = spectral_split(ctx, state.labels == cid, params)
+        if result["num_pieces"] <= 1:
+            state.confirmed[cid] = residual
+            continue
+        apply_split(state, cid, vertices, result, ctx.frame, ctx.key)
+
+
+def merge(ctx: FrameContext, state: ClusterState, params: Params) -> None:
+    """Merge neighbouring clusters with similar motions (paper 5.2, time-varying mode).
+
+    Clusters are visited from the smallest residual error up; a cluster merges with its
+    closest neighbour under T_merge, unless spectral clustering would split the union
+    again (then the pair is not retried this frame). Repeats until no merge applies.
+    """
+    if params.merge_threshold <= 0:
+        return
+    rejected = set()
+    while True:
+        ids, dense = dense_labels(state.labels)
+        if len(ids) < 2:
+            return
+        pairs, centers, _, _ = cluster_adjacency(dense, ctx.edges, ctx.reference, len(ids))
+        if len(pairs) == 0:
+            return
+        D = _core.cluster_pair_distances(
+            ctx.reference, ctx.targets, dense, len(ids), pairs, centers,
+            distance=params.distance, length_unit=ctx.length_unit, local_frame=True,
+        )
+        close = D < params.merge_threshold
+        if not close.any():
+            return
+        _, _, rms, mean = _core.fit_cluster_motions(ctx.reference, ctx.targets, dense, len(ids))
+        order = np.argsort(mean.mean(axis=1), kind="stable")
+        merged = False
+        for a in order:
+            cand = np.flatnonzero(close & ((pairs[:, 0] == a) | (pairs[:, 1] == a)))
+            for p in cand[np.argsort(D[cand], kind="stable")]:
+                ia, ib = int(ids[pairs[p, 0]]), int(ids[pairs[p, 1]])
+                pair_key = (min(ia, ib), max(ia, ib))
+                if pair_key in rejected:
+                    continue
+                union = (state.labels == ia) | (state.labels == ib)
+                if not _union_stays_whole(ctx, state, union, params):
+                    rejected.add(pair_key)
+                    continue
+                size_a, size_b = int((state.labels == ia).sum()), int((state.labels == ib).sum())
+                keep, gone = (ia, ib) if size_a >= size_b else (ib, ia)
+                state.labels[state.labels == gone] = keep
+                state.confirmed.pop(keep, None)
+                state.confirmed.pop(gone, None)
+                state.events.append({"frame": ctx.frame, "key": ctx.key, "type": "merge",
+                                     "cluster": keep, "with": gone, "distance": float(D[p])})
+                merged = True
+                break
+            if merged:
+                break
+        if not merged:
+            return
+
+
+def _union_stays_whole(ctx: FrameContext, state: ClusterState, union: np.ndarray, params: Params) -> bool:
+    """Would the refinement leave the union of two clusters whole?"""
+    if params.skip_rigid:
+        labels = np.where(union, 0, -1).astype(np.int64)
+        _, rms, _ = _core.fit_cluster_motions(ctx.reference, ctx.targets, labels, 1)
+        if float(rms[0].max()) / ctx.mean_edge <= params.rigid_tolerance:
+            return True
+    result, _ = spectral_split(ctx, union, params)
+    return result["num_pieces"] <= 1

@@ -1,0 +1,83 @@
+"""``rigidseg segment``: segment a sequence and write the result folder."""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+
+from ..params import Params
+
+EXAMPLES = """examples:
+  rigidseg segment capture/ --out result/
+  rigidseg segment 'frames/*.ply' --out result/ --mode global --num-clusters 12
+  rigidseg segment capture/ --out again/ --params result/summary.json --overwrite
+"""
+
+# CLI flag -> Params field, with the type argparse converts to.
+FLAGS = [
+    ("--mode", "mode", str, "time-varying | global"),
+    ("--sequence", "sequence", str, "auto | dynamic | unconstrained"),
+    ("--window", "window", int, "frames per time window (default 5)"),
+    ("--min-cluster-size", "min_cluster_size", float, "smallest cluster, fraction of the vertices"),
+    ("--merge-threshold", "merge_threshold", float, "T_merge (time-varying mode)"),
+    ("--eigengap-threshold", "eigengap_threshold", float, "leave a cluster whole under this eigengap score"),
+    ("--eigengap-mode", "eigengap_mode", str, "relative | absolute"),
+    ("--max-clusters", "max_clusters", int, "most parts one spectral split may create"),
+    ("--num-clusters", "num_clusters", int, "global mode: end with exactly K clusters"),
+    ("--distance", "distance", str, "log | frobenius | residual"),
+    ("--length-unit", "length_unit", str, "bbox | edge"),
+    ("--eps", "eps", float, "edge weight 1/(d + eps)"),
+    ("--rigid-tolerance", "rigid_tolerance", float, "skip splitting clusters this rigid (mean edge lengths)"),
+    ("--frames", "frames", str, "START:STOP:STEP selection of frames"),
+    ("--seed", "seed", int, "k-means++ seed"),
+]
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("segment", help="segment a mesh sequence into rigid parts",
+                       description="Segment a folder (or glob) of mesh frames into rigidly moving parts.",
+                       epilog=EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("input", help="folder of OBJ/PLY/OFF/STL frames, or a glob pattern")
+    p.add_argument("--out", required=True, help="result folder (refused if it exists, unless --overwrite)")
+    for flag, field, kind, text in FLAGS:
+        p.add_argument(flag, dest=field, type=kind, default=None, help=text)
+    p.add_argument("--no-skip-rigid", dest="skip_rigid", action="store_false", default=None,
+                   help="run the spectral split on every cluster, even rigid ones (the paper's behaviour)")
+    p.add_argument("--params", help="start from the parameters of an earlier run (its summary.json)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing result folder")
+    p.add_argument("--export-meshes", action="store_true", help="also write meshes/<frame>.ply coloured by cluster")
+    p.add_argument("--progress", action="store_true", default=None, help="show the progress bar even when not a terminal")
+    p.add_argument("--quiet", action="store_true", help="print nothing on success")
+    p.set_defaults(run=run)
+
+
+def params_from_args(args) -> Params:
+    """Params of --params (or the defaults), overridden by every flag given explicitly."""
+    params = Params.from_summary(args.params) if args.params else Params()
+    changes = {f.name: getattr(args, f.name) for f in dataclasses.fields(Params)
+               if getattr(args, f.name, None) is not None}
+    return params.replace(**changes)
+
+
+def run(args) -> int:
+    from ..atomic import atomic_dir  # noqa: F401  (refuse an existing --out before working)
+    from ..errors import InputError
+    from ..io import load_sequence
+    from ..pipeline import segment
+    from .progress import ProgressBar
+    from pathlib import Path
+
+    params = params_from_args(args)
+    out = Path(args.out)
+    if out.exists() and not args.overwrite:
+        raise InputError(f"{out}: already exists (use --overwrite to replace it)")
+    sequence = load_sequence(args.input)
+    seg = segment(sequence, params=params, progress=ProgressBar(enabled=args.progress))
+    seg.save(out, overwrite=args.overwrite, export_meshes=args.export_meshes,
+             sequence=sequence.select(params.frames))
+    if not args.quiet:
+        counts = seg.num_clusters
+        total = sum(seg.timings.values())
+        print(f"{len(seg)} frames, {min(counts)}-{max(counts)} clusters ({seg.mode}), "
+              f"{len(seg.events)} events, {total:.1f} s -> {out}")
+    return 0

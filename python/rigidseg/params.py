@@ -1,0 +1,183 @@
+"""The one parameter set shared by the Python API, the command line and summary.json."""
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Optional
+
+from .errors import InputError
+
+MODES = ("time-varying", "global")
+SEQUENCE_KINDS = ("auto", "dynamic", "unconstrained")
+DISTANCES = ("log", "frobenius", "residual")
+LENGTH_UNITS = ("bbox", "edge")
+EIGENGAP_MODES = ("relative", "absolute")
+
+
+@dataclass
+class Params:
+    """Parameters of a segmentation run (defaults: see docs/method.md for why).
+
+    Attributes
+    ----------
+    mode : {"time-varying", "global"}
+        Time-varying: one segmentation per frame, clusters merge and split (paper 5.2-5.3).
+        Global: one segmentation for the whole sequence, no merging (paper 5.4).
+    sequence : {"auto", "dynamic", "unconstrained"}
+        Kind of input. ``auto`` is dynamic when every frame has the first frame's vertex
+        count and faces.
+    window : int
+        Frames per time window (k .. k+window-1), truncated at the end (paper: 5).
+    distance : {"log", "frobenius", "residual"}
+        Distance between rigid motions (paper Section 6.3.2).
+    length_unit : {"bbox", "edge"}
+        Unit of translations in the distances: the first frame's bounding-box diagonal or
+        its mean edge length.
+    eps : float
+        Edge weight ``w = 1 / (d + eps)``.
+    min_cluster_size : float
+        Smallest cluster, as a fraction of the frame's vertices (paper: 0.05).
+    eigengap_mode : {"relative", "absolute"}
+        ``relative``: split when lambda_K / lambda_{K-1} >= eigengap_threshold;
+        ``absolute``: when lambda_K - lambda_{K-1} >= eigengap_threshold.
+    eigengap_threshold : float
+        Under it the cluster is left whole.
+    max_clusters : int
+        Largest number of parts one spectral split may create.
+    num_clusters : int or None
+        Global mode only: end with exactly this many clusters.
+    merge_threshold : float
+        T_merge: neighbouring clusters whose motions are closer merge (time-varying).
+    skip_rigid : bool
+        Skip the spectral split of a cluster that still moves rigidly.
+    rigid_tolerance : float
+        A cluster is rigid when its rms residual (worst window frame) is at most this
+        many mean edge lengths.
+    recheck_growth : float
+        A cluster confirmed whole is not re-split until its residual grows by this factor
+        (0 disables the memory).
+    kmeans_restarts : int
+        Seeded k-means++ restarts per split.
+    seed : int
+        Seed of k-means++; the same input and seed give identical labels.
+    frames : str or None
+        ``START:STOP:STEP`` selection of input frames (Python slice semantics).
+    """
+
+    mode: str = "time-varying"
+    sequence: str = "auto"
+    window: int = 5
+    distance: str = "log"
+    length_unit: str = "bbox"
+    eps: float = 1e-6
+    min_cluster_size: float = 0.01
+    eigengap_mode: str = "relative"
+    eigengap_threshold: float = 20.0
+    max_clusters: int = 12
+    num_clusters: Optional[int] = None
+    merge_threshold: float = 1e-3
+    skip_rigid: bool = True
+    rigid_tolerance: float = 0.05
+    recheck_growth: float = 1.5
+    kmeans_restarts: int = 4
+    seed: int = 0
+    frames: Optional[str] = None
+
+    def validate(self) -> "Params":
+        """Check every value; raise :class:`InputError` naming the first bad parameter."""
+        _choice("mode", self.mode, MODES)
+        _choice("sequence", self.sequence, SEQUENCE_KINDS)
+        _choice("distance", self.distance, DISTANCES)
+        _choice("length_unit", self.length_unit, LENGTH_UNITS)
+        _choice("eigengap_mode", self.eigengap_mode, EIGENGAP_MODES)
+        _int("window", self.window, 2)
+        _int("max_clusters", self.max_clusters, 2)
+        _int("kmeans_restarts", self.kmeans_restarts, 1)
+        _int("seed", self.seed, 0)
+        _positive("eps", self.eps)
+        _positive("eigengap_threshold", self.eigengap_threshold, allow_zero=True)
+        _positive("merge_threshold", self.merge_threshold, allow_zero=True)
+        _positive("rigid_tolerance", self.rigid_tolerance, allow_zero=True)
+        _positive("recheck_growth", self.recheck_growth, allow_zero=True)
+        if not (isinstance(self.min_cluster_size, (int, float)) and 0 <= self.min_cluster_size < 0.5):
+            raise InputError(
+                f"min_cluster_size must be a fraction in [0, 0.5), got {self.min_cluster_size!r}"
+            )
+        if self.num_clusters is not None:
+            _int("num_clusters", self.num_clusters, 1)
+            if self.mode != "global":
+                raise InputError("num_clusters is only available in global mode (--mode global)")
+        if not isinstance(self.skip_rigid, bool):
+            raise InputError(f"skip_rigid must be true or false, got {self.skip_rigid!r}")
+        if self.frames is not None:
+            parse_frames(self.frames)
+        return self
+
+    def to_dict(self) -> dict:
+        """Plain dict, as stored in summary.json."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, values: dict) -> "Params":
+        """Build from a dict; unknown keys are an error."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(values) - names)
+        if unknown:
+            raise InputError(f"unknown parameter(s): {', '.join(unknown)}")
+        return cls(**values).validate()
+
+    @classmethod
+    def from_summary(cls, path: "str | Path") -> "Params":
+        """Parameters of an earlier run, read from its summary.json (or the folder)."""
+        path = Path(path)
+        if path.is_dir():
+            path = path / "summary.json"
+        try:
+            data = json.loads(path.read_text())
+        except FileNotFoundError:
+            raise InputError(f"{path}: no such file") from None
+        except (OSError, ValueError) as exc:
+            raise InputError(f"{path}: not a readable JSON file ({exc})") from None
+        if not isinstance(data, dict) or not isinstance(data.get("params", data), dict):
+            raise InputError(f"{path}: no 'params' object")
+        return cls.from_dict(data.get("params", data))
+
+    def replace(self, **changes: Any) -> "Params":
+        """A copy with some values changed (validated)."""
+        return dataclasses.replace(self, **changes).validate()
+
+
+def parse_frames(text: str) -> slice:
+    """Parse ``START:STOP:STEP`` (any part may be empty) into a slice."""
+    parts = str(text).split(":")
+    if len(parts) > 3:
+        raise InputError(f"frames must be START:STOP:STEP, got {text!r}")
+    try:
+        values = [int(p) if p.strip() else None for p in parts]
+    except ValueError:
+        raise InputError(f"frames must be START:STOP:STEP with integers, got {text!r}") from None
+    if len(values) == 1:  # a single index selects one frame
+        return slice(values[0], None if values[0] == -1 else values[0] + 1)
+    if len(values) == 3 and values[2] is not None and values[2] <= 0:
+        raise InputError(f"frames STEP must be positive, got {text!r}")
+    return slice(*values)
+
+
+def _choice(name: str, value: Any, allowed: tuple) -> None:
+    if value not in allowed:
+        raise InputError(f"{name} must be one of {', '.join(allowed)}; got {value!r}")
+
+
+def _int(name: str, value: Any, minimum: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise InputError(f"{name} must be an integer >= {minimum}, got {value!r}")
+
+
+def _positive(name: str, value: Any, allow_zero: bool = False) -> None:
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    ok = ok and (value >= 0 if allow_zero else value > 0)
+    if not ok:
+        raise InputError(f"{name} must be a {'non-negative' if allow_zero else 'positive'} number, got {value!r}")

@@ -1,0 +1,323 @@
+"""The frame loop: windows of frames -> motion distances -> merge/refine -> next frame.
+
+Dynamic meshes (one vertex count and face list for every frame) carry labels to the
+next frame by identity. Unconstrained sequences go through vertex matching
+(``rigidseg.unconstrained``).
+"""
+from __future__ import annotations
+
+import os
+import tempfile
+import time
+from collections import deque
+from contextlib import contextmanager
+from typing import Callable, Dict, List, Optional, Union
+
+import numpy as np
+
+from . import _core
+from .clustering import (ClusterState, FrameContext, apply_split, cluster_adjacency, dense_labels,
+                         merge, refine, spectral_split)
+from .errors import InputError
+from .io import MeshSequence, load_sequence
+from .params import Params
+from .segmentation import FrameMotion, Segmentation
+
+ProgressCallback = Callable[[int, int], None]
+
+
+class ConnectivityChanged(Exception):
+    """Raised inside the dynamic loop when a frame's connectivity differs from frame 0."""
+
+    def __init__(self, frame: int, where: str, why: str):
+        super().__init__(f"{where}: {why}")
+        self.frame, self.where, self.why = frame, where, why
+
+
+class Timer:
+    """Accumulates seconds per named stage."""
+
+    def __init__(self):
+        self.seconds: Dict[str, float] = {}
+
+    @contextmanager
+    def __call__(self, stage: str):
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.seconds[stage] = self.seconds.get(stage, 0.0) + time.perf_counter() - t0
+
+
+class FrameCache:
+    """Frames spilled to a temporary file so a second pass needs no re-reading/parsing.
+
+    Memory stays bounded by one frame; the file is deleted on close.
+    """
+
+    def __init__(self, num_vertices: int):
+        fd, self.path = tempfile.mkstemp(prefix="rigidseg-frames-", suffix=".bin")
+        self.fh = os.fdopen(fd, "w+b")
+        self.n = num_vertices
+        self.count = 0
+
+    def append(self, vertices: np.ndarray) -> None:
+        self.fh.seek(self.count * self.n * 24)
+        self.fh.write(np.ascontiguousarray(vertices, dtype=np.float64).tobytes())
+        self.count += 1
+
+    def read(self, index: int) -> np.ndarray:
+        self.fh.seek(index * self.n * 24)
+        return np.frombuffer(self.fh.read(self.n * 24), dtype=np.float64).reshape(self.n, 3)
+
+    def close(self) -> None:
+        self.fh.close()
+        try:
+            os.unlink(self.path)
+        except FileNotFoundError:
+            pass
+
+
+def segment(
+    sequence,
+    mode: Optional[str] = None,
+    params: Optional[Params] = None,
+    progress: Optional[ProgressCallback] = None,
+    faces: Optional[np.ndarray] = None,
+    **overrides,
+) -> Segmentation:
+    """Segment a mesh sequence into rigidly moving parts.
+
+    Parameters
+    ----------
+    sequence : MeshSequence, path, (frames, V, 3) array or list of (V, F)
+        The input, as accepted by :func:`rigidseg.load_sequence`.
+    mode : {"time-varying", "global"}, optional
+        Shortcut for ``params.mode``.
+    params : Params, optional
+        Parameters; defaults to ``Params()``.
+    progress : callable(done, total), optional
+        Called after each frame.
+    faces : (F, 3) array, optional
+        Faces, when ``sequence`` is a vertex array.
+    **overrides
+        Any :class:`Params` field, e.g. ``window=7``.
+
+    Returns
+    -------
+    Segmentation
+
+    Examples
+    --------
+    >>> import rigidseg
+    >>> from rigidseg.synthetic import two_boxes
+    >>> V, F, parts = two_boxes()
+    >>> seg = rigidseg.segment(V, faces=F, mode="global")
+    >>> seg.num_clusters[0]
+    2
+    """
+    params = params or Params()
+    if mode is not None:
+        overrides["mode"] = mode
+    params = params.replace(**overrides) if overrides else params.validate()
+    seq = load_sequence(sequence, faces=faces, frames=params.frames)
+    if len(seq) < 2:
+        raise InputError(f"{seq.source}: a sequence needs at least 2 frames, it has {len(seq)}")
+    if params.window > len(seq):
+        raise InputError(f"window {params.window} is larger than the sequence ({len(seq)} frames)")
+    if params.sequence == "unconstrained":
+        return _unconstrained(seq, params, progress, reason=None)
+    try:
+        return _segment_dynamic(seq, params, progress)
+    except ConnectivityChanged as change:
+        if params.sequence == "dynamic":
+            raise InputError(
+                f"{change.where}: {change.why}; a dynamic sequence needs the first frame's vertex count "
+                "and faces in every frame (use --sequence unconstrained or auto)"
+            ) from None
+        return _unconstrained(seq, params, progress, reason=change)
+
+
+def _unconstrained(seq: MeshSequence, params: Params, progress, reason) -> Segmentation:
+    try:
+        from .unconstrained import segment_unconstrained
+    except ImportError:
+        where = f" ({reason.where}: {reason.why})" if reason is not None else ""
+        raise InputError(
+            f"{seq.source}: unconstrained mesh sequences (each frame its own connectivity){where} "
+            "are not supported by this version of rigidseg"
+        ) from None
+    return segment_unconstrained(seq, params, progress)
+
+
+def _segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[ProgressCallback]) -> Segmentation:
+    timer = Timer()
+    N, w = len(seq), params.window
+    frames = seq.iter_frames(prefetch=w + 1)
+
+    with timer("read"):
+        V0, F0 = next(frames)
+    n = V0.shape[0]
+    with timer("topology"):
+        topology = _core.MeshTopology(F0, n)
+        edges = np.asarray(topology.edges)
+    if len(edges) == 0:
+        raise InputError(f"{seq.describe(0)}: the mesh has no edges")
+    lengths = np.linalg.norm(V0[edges[:, 0]] - V0[edges[:, 1]], axis=1)
+    mean_edge = float(lengths.mean())
+    diag = float(np.linalg.norm(V0.max(axis=0) - V0.min(axis=0)))
+    if not (mean_edge > 0 and diag > 0):
+        raise InputError(f"{seq.describe(0)}: the mesh is degenerate (all vertices coincide)")
+    length_unit = diag if params.length_unit == "bbox" else mean_edge
+    state = ClusterState.from_components(edges, n)
+    min_vertices = max(1, int(np.ceil(params.min_cluster_size * int((state.labels >= 0).sum()))))
+    is_global = params.mode == "global"
+    cache = FrameCache(n) if is_global and not _in_memory(seq) else None
+
+    def take(i: int) -> np.ndarray:
+        with timer("read"):
+            V, F = (V0, F0) if i == 0 else next(frames)
+        if V.shape[0] != n:
+            raise ConnectivityChanged(i, seq.describe(i), f"has {V.shape[0]} vertices, the first frame has {n}")
+        if F.shape != F0.shape or not np.array_equal(F, F0):
+            raise ConnectivityChanged(i, seq.describe(i), "its faces differ from the first frame's")
+        if cache is not None:
+            cache.append(V)
+        return V
+
+    window: deque = deque()
+    read_next = 0
+    labels_out: List[np.ndarray] = []
+    motions_out: List[FrameMotion] = []
+    distance_sum = np.zeros(len(edges))
+    try:
+        for k in range(N):
+            while read_next < min(k + w, N):
+                window.append(take(read_next))
+                read_next += 1
+            if len(window) >= 2:
+                ref = window[0]
+                targets = np.concatenate(list(window)[1:], axis=0)
+                with timer("motion"):
+                    d = _core.window_edge_distances(topology, ref, targets, edges, params.distance,
+                                                    length_unit, True)
+                    weights = 1.0 / (d + params.eps)
+                distance_sum += d
+                ctx = FrameContext(k, seq.keys[k], ref, targets, edges, d, weights, length_unit,
+                                   mean_edge, min_vertices)
+                if not is_global:
+                    with timer("merge"):
+                        merge(ctx, state, params)
+                with timer("refine"):
+                    refine(ctx, state, params)
+                if not is_global:
+                    with timer("cluster_motion"):
+                        motions_out.append(_frame_motion(ref, window[1], state.labels))
+            elif not is_global:
+                motions_out.append(FrameMotion(cluster_ids=dense_labels(state.labels)[0]))
+            if not is_global:
+                labels_out.append(state.labels.astype(np.int32))
+            window.popleft()
+            if progress:
+                progress(k + 1, N)
+
+        global_ids = global_T = None
+        if is_global:
+            if params.num_clusters is not None:
+                with timer("num_clusters"):
+                    _force_cluster_count(state, edges, V0, distance_sum / max(N - 1, 1), params,
+                                         min_vertices, length_unit, mean_edge, N - 1, seq.keys[-1])
+            with timer("global_motion"):
+                read = (lambda i: seq.read(i)[0]) if cache is None else cache.read
+                global_ids, global_T, motions_out = _global_motions(read, N, state.labels)
+            labels_out = [state.labels.astype(np.int32)] * N
+    finally:
+        if cache is not None:
+            cache.close()
+
+    from . import __version__
+
+    return Segmentation(
+        keys=list(seq.keys), labels=labels_out, num_clusters=[int(len(np.unique(l[l >= 0]))) for l in labels_out],
+        motions=motions_out, events=state.events, params=params, mode=params.mode, sequence="dynamic",
+        source=seq.source, global_cluster_ids=global_ids, global_transforms=global_T,
+        timings=timer.seconds, version=__version__,
+    )
+
+
+def _in_memory(seq: MeshSequence) -> bool:
+    from .io import ArraySequence, _Subsequence
+
+    base = seq.parent if isinstance(seq, _Subsequence) else seq
+    return isinstance(base, ArraySequence)
+
+
+def _frame_motion(ref: np.ndarray, nxt: np.ndarray, labels: np.ndarray) -> FrameMotion:
+    ids, dense = dense_labels(labels)
+    T, _, mean = _core.fit_cluster_motions(ref, nxt, dense, len(ids))
+    return FrameMotion(cluster_ids=ids, to_next=T[:, 0], residual=mean[:, 0])
+
+
+def _global_motions(read, N: int, labels: np.ndarray):
+    """Second pass of global mode: each cluster's transform from frame 0 to every frame,
+    and per frame its transform to the next frame with the residual."""
+    ids, dense = dense_labels(labels)
+    V0 = np.array(read(0))
+    T0 = np.empty((len(ids), N, 4, 4))
+    motions: List[FrameMotion] = []
+    prev = V0
+    T0[:, 0] = np.eye(4)
+    for f in range(1, N):
+        Vf = np.array(read(f))
+        T, _, _ = _core.fit_cluster_motions(V0, Vf, dense, len(ids))
+        T0[:, f] = T[:, 0]
+        step, _, mean = _core.fit_cluster_motions(prev, Vf, dense, len(ids))
+        motions.append(FrameMotion(cluster_ids=ids, to_next=step[:, 0], residual=mean[:, 0]))
+        prev = Vf
+    motions.append(FrameMotion(cluster_ids=ids))
+    return ids, T0, motions
+
+
+def _force_cluster_count(state: ClusterState, edges: np.ndarray, V0: np.ndarray, mean_distance: np.ndarray,
+                         params: Params, min_vertices: int, length_unit: float, mean_edge: float,
+                         frame: int, key: str) -> None:
+    """Global mode with ``num_clusters``: merge or split until exactly K clusters.
+
+    Uses the per-edge motion distances averaged over the whole sequence: merging joins
+    the adjacent pair with the smallest mean distance across their shared edges;
+    splitting cuts the cluster with the most internal motion disagreement in two.
+    """
+    K = params.num_clusters
+    weights = 1.0 / (mean_distance + params.eps)
+    ctx = FrameContext(frame, key, V0, V0, edges, mean_distance, weights, length_unit, mean_edge,
+                       min(min_vertices, 3))
+    failed = set()
+    while True:
+        ids, dense = dense_labels(state.labels)
+        C = len(ids)
+        if C == K:
+            return
+        if C > K:
+            pairs, _, counts, (inv, idx) = cluster_adjacency(dense, edges, V0, C)
+            if len(pairs) == 0:
+                return  # disconnected components cannot merge
+            mean_d = np.bincount(inv, weights=mean_distance[idx], minlength=len(pairs)) / counts
+            p = int(np.argmin(mean_d))
+            a, b = int(ids[pairs[p, 0]]), int(ids[pairs[p, 1]])
+            sa, sb = int((state.labels == a).sum()), int((state.labels == b).sum())
+            keep, gone = (a, b) if sa >= sb else (b, a)
+            state.labels[state.labels == gone] = keep
+            state.events.append({"frame": frame, "key": key, "type": "merge", "cluster": keep, "with": gone,
+                                 "reason": "num_clusters"})
+            continue
+        inside = dense[edges[:, 0]] == dense[edges[:, 1]]
+        disagreement = np.bincount(dense[edges[inside, 0]], weights=mean_distance[inside], minlength=C)
+        order = [int(i) for i in np.argsort(-disagreement, kind="stable") if int(ids[i]) not in failed]
+        if not order:
+            return
+        cid = int(ids[order[0]])
+        result, vertices = spectral_split(ctx, state.labels == cid, params, num_clusters=2)
+        if result["num_pieces"] < 2:
+            failed.add(cid)
+            continue
+        apply_split(state, cid, vertices, result, frame, key)
