@@ -41,6 +41,9 @@ add_library(rigidseg_core STATIC
   cpp/src/motion.cpp
   cpp/src/graph.cpp
   cpp/src/spectral.cpp
+  cpp/src/knn.cpp
+  cpp/src/register.cpp
+  cpp/src/transfer.cpp
 )
 add_library(rigidseg::core ALIAS rigidseg_core)
 set_target_properties(rigidseg_core PROPERTIES

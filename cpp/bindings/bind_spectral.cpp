@@ -19,7 +19,7 @@ void bind_spectral(py::module_& m) {
       [](const Eigen::Ref<const RowMatrixX2i>& edges, const Eigen::Ref<const Eigen::VectorXd>& weights,
          const Eigen::Ref<const Eigen::VectorXd>& distances, Index num_vertices, int max_clusters,
          int num_clusters, const std::string& eigengap_mode, double eigengap_threshold,
-         Index min_cluster_vertices, std::uint64_t seed, int kmeans_restarts) {
+         Index min_cluster_vertices, std::uint64_t seed, int kmeans_restarts, double min_cut_contrast) {
         SpectralOptions o;
         o.max_clusters = max_clusters;
         o.num_clusters = num_clusters;
@@ -30,6 +30,7 @@ void bind_spectral(py::module_& m) {
         o.min_cluster_vertices = min_cluster_vertices;
         o.seed = seed;
         o.kmeans_restarts = kmeans_restarts;
+        o.min_cut_contrast = min_cut_contrast;
         SpectralResult r;
         {
           py::gil_scoped_release release;
@@ -43,13 +44,14 @@ void bind_spectral(py::module_& m) {
         out["eigenvalues"] = r.eigenvalues;
         out["pieces_before_absorption"] = r.pieces_before_absorption;
         out["converged"] = r.converged;
+        out["pieces_joined_by_contrast"] = r.pieces_joined_by_contrast;
         out["message"] = r.message;
         return out;
       },
       py::arg("edges"), py::arg("weights"), py::arg("distances"), py::arg("num_vertices"),
       py::arg("max_clusters") = 12, py::arg("num_clusters") = 0, py::arg("eigengap_mode") = "relative",
       py::arg("eigengap_threshold") = 20.0, py::arg("min_cluster_vertices") = 1, py::arg("seed") = 0,
-      py::arg("kmeans_restarts") = 4,
+      py::arg("kmeans_restarts") = 4, py::arg("min_cut_contrast") = 0.0,
       "Normalized spectral split of one connected graph; returns a dict (labels, eigenvalues, ...).");
   m.def(
       "kmeans",

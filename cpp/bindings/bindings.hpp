@@ -7,4 +7,5 @@ void bind_mesh(pybind11::module_& m);
 void bind_rigid(pybind11::module_& m);
 void bind_motion(pybind11::module_& m);
 void bind_spectral(pybind11::module_& m);
+void bind_register(pybind11::module_& m);  // knn, register, transfer
 }  // namespace rigidseg::bindings

@@ -3,8 +3,15 @@
 #include <OpenMesh/Core/IO/MeshIO.hh>
 #include <OpenMesh/Core/Mesh/PolyMesh_ArrayKernelT.hh>
 
+#include <algorithm>
+#include <cctype>
+#include <cmath>
+#include <cstdlib>
+#include <fstream>
 #include <mutex>
+#include <sstream>
 #include <stdexcept>
+#include <string>
 
 namespace rigidseg {
 
@@ -22,6 +29,57 @@ void silence_openmesh_once() {
   // problems through exceptions instead.
   std::call_once(flag, [] { omerr().disable(); omlog().disable(); });
 }
+bool ends_with_obj(const std::string& path) {
+  if (path.size() < 4) return false;
+  std::string ext = path.substr(path.size() - 4);
+  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
+  return ext == ".obj";
+}
+
+// OpenMesh's OBJ reader silently skips vertex lines it cannot parse (e.g. "nan" or a
+// truncated line), which would shift every later vertex index. Find the first vertex
+// line that is not three finite numbers, so the error can name it.
+size_t count_obj_vertex_lines(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::ostringstream buffer;
+  buffer << in.rdbuf();
+  const std::string text = buffer.str();
+  size_t count = 0;
+  bool line_start = true;
+  for (size_t i = 0; i + 1 < text.size(); ++i) {
+    if (line_start && text[i] == 'v' && (text[i + 1] == ' ' || text[i + 1] == '\t')) ++count;
+    line_start = text[i] == '\n';
+  }
+  return count;
+}
+
+void check_obj_vertices(const std::string& path, size_t read_count) {
+  // More vertices than lines is OpenMesh duplicating non-manifold vertices (appended
+  // after the file's own, in a deterministic order): accepted. Fewer means lost lines.
+  if (count_obj_vertex_lines(path) <= read_count) return;  // the common, cheap case
+  std::ifstream in(path);
+  std::string line;
+  size_t line_number = 0, vertex_lines = 0;
+  while (std::getline(in, line)) {
+    ++line_number;
+    if (line.size() < 2 || line[0] != 'v' || !std::isspace(static_cast<unsigned char>(line[1]))) continue;
+    ++vertex_lines;
+    const char* p = line.c_str() + 1;
+    for (int c = 0; c < 3; ++c) {
+      char* end = nullptr;
+      const double value = std::strtod(p, &end);
+      if (end == p || !std::isfinite(value)) {
+        throw std::runtime_error(path + ": line " + std::to_string(line_number) +
+                                 " is a vertex without three finite coordinates: '" + line.substr(0, 60) + "'");
+      }
+      p = end;
+    }
+  }
+  if (vertex_lines > read_count) {
+    throw std::runtime_error(path + ": the file has " + std::to_string(vertex_lines) +
+                             " vertex lines but only " + std::to_string(read_count) + " could be read");
+  }
+}
 }  // namespace
 
 MeshArrays read_mesh(const std::string& path) {
@@ -35,6 +93,7 @@ MeshArrays read_mesh(const std::string& path) {
   if (mesh.n_vertices() == 0) {
     throw std::runtime_error(path + ": the file holds no vertices");
   }
+  if (ends_with_obj(path)) check_obj_vertices(path, mesh.n_vertices());
   MeshArrays out;
   out.vertices.resize(static_cast<Index>(mesh.n_vertices()), 3);
   for (auto vh : mesh.vertices()) {

@@ -186,6 +186,71 @@ VectorXi absorb_small_pieces(const VectorXi& pieces, Index num_pieces,
   return out;
 }
 
+// Join adjacent pieces whose shared boundary shows no motion discontinuity (see
+// SpectralOptions::min_cut_contrast), the lowest contrast first.
+VectorXi join_low_contrast(const VectorXi& pieces, Index num_pieces,
+                           const Eigen::Ref<const RowMatrixX2i>& edges,
+                           const Eigen::Ref<const Eigen::VectorXd>& distances, double min_contrast,
+                           Index* joins) {
+  std::vector<Index> owner(static_cast<size_t>(num_pieces));
+  std::iota(owner.begin(), owner.end(), Index{0});
+  std::vector<double> inner_sum(static_cast<size_t>(num_pieces), 0.0);
+  std::vector<Index> inner_count(static_cast<size_t>(num_pieces), 0);
+  std::map<std::pair<Index, Index>, std::pair<double, Index>> cut;
+  for (Index e = 0; e < edges.rows(); ++e) {
+    Index a = pieces[edges(e, 0)], b = pieces[edges(e, 1)];
+    if (a == b) {
+      inner_sum[a] += distances[e];
+      ++inner_count[a];
+    } else {
+      if (a > b) std::swap(a, b);
+      auto& c = cut[{a, b}];
+      c.first += distances[e];
+      ++c.second;
+    }
+  }
+  *joins = 0;
+  const double floor = 1e-12;
+  while (!cut.empty()) {
+    double lowest = std::numeric_limits<double>::infinity();
+    std::pair<Index, Index> best{-1, -1};
+    for (const auto& [ab, c] : cut) {
+      const auto [a, b] = ab;
+      const double inner = (inner_sum[a] + inner_sum[b]) /
+                           static_cast<double>(std::max<Index>(1, inner_count[a] + inner_count[b]));
+      const double contrast = (c.first / static_cast<double>(c.second)) / std::max(inner, floor);
+      if (contrast < lowest) {
+        lowest = contrast;
+        best = ab;
+      }
+    }
+    if (!(lowest < min_contrast)) break;
+    const auto [a, b] = best;  // fold b into a
+    const auto cab = cut[best];
+    cut.erase(best);
+    owner[b] = a;
+    inner_sum[a] += inner_sum[b] + cab.first;
+    inner_count[a] += inner_count[b] + cab.second;
+    std::map<std::pair<Index, Index>, std::pair<double, Index>> updated;
+    for (const auto& [xy, c] : cut) {
+      Index x = xy.first == b ? a : xy.first, y = xy.second == b ? a : xy.second;
+      if (x > y) std::swap(x, y);
+      auto& u = updated[{x, y}];
+      u.first += c.first;
+      u.second += c.second;
+    }
+    cut.swap(updated);
+    ++*joins;
+  }
+  VectorXi out(pieces.size());
+  for (Index v = 0; v < pieces.size(); ++v) {
+    Index p = pieces[v];
+    while (owner[p] != p) p = owner[p];
+    out[v] = p;
+  }
+  return out;
+}
+
 // Renumber pieces 0.. by decreasing size (ties: smallest vertex first).
 Index relabel_by_size(VectorXi& labels) {
   std::map<Index, std::pair<Index, Index>> stats;  // label -> (size, first vertex)
@@ -312,10 +377,14 @@ SpectralResult spectral_split(const Eigen::Ref<const RowMatrixX2i>& edges,
   const Index num_pieces = pieces.maxCoeff() + 1;
   result.pieces_before_absorption = num_pieces;
   VectorXi merged = absorb_small_pieces(pieces, num_pieces, edges, edge_distances, min_size);
+  if (opt.min_cut_contrast > 0.0) {
+    merged = join_low_contrast(merged, num_pieces, edges, edge_distances, opt.min_cut_contrast,
+                               &result.pieces_joined_by_contrast);
+  }
   result.num_pieces = relabel_by_size(merged);
   result.labels = merged;
   result.chosen_k = k;
-  if (result.num_pieces == 1) result.message = "all pieces absorbed";
+  if (result.num_pieces == 1) result.message = "all pieces absorbed or joined";
   return result;
 }
 

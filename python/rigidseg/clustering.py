@@ -142,7 +142,7 @@ def spectral_split(ctx: FrameContext, mask: np.ndarray, params: Params, num_clus
         max_clusters=params.max_clusters, num_clusters=num_clusters,
         eigengap_mode=params.eigengap_mode, eigengap_threshold=params.eigengap_threshold,
         min_cluster_vertices=ctx.min_vertices, seed=params.seed,
-        kmeans_restarts=params.kmeans_restarts,
+        kmeans_restarts=params.kmeans_restarts, min_cut_contrast=params.cut_contrast,
     )
     return result, vertices
 
@@ -209,7 +209,7 @@ def merge(ctx: FrameContext, state: ClusterState, params: Params) -> None:
         close = D < params.merge_threshold
         if not close.any():
             return
-        _, _, rms, mean = _core.fit_cluster_motions(ctx.reference, ctx.targets, dense, len(ids))
+        _, _, mean = _core.fit_cluster_motions(ctx.reference, ctx.targets, dense, len(ids))
         order = np.argsort(mean.mean(axis=1), kind="stable")
         merged = False
         for a in order:
@@ -247,3 +247,91 @@ def _union_stays_whole(ctx: FrameContext, state: ClusterState, union: np.ndarray
             return True
     result, _ = spectral_split(ctx, union, params)
     return result["num_pieces"] <= 1
+
+
+def reassign_boundary(ctx: FrameContext, state: ClusterState, params: Params, sweeps: int = 3) -> int:
+    """Move boundary vertices to the adjacent cluster whose motion explains them best.
+
+    The paper's main limitation is vertex assignment near articulations: spectral
+    clustering cuts somewhere inside the transition zone. Here a vertex on a cluster
+    boundary joins a neighbouring cluster when that cluster's rigid motion over the
+    window predicts the vertex's positions clearly better (half the squared error) than
+    its own cluster's. Clusters stay connected (stray pieces rejoin a neighbour).
+    Selectable with ``Params.boundary`` (``"none"`` is the paper's behaviour).
+
+    Returns the number of vertices moved.
+    """
+    moved_total = 0
+    edges = ctx.edges
+    n = ctx.reference.shape[0]
+    m = ctx.targets.shape[0] // n
+    targets = ctx.targets.reshape(m, n, 3)
+    for _ in range(sweeps):
+        ids, dense = dense_labels(state.labels)
+        if len(ids) < 2:
+            break
+        T, _, _ = _core.fit_cluster_motions(ctx.reference, ctx.targets, dense, len(ids))
+        a, b = dense[edges[:, 0]], dense[edges[:, 1]]
+        cross = (a != b) & (a >= 0) & (b >= 0)
+        if not cross.any():
+            break
+        # Candidate (vertex, other cluster) pairs from edges that cross clusters.
+        v = np.concatenate([edges[cross, 0], edges[cross, 1]])
+        c = np.concatenate([b[cross], a[cross]])
+        key = np.unique(v * len(ids) + c)
+        v, c = key // len(ids), key % len(ids)
+        own = dense[v]
+
+        def cost(verts, clusters):
+            R = T[clusters, :, :3, :3]            # (P, m, 3, 3)
+            t = T[clusters, :, :3, 3]             # (P, m, 3)
+            pred = np.einsum("pfij,pj->pfi", R, ctx.reference[verts]) + t
+            return ((pred - targets[:, verts].transpose(1, 0, 2)) ** 2).sum(axis=(1, 2))
+
+        other_cost, own_cost = cost(v, c), cost(v, own)
+        better = other_cost < 0.5 * own_cost
+        better &= (own_cost - other_cost) > (1e-3 * ctx.mean_edge) ** 2 * m
+        if not better.any():
+            break
+        # Each vertex goes to its best candidate.
+        order = np.lexsort((other_cost[better], v[better]))
+        bv, bc = v[better][order], c[better][order]
+        first = np.r_[True, bv[1:] != bv[:-1]]
+        state.labels[bv[first]] = ids[bc[first]]
+        moved_total += int(first.sum())
+        enforce_connectivity(state, edges, ctx.min_vertices)
+    if moved_total:
+        for cid in list(state.confirmed):
+            state.confirmed.pop(cid)
+    return moved_total
+
+
+def enforce_connectivity(state: ClusterState, edges: np.ndarray, min_vertices: int) -> None:
+    """Keep each cluster id on its largest connected piece; other pieces join the
+    neighbouring cluster they share the most edges with (pieces that are large enough
+    and have no neighbour keep a new id)."""
+    while True:
+        pieces = _core.connected_pieces(state.labels.astype(np.int64), edges)
+        valid = state.labels >= 0
+        num = int(pieces.max()) + 1 if valid.any() else 0
+        sizes = np.bincount(pieces[valid], minlength=num)
+        piece_label = np.full(num, -1, dtype=np.int64)
+        piece_label[pieces[valid]] = state.labels[valid]
+        # The largest piece of each label keeps it.
+        order = np.lexsort((-sizes, piece_label))
+        keeper = np.zeros(num, dtype=bool)
+        keeper[order[np.r_[True, piece_label[order][1:] != piece_label[order][:-1]]]] = True
+        strays = np.flatnonzero(~keeper)
+        if len(strays) == 0:
+            return
+        s = strays[np.argmin(sizes[strays])]
+        a, b = pieces[edges[:, 0]], pieces[edges[:, 1]]
+        touching = np.concatenate([b[(a == s) & (b != s)], a[(b == s) & (a != s)]])
+        touching = touching[touching >= 0]
+        if len(touching) == 0:
+            state.labels[pieces == s] = state.next_id
+            state.next_id += 1
+            continue
+        neighbour_labels = piece_label[touching]
+        values, counts = np.unique(neighbour_labels, return_counts=True)
+        state.labels[pieces == s] = values[np.argmax(counts)]

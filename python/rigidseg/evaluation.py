@@ -244,8 +244,11 @@ def best_rigid_motions(source: np.ndarray, target: np.ndarray, labels: np.ndarra
     qf = np.transpose(q, (1, 0, 2)).reshape(n, -1)                   # (n, F*3)
     cq = (s @ qf).reshape(k, n_frames, 3).transpose(1, 0, 2) / mass_safe[None, :, None]
     # H[f, c] = sum_i w_i pc_i (q_i - cq_c)^T = sum_i w_i pc_i q_i^T (pc sums to 0)
-    outer = np.einsum("ia,fib->ifab", pc, q)  # s carries the weights
-    h = (s @ outer.reshape(n, -1)).reshape(k, n_frames, 3, 3).transpose(1, 0, 2, 3)
+    # H[f, c] = sum_i w_i pc_i q_fi^T as one sparse product: rows (c, a), columns (f, b)
+    rows = (labels[:, None] * 3 + np.arange(3)[None, :]).ravel()
+    cols = np.repeat(np.arange(n), 3)
+    pw = coo_matrix(((pc * w[:, None]).ravel(), (rows, cols)), shape=(3 * k, n)).tocsr()
+    h = (pw @ qf).reshape(k, 3, n_frames, 3).transpose(2, 0, 1, 3)  # (F, K, 3, 3)
     u, _, vt = np.linalg.svd(h)
     d = np.sign(np.linalg.det(np.swapaxes(vt, -1, -2) @ np.swapaxes(u, -1, -2)))
     d = np.where(d == 0, 1.0, d)

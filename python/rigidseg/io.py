@@ -217,6 +217,9 @@ def load_sequence(
     >>> len(seq), seq.keys[0]
     (3, 'frame_00000')
     """
+    from .readers import dispatch  # .npz/.npy/.pc2/.mdd/.gltf/.glb files, trimesh/Open3D meshes
+
+    source = dispatch(source, faces=faces)
     if isinstance(source, MeshSequence):
         return source.select(frames)
     if isinstance(source, (str, Path)):

@@ -13,8 +13,9 @@ from .errors import InputError
 MODES = ("time-varying", "global")
 SEQUENCE_KINDS = ("auto", "dynamic", "unconstrained")
 DISTANCES = ("log", "frobenius", "residual")
-LENGTH_UNITS = ("bbox", "edge")
+LENGTH_UNITS = ("auto", "bbox", "edge")
 EIGENGAP_MODES = ("relative", "absolute")
+BOUNDARY_MODES = ("motion", "none")
 
 
 @dataclass
@@ -33,9 +34,12 @@ class Params:
         Frames per time window (k .. k+window-1), truncated at the end (paper: 5).
     distance : {"log", "frobenius", "residual"}
         Distance between rigid motions (paper Section 6.3.2).
-    length_unit : {"bbox", "edge"}
+    length_unit : {"auto", "bbox", "edge"}
         Unit of translations in the distances: the first frame's bounding-box diagonal or
-        its mean edge length.
+        its mean edge length. ``auto``: the diagonal for ``log`` and ``frobenius`` (where
+        translations sit beside rotations in radians), the mean edge length for
+        ``residual`` (a distance between positions, which would otherwise vanish under
+        ``eps``).
     eps : float
         Edge weight ``w = 1 / (d + eps)``.
     min_cluster_size : float
@@ -59,6 +63,14 @@ class Params:
     recheck_growth : float
         A cluster confirmed whole is not re-split until its residual grows by this factor
         (0 disables the memory).
+    cut_contrast : float
+        A split is kept only where it cuts a motion discontinuity: adjacent pieces whose
+        shared edges' mean motion distance is under this multiple of the mean distance
+        inside them are joined again. 0 disables the test (the paper's behaviour).
+    boundary : {"motion", "none"}
+        After each refinement, move boundary vertices to the adjacent cluster whose
+        rigid motion explains their window trajectory clearly better (``"none"``: the
+        paper's behaviour).
     kmeans_restarts : int
         Seeded k-means++ restarts per split.
     seed : int
@@ -71,17 +83,19 @@ class Params:
     sequence: str = "auto"
     window: int = 5
     distance: str = "log"
-    length_unit: str = "bbox"
-    eps: float = 1e-6
+    length_unit: str = "auto"
+    eps: float = 1e-3
     min_cluster_size: float = 0.01
     eigengap_mode: str = "relative"
-    eigengap_threshold: float = 20.0
+    eigengap_threshold: float = 3.0
     max_clusters: int = 12
     num_clusters: Optional[int] = None
     merge_threshold: float = 1e-3
     skip_rigid: bool = True
     rigid_tolerance: float = 0.05
     recheck_growth: float = 1.5
+    cut_contrast: float = 4.0
+    boundary: str = "motion"
     kmeans_restarts: int = 4
     seed: int = 0
     frames: Optional[str] = None
@@ -93,6 +107,7 @@ class Params:
         _choice("distance", self.distance, DISTANCES)
         _choice("length_unit", self.length_unit, LENGTH_UNITS)
         _choice("eigengap_mode", self.eigengap_mode, EIGENGAP_MODES)
+        _choice("boundary", self.boundary, BOUNDARY_MODES)
         _int("window", self.window, 2)
         _int("max_clusters", self.max_clusters, 2)
         _int("kmeans_restarts", self.kmeans_restarts, 1)
@@ -101,6 +116,7 @@ class Params:
         _positive("eigengap_threshold", self.eigengap_threshold, allow_zero=True)
         _positive("merge_threshold", self.merge_threshold, allow_zero=True)
         _positive("rigid_tolerance", self.rigid_tolerance, allow_zero=True)
+        _positive("cut_contrast", self.cut_contrast, allow_zero=True)
         _positive("recheck_growth", self.recheck_growth, allow_zero=True)
         if not (isinstance(self.min_cluster_size, (int, float)) and 0 <= self.min_cluster_size < 0.5):
             raise InputError(

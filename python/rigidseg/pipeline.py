@@ -17,7 +17,7 @@ import numpy as np
 
 from . import _core
 from .clustering import (ClusterState, FrameContext, apply_split, cluster_adjacency, dense_labels,
-                         merge, refine, spectral_split)
+                         merge, reassign_boundary, refine, spectral_split)
 from .errors import InputError
 from .io import MeshSequence, load_sequence
 from .params import Params
@@ -168,9 +168,10 @@ def _segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[Progr
     diag = float(np.linalg.norm(V0.max(axis=0) - V0.min(axis=0)))
     if not (mean_edge > 0 and diag > 0):
         raise InputError(f"{seq.describe(0)}: the mesh is degenerate (all vertices coincide)")
-    length_unit = diag if params.length_unit == "bbox" else mean_edge
+    length_unit = resolve_length_unit(params, diag, mean_edge)
     state = ClusterState.from_components(edges, n)
-    min_vertices = max(1, int(np.ceil(params.min_cluster_size * int((state.labels >= 0).sum()))))
+    num_valid = int((state.labels >= 0).sum())
+    min_vertices = max(1, int(np.ceil(params.min_cluster_size * num_valid)))
     is_global = params.mode == "global"
     cache = FrameCache(n) if is_global and not _in_memory(seq) else None
 
@@ -201,15 +202,10 @@ def _segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[Progr
                 with timer("motion"):
                     d = _core.window_edge_distances(topology, ref, targets, edges, params.distance,
                                                     length_unit, True)
-                    weights = 1.0 / (d + params.eps)
                 distance_sum += d
-                ctx = FrameContext(k, seq.keys[k], ref, targets, edges, d, weights, length_unit,
-                                   mean_edge, min_vertices)
-                if not is_global:
-                    with timer("merge"):
-                        merge(ctx, state, params)
-                with timer("refine"):
-                    refine(ctx, state, params)
+                ctx = frame_context(k, seq.keys[k], ref, targets, edges, d, params, length_unit,
+                                    mean_edge, num_valid)
+                segment_step(ctx, state, params, timer)
                 if not is_global:
                     with timer("cluster_motion"):
                         motions_out.append(_frame_motion(ref, window[1], state.labels))
@@ -243,6 +239,41 @@ def _segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[Progr
         source=seq.source, global_cluster_ids=global_ids, global_transforms=global_T,
         timings=timer.seconds, version=__version__,
     )
+
+
+def resolve_length_unit(params: Params, bbox_diagonal: float, mean_edge: float) -> float:
+    """The length that divides translations in motion distances (see Params.length_unit)."""
+    unit = params.length_unit
+    if unit == "auto":
+        unit = "edge" if params.distance == "residual" else "bbox"
+    return bbox_diagonal if unit == "bbox" else mean_edge
+
+
+def segment_step(ctx: FrameContext, state: ClusterState, params: Params, timer: Optional[Timer] = None) -> None:
+    """One frame's segmentation: merge (time-varying mode), refine, boundary reassignment.
+
+    Shared by the dynamic loop here and the unconstrained loop; ``state.labels`` must
+    hold frame k's labels (carried or transferred from frame k-1) on entry.
+    """
+    timer = timer or Timer()
+    if params.mode == "time-varying":
+        with timer("merge"):
+            merge(ctx, state, params)
+    with timer("refine"):
+        refine(ctx, state, params)
+    if params.boundary == "motion":
+        with timer("boundary"):
+            reassign_boundary(ctx, state, params)
+
+
+def frame_context(frame: int, key: str, reference: np.ndarray, targets: np.ndarray, edges: np.ndarray,
+                  distances: np.ndarray, params: Params, length_unit: float, mean_edge: float,
+                  num_valid_vertices: int) -> FrameContext:
+    """Build a FrameContext from one window's motion distances."""
+    weights = 1.0 / (distances + params.eps)
+    min_vertices = max(1, int(np.ceil(params.min_cluster_size * num_valid_vertices)))
+    return FrameContext(frame, key, reference, targets, edges, distances, weights, length_unit, mean_edge,
+                        min_vertices)
 
 
 def _in_memory(seq: MeshSequence) -> bool:
@@ -292,6 +323,7 @@ def _force_cluster_count(state: ClusterState, edges: np.ndarray, V0: np.ndarray,
     ctx = FrameContext(frame, key, V0, V0, edges, mean_distance, weights, length_unit, mean_edge,
                        min(min_vertices, 3))
     failed = set()
+    forced = params.replace(cut_contrast=0.0)
     while True:
         ids, dense = dense_labels(state.labels)
         C = len(ids)
@@ -316,7 +348,8 @@ def _force_cluster_count(state: ClusterState, edges: np.ndarray, V0: np.ndarray,
         if not order:
             return
         cid = int(ids[order[0]])
-        result, vertices = spectral_split(ctx, state.labels == cid, params, num_clusters=2)
+        # A requested count overrides the "is this a motion discontinuity" test.
+        result, vertices = spectral_split(ctx, state.labels == cid, forced, num_clusters=2)
         if result["num_pieces"] < 2:
             failed.add(cid)
             continue

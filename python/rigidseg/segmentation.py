@@ -5,7 +5,7 @@ import io as _io
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Dict, List, Optional, Union
+from typing import Dict, List, NamedTuple, Optional, Union
 
 import numpy as np
 
@@ -33,6 +33,16 @@ class FrameMotion:
     cluster_ids: np.ndarray
     to_next: Optional[np.ndarray] = None
     residual: Optional[np.ndarray] = None
+
+
+class SegmentationFrame(NamedTuple):
+    """One frame of a :class:`Segmentation` (``seg[k]``, ``seg.frame(key)``)."""
+
+    index: int
+    key: str
+    labels: np.ndarray
+    num_clusters: int
+    motion: FrameMotion
 
 
 @dataclass
@@ -91,6 +101,78 @@ class Segmentation:
             f"Segmentation(mode={self.mode!r}, sequence={self.sequence!r}, frames={len(self)}, "
             f"clusters={span}, events={len(self.events)})"
         )
+
+    def frame(self, index: Union[int, str]) -> SegmentationFrame:
+        """Labels, cluster count and motions of one frame, by index (negative counts from
+        the end) or by name; ``seg[index]`` is the same, and ``for f in seg`` visits all.
+
+        Examples
+        --------
+        >>> import rigidseg
+        >>> from rigidseg.synthetic import two_boxes
+        >>> V, F, _ = two_boxes(num_frames=6)
+        >>> seg = rigidseg.segment(V, faces=F, mode="global")
+        >>> last = seg[-1]
+        >>> last.index, last.key, last.num_clusters
+        (5, 'frame_00005', 2)
+        >>> seg.frame("frame_00002").labels.shape == (V.shape[1],)
+        True
+        >>> [f.num_clusters for f in seg][:3]
+        [2, 2, 2]
+        """
+        if isinstance(index, str):
+            if index not in self.keys:
+                raise KeyError(f"no frame named {index!r} (frames {self.keys[0]} .. {self.keys[-1]})")
+            k = self.keys.index(index)
+        else:
+            k = int(index)
+            if not -len(self) <= k < len(self):
+                raise IndexError(f"frame {index} does not exist: the segmentation has {len(self)} frames")
+            k %= len(self)
+        return SegmentationFrame(k, self.keys[k], self.labels[k], int(self.num_clusters[k]), self.motions[k])
+
+    __getitem__ = frame
+
+    def to_trimesh(self, frame: Union[int, str] = 0, sequence=None):
+        """One frame as a ``trimesh.Trimesh`` coloured by cluster.
+
+        The colours are :func:`rigidseg.export.cluster_colors` (as in the viewer, the
+        pictures and the PLY files); ``mesh.vertex_attributes["cluster"]`` holds the labels.
+
+        Parameters
+        ----------
+        frame : int or str
+        sequence : MeshSequence or source, optional
+            The frames (anything :func:`rigidseg.load_sequence` opens); default: the input
+            recorded in the result.
+
+        Examples
+        --------
+        >>> import rigidseg
+        >>> from rigidseg.synthetic import two_boxes
+        >>> V, F, _ = two_boxes(num_frames=6)
+        >>> seg = rigidseg.segment(V, faces=F, mode="global")
+        >>> mesh = seg.to_trimesh(3, sequence=rigidseg.load_sequence(V, faces=F))
+        >>> len(mesh.vertices) == V.shape[1], len(set(mesh.vertex_attributes["cluster"]))
+        (True, 2)
+        """
+        try:
+            import trimesh
+        except ImportError:
+            raise InputError("to_trimesh needs trimesh: pip install 'rigidseg[gltf]'") from None
+        from .export import cluster_colors
+        from .readers import sequence_for_result
+
+        f = self.frame(frame)
+        seq = sequence_for_result(self, source=sequence)
+        vertices, faces = seq.read(f.index)
+        if vertices.shape[0] != f.labels.shape[0]:
+            raise InputError(f"{seq.describe(f.index)}: {vertices.shape[0]} vertices, the result labels "
+                             f"{f.labels.shape[0]} (is it the result's input?)")
+        colors = np.concatenate([cluster_colors(f.labels), np.full((len(f.labels), 1), 255, np.uint8)], axis=1)
+        mesh = trimesh.Trimesh(vertices, faces, vertex_colors=colors, process=False)
+        mesh.vertex_attributes["cluster"] = np.asarray(f.labels, dtype=np.int32)
+        return mesh
 
     @property
     def transforms(self) -> List[Optional[np.ndarray]]:

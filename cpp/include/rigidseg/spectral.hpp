@@ -27,6 +27,10 @@ struct SpectralOptions {
   EigengapMode eigengap_mode = EigengapMode::Relative;
   double eigengap_threshold = 20.0;  ///< split only if the best score reaches it
   Index min_cluster_vertices = 1;    ///< pieces smaller than this are absorbed
+  /// Adjacent pieces whose shared boundary is no motion discontinuity are joined again:
+  /// contrast = mean distance on their shared edges / mean distance on the edges inside
+  /// them; pairs under this contrast merge (lowest first). 0 disables the test (paper).
+  double min_cut_contrast = 0.0;
   std::uint64_t seed = 0;            ///< k-means++ seeding
   int kmeans_restarts = 4;           ///< best of this many seeded runs (lowest inertia)
   int kmeans_max_iterations = 100;
@@ -42,6 +46,7 @@ struct SpectralResult {
   double best_score = 0.0;           ///< eigengap score of chosen K (or best K when whole)
   Eigen::VectorXd eigenvalues;       ///< smallest eigenvalues of L_rw, ascending
   Index pieces_before_absorption = 1;
+  Index pieces_joined_by_contrast = 0;  ///< merges done by the cut-contrast test
   bool converged = true;             ///< false if the eigensolver did not converge
   std::string message;               ///< why it was left whole, or solver trouble
 };

@@ -25,9 +25,11 @@ FLAGS = [
     ("--max-clusters", "max_clusters", int, "most parts one spectral split may create"),
     ("--num-clusters", "num_clusters", int, "global mode: end with exactly K clusters"),
     ("--distance", "distance", str, "log | frobenius | residual"),
-    ("--length-unit", "length_unit", str, "bbox | edge"),
+    ("--length-unit", "length_unit", str, "auto | bbox | edge"),
     ("--eps", "eps", float, "edge weight 1/(d + eps)"),
     ("--rigid-tolerance", "rigid_tolerance", float, "skip splitting clusters this rigid (mean edge lengths)"),
+    ("--cut-contrast", "cut_contrast", float, "keep a split only across a motion discontinuity this strong (0: paper)"),
+    ("--boundary", "boundary", str, "motion | none (the paper: no boundary reassignment)"),
     ("--frames", "frames", str, "START:STOP:STEP selection of frames"),
     ("--seed", "seed", int, "k-means++ seed"),
 ]

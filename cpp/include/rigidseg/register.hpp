@@ -1,0 +1,127 @@
+#pragma once
+/// @file register.hpp
+/// Non-rigid registration of one mesh onto another after Cagniart, Boyer and Ilic,
+/// "Free-form mesh tracking: a patch-based approach" (CVPR 2010), as Arcila et al. use it
+/// (paper Section 4.1): frame k is deformed onto frame k+1, giving F'_k.
+///
+/// Model. The source surface is cut into patches (geodesic farthest-point sampling on the
+/// mesh graph, so patches never straddle two parts that merely touch in space). Patch p
+/// carries a rigid transform T_p; a vertex v of patch p(v) is predicted by patch q as
+/// T_q x_v. Each ICP iteration
+///   1. predicts every vertex with its own patch and finds the nearest target vertex
+///      (FLANN), rejecting the pair if the normals disagree by more than
+///      max_normal_angle_deg or the distance exceeds max_distance_factor * radius of the
+///      level; optionally also pairs every target vertex with its nearest predicted
+///      source vertex (target_to_source_weight), which pulls the source into target
+///      regions it does not cover yet;
+///   2. takes gauss_newton_steps Gauss-Newton steps on 6 parameters per patch
+///      (rotation vector about the patch's current centre, translation) minimizing
+///        E = sum_pairs [ (n_y . (T_p x - y))^2 + point_to_point_weight |T_p x - y|^2 ] / #pairs
+///          + rigidity_weight * sum_{p~q} sum_{v in P_p u P_q} |T_p x_v - T_q x_v|^2 / #V_pairs,
+///      with sparse normal equations (Eigen SimplicialLDLT, pattern analysed once per
+///      level). The rigidity sum is exact and O(1) per neighbouring pair: it only depends
+///      on the second moments of the homogeneous rest positions of P_p u P_q.
+/// Levels run coarse to fine over patch radii; each level starts from the previous
+/// level's blended positions (every new patch fits its rigid transform to them).
+/// Output positions blend each vertex's own patch with its neighbouring patches,
+/// weights exp(-|x_v - c_q|^2 / (2 (blend_sigma * radius)^2)).
+///
+/// Thread-safety: register_meshes is a pure function; it runs OpenMP loops inside
+/// (set options.threads or OMP_NUM_THREADS).
+#include <string>
+#include <vector>
+
+#include "rigidseg/types.hpp"
+
+namespace rigidseg {
+
+struct RegisterOptions {
+  /// Patch radii, coarse to fine, as fractions of the source's surface scale
+  /// sqrt(area). A level with radius <= 0 or >= 1e6 is one rigid patch per connected
+  /// component (a rigid ICP pre-alignment). About 1 / (pi f^2) patches per level.
+  std::vector<double> patch_radii = {0.0, 0.2, 0.1, 0.05, 0.025};
+  /// Radii never go below this many mean edge lengths of the source (coarse meshes).
+  double min_radius_edges = 2.0;
+  /// ICP iterations (correspondence updates) per level.
+  int iterations_per_level = 4;
+  /// Gauss-Newton steps per ICP iteration.
+  int gauss_newton_steps = 1;
+  /// Weight of the rigidity term relative to the data term (both normalized).
+  double rigidity_weight = 0.3;
+  /// Point-to-point share of the data term (the rest is point-to-plane).
+  double point_to_point_weight = 0.1;
+  /// Weight of the target-to-source pairs relative to the source-to-target pairs
+  /// (0 disables them).
+  double target_to_source_weight = 0.5;
+  /// Pairs whose normals differ by more than this (degrees) are rejected.
+  double max_normal_angle_deg = 60.0;
+  /// Pairs farther apart than this times the level's patch radius are rejected.
+  double max_distance_factor = 1.0;
+  /// Data samples per level: at most max(min_samples, samples_per_patch * #patches)
+  /// source (and target) vertices, a deterministic stride subset; the finest level
+  /// uses every vertex.
+  Index samples_per_patch = 24;
+  Index min_samples = 3000;
+  /// Stop a level early once every patch moves less than this many mean edge lengths
+  /// (translation of its centre, plus rotation angle times radius) in one iteration.
+  double tolerance_edges = 1e-3;
+  /// Levenberg damping added to the normal equations, relative to their mean diagonal.
+  double damping = 1e-6;
+  /// Levels with at most this many patches solve the normal equations directly (sparse
+  /// LDLT); finer levels use block-Jacobi preconditioned conjugate gradients, which is
+  /// enough there because the coarser levels have already removed the smooth error.
+  Index direct_max_patches = 300;
+  int cg_iterations = 40;       ///< conjugate-gradient iterations per Gauss-Newton step
+  double cg_tolerance = 1e-3;   ///< relative residual that stops them
+  /// Blending width of the output positions, in patch radii.
+  double blend_sigma = 1.0;
+  /// OpenMP threads (0 = the OpenMP default).
+  int threads = 0;
+};
+
+struct RegisterLevelStats {
+  double radius = 0.0;        ///< patch radius (model length units)
+  Index num_patches = 0;
+  int iterations = 0;         ///< ICP iterations run
+  double rms = 0.0;           ///< rms distance of the accepted source pairs at the end
+  double accepted = 0.0;      ///< share of source samples with an accepted pair
+};
+
+struct RegisterResult {
+  RowMatrixX3d registered;         ///< F'_k: source vertices moved onto the target, [#Vs, 3]
+  VectorXi patch_of_vertex;        ///< finest level's patch per source vertex, [#Vs]
+  RowMatrixX16d patch_transforms;  ///< finest level's patch transforms, row-major 4x4, [#patches, 16]
+  std::vector<RegisterLevelStats> levels;
+  double mean_edge_length = 0.0;   ///< of the source
+  bool converged = true;           ///< false if a factorization failed (the step was skipped)
+  std::string message;
+};
+
+/// Deform the source mesh onto the target mesh.
+/// @param source_vertices @c size = [#Vs, 3]
+/// @param source_faces    @c size = [#Fs, 3]
+/// @param target_vertices @c size = [#Vt, 3]
+/// @param target_faces    @c size = [#Ft, 3]
+/// @throws std::invalid_argument on empty meshes, out-of-range indices or bad options
+RegisterResult register_meshes(const Eigen::Ref<const RowMatrixX3d>& source_vertices,
+                               const Eigen::Ref<const RowMatrixX3i>& source_faces,
+                               const Eigen::Ref<const RowMatrixX3d>& target_vertices,
+                               const Eigen::Ref<const RowMatrixX3i>& target_faces,
+                               const RegisterOptions& options = RegisterOptions());
+
+/// Area-weighted vertex normals (unit; zero for vertices in no face).
+/// @return @c size = [#V, 3]
+RowMatrixX3d vertex_normals(const Eigen::Ref<const RowMatrixX3d>& vertices,
+                            const Eigen::Ref<const RowMatrixX3i>& faces);
+
+/// Geodesic farthest-point patches: centres are added at the vertex farthest (along mesh
+/// edges) from all current centres until every vertex is within @p radius of one;
+/// vertices go to their geodesically nearest centre. Vertices of separate components get
+/// separate patches. Deterministic.
+/// @param edges @c size = [#E, 2]
+/// @return patch index per vertex, [#V]; @p centers receives the centre vertex per patch
+VectorXi geodesic_patches(const Eigen::Ref<const RowMatrixX3d>& vertices,
+                          const Eigen::Ref<const RowMatrixX2i>& edges, double radius,
+                          std::vector<Index>* centers = nullptr);
+
+}  // namespace rigidseg

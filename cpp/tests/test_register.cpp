@@ -1,0 +1,203 @@
+// Tests of knn.hpp, register.hpp and transfer.hpp: brute-force oracles, seeded randomness.
+#include <catch2/catch.hpp>
+
+#include <Eigen/Geometry>
+#include <cmath>
+#include <random>
+#include <vector>
+
+#include "rigidseg/knn.hpp"
+#include "rigidseg/mesh.hpp"
+#include "rigidseg/register.hpp"
+#include "rigidseg/transfer.hpp"
+
+using namespace rigidseg;
+
+namespace {
+RowMatrixX3d random_points(int n, unsigned seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  RowMatrixX3d p(n, 3);
+  for (int i = 0; i < n; ++i) p.row(i) << u(rng), u(rng), u(rng);
+  return p;
+}
+
+/// UV sphere of radius r around c, with nu x nv vertices plus two poles.
+void sphere(int nu, int nv, double r, const Eigen::Vector3d& c, double phase, RowMatrixX3d& V, RowMatrixX3i& F) {
+  const int n = nu * nv + 2;
+  V.resize(n, 3);
+  V.row(0) = (c + Eigen::Vector3d(0, 0, r)).transpose();
+  V.row(1) = (c - Eigen::Vector3d(0, 0, r)).transpose();
+  for (int i = 0; i < nu; ++i)
+    for (int j = 0; j < nv; ++j) {
+      const double th = M_PI * (i + 1) / (nu + 1), ph = 2 * M_PI * j / nv + phase * (i % 2 ? 0.5 : 0.0);
+      V.row(2 + i * nv + j) = (c + r * Eigen::Vector3d(std::sin(th) * std::cos(ph), std::sin(th) * std::sin(ph),
+                                                        std::cos(th)))
+                                  .transpose();
+    }
+  std::vector<Eigen::Matrix<Index, 1, 3>> f;
+  auto id = [&](int i, int j) { return static_cast<Index>(2 + i * nv + ((j % nv) + nv) % nv); };
+  for (int j = 0; j < nv; ++j) {
+    f.push_back({0, id(0, j), id(0, j + 1)});
+    f.push_back({1, id(nu - 1, j + 1), id(nu - 1, j)});
+  }
+  for (int i = 0; i + 1 < nu; ++i)
+    for (int j = 0; j < nv; ++j) {
+      f.push_back({id(i, j), id(i + 1, j), id(i + 1, j + 1)});
+      f.push_back({id(i, j), id(i + 1, j + 1), id(i, j + 1)});
+    }
+  F.resize(static_cast<Index>(f.size()), 3);
+  for (size_t k = 0; k < f.size(); ++k) F.row(static_cast<Index>(k)) = f[k];
+}
+}  // namespace
+
+TEST_CASE("KdTree matches brute force and owns its points", "[knn]") {
+  RowMatrixX3d pts = random_points(500, 3);
+  const RowMatrixX3d q = random_points(200, 4);
+  KdTree tree(pts);
+  pts.setZero();  // the tree keeps its own copy
+  const RowMatrixX3d orig = random_points(500, 3);
+  VectorXi idx;
+  Eigen::VectorXd d_sq;
+  tree.nearest(q, idx, d_sq);
+  RowMatrixXi kidx;
+  RowMatrixXd kd_sq;
+  tree.k_nearest(q, 5, kidx, kd_sq);
+  for (Index i = 0; i < q.rows(); ++i) {
+    Eigen::VectorXd all = (orig.rowwise() - q.row(i)).rowwise().squaredNorm();
+    std::vector<double> sorted(all.data(), all.data() + all.size());
+    std::sort(sorted.begin(), sorted.end());
+    Index best;
+    all.minCoeff(&best);
+    CHECK(idx[i] == best);
+    CHECK(d_sq[i] == Approx(sorted[0]).margin(1e-14));
+    for (int j = 0; j < 5; ++j) CHECK(kd_sq(i, j) == Approx(sorted[static_cast<size_t>(j)]).margin(1e-14));
+  }
+  KdTree moved(std::move(tree));
+  CHECK(moved.nearest(Eigen::Vector3d(q.row(0).transpose())) == idx[0]);
+  CHECK_THROWS_AS(moved.k_nearest(q, 501, kidx, kd_sq), std::invalid_argument);
+  CHECK_THROWS_AS(KdTree(RowMatrixX3d(0, 3)), std::invalid_argument);
+}
+
+TEST_CASE("geodesic patches cover every vertex within the radius", "[register]") {
+  RowMatrixX3d V;
+  RowMatrixX3i F;
+  sphere(20, 40, 1.0, Eigen::Vector3d::Zero(), 0.0, V, F);
+  const RowMatrixX2i E = mesh_edges(F, V.rows());
+  std::vector<Index> centers;
+  const VectorXi patch = geodesic_patches(V, E, 0.5, &centers);
+  CHECK(patch.minCoeff() == 0);
+  CHECK(patch.maxCoeff() == static_cast<Index>(centers.size()) - 1);
+  CHECK(centers.size() > 4);
+  CHECK(centers.size() < 60);
+}
+
+TEST_CASE("a rigidly moved, re-sampled sphere registers within a fraction of an edge", "[register]") {
+  RowMatrixX3d Vs, Vt;
+  RowMatrixX3i Fs, Ft;
+  sphere(24, 48, 1.0, Eigen::Vector3d::Zero(), 0.0, Vs, Fs);
+  // target: another sampling (rows shifted by half a step) moved rigidly
+  sphere(22, 44, 1.0, Eigen::Vector3d::Zero(), 1.0, Vt, Ft);
+  const Eigen::Matrix3d R = Eigen::AngleAxisd(0.2, Eigen::Vector3d(1, 2, 3).normalized()).toRotationMatrix();
+  const Eigen::RowVector3d t(0.1, -0.05, 0.08);
+  Vt = (Vt * R.transpose()).rowwise() + t;
+  RegisterOptions opt;
+  const RegisterResult r = register_meshes(Vs, Fs, Vt, Ft, opt);
+  REQUIRE(r.converged);
+  const RowMatrixX3d truth = (Vs * R.transpose()).rowwise() + t;
+  // a sphere slides freely on itself; the radial error is what is determined
+  double worst_radial = 0.0;
+  for (Index v = 0; v < Vs.rows(); ++v)
+    worst_radial = std::max(worst_radial, std::abs((r.registered.row(v) - t).norm() - 1.0));
+  CHECK(worst_radial < 0.25 * r.mean_edge_length);
+  (void)truth;
+}
+
+TEST_CASE("a rigidly moved, re-sampled ellipsoid registers to its true positions", "[register]") {
+  // an ellipsoid with three different axes: no sliding symmetry
+  RowMatrixX3d Vs, Vt;
+  RowMatrixX3i Fs, Ft;
+  sphere(24, 48, 1.0, Eigen::Vector3d::Zero(), 0.0, Vs, Fs);
+  sphere(22, 44, 1.0, Eigen::Vector3d::Zero(), 1.0, Vt, Ft);
+  const Eigen::RowVector3d axes(1.0, 0.6, 0.35);
+  Vs = Vs.array().rowwise() * axes.array();
+  Vt = Vt.array().rowwise() * axes.array();
+  const Eigen::Matrix3d R = Eigen::AngleAxisd(0.15, Eigen::Vector3d(0, 0.3, 1).normalized()).toRotationMatrix();
+  const Eigen::RowVector3d t(0.05, 0.02, -0.03);
+  Vt = (Vt * R.transpose()).rowwise() + t;
+  const RowMatrixX3d truth = (Vs * R.transpose()).rowwise() + t;
+  const RegisterResult r = register_meshes(Vs, Fs, Vt, Ft);
+  std::vector<double> err(static_cast<size_t>(Vs.rows()));
+  for (Index v = 0; v < Vs.rows(); ++v) err[static_cast<size_t>(v)] = (r.registered.row(v) - truth.row(v)).norm();
+  std::sort(err.begin(), err.end());
+  CHECK(err[err.size() / 2] < 0.3 * r.mean_edge_length);
+  CHECK(err[err.size() * 9 / 10] < 0.5 * r.mean_edge_length);
+  CHECK_THROWS_AS(register_meshes(RowMatrixX3d(0, 3), Fs, Vt, Ft), std::invalid_argument);
+}
+
+TEST_CASE("vertex maps are complete and nearest", "[transfer]") {
+  const RowMatrixX3d a = random_points(300, 7), b = random_points(250, 8);
+  const VertexMaps m = vertex_maps(a, b);
+  REQUIRE(m.forward.size() == 300);
+  REQUIRE(m.backward.size() == 250);
+  CHECK(m.forward.minCoeff() >= 0);
+  CHECK(m.forward.maxCoeff() < 250);
+  CHECK(m.backward.maxCoeff() < 300);
+  Index best;
+  (b.rowwise() - a.row(17)).rowwise().squaredNorm().minCoeff(&best);
+  CHECK(m.forward[17] == best);
+}
+
+TEST_CASE("label transfer fills by the gather map and splits across components", "[transfer]") {
+  // destination: two separate paths 0-1-2 and 3-4-5; source: one path of 4 vertices, label 0
+  RowMatrixX2i E(4, 2);
+  E << 0, 1, 1, 2, 3, 4, 4, 5;
+  VectorXi labels(4);
+  labels << 0, 0, 0, 1;
+  VectorXi scatter(4);
+  scatter << 0, 4, 5, 2;  // label 0 lands on both components
+  VectorXi gather(6);
+  gather << 0, 0, 3, 1, 1, 2;
+  const TransferResult r = transfer_labels(labels, scatter, gather, E);
+  REQUIRE(r.labels.size() == 6);
+  CHECK(r.split == 1);
+  CHECK(r.num_labels == 3);
+  // label 0 holds 3 vertices on component {3,4,5} (one gathered), 2 on {0,1}: the
+  // larger part keeps it, the other becomes label 2 with parent 0
+  CHECK(r.labels[3] == 0);
+  CHECK(r.labels[4] == 0);
+  CHECK(r.labels[5] == 0);
+  CHECK(r.labels[0] == 2);
+  CHECK(r.labels[1] == 2);  // gathered
+  CHECK(r.parent[2] == 0);
+  CHECK(r.labels[2] == 1);
+  CHECK(r.gathered == 2);
+  // every label connected
+  const VectorXi pieces = connected_pieces(r.labels, E);
+  CHECK(pieces.maxCoeff() + 1 == r.num_labels);
+}
+
+TEST_CASE("islands are absorbed so every label stays connected", "[transfer]") {
+  // a path 0..9; label 0 appears as a main piece 0..4 and a one-vertex island at 9
+  RowMatrixX2i E(9, 2);
+  for (int i = 0; i < 9; ++i) E.row(i) << i, i + 1;
+  VectorXi labels(10);
+  labels << 0, 0, 0, 0, 0, 1, 1, 1, 1, 0;
+  VectorXi id(10);
+  for (int i = 0; i < 10; ++i) id[i] = i;
+  const TransferResult r = transfer_labels(labels, id, id, E);
+  CHECK(r.labels[9] == 1);
+  CHECK(r.absorbed == 1);
+  CHECK(r.num_labels == 2);
+}
+
+TEST_CASE("transport_points reproduces the displacement at vertices and a rigid field", "[transfer]") {
+  const RowMatrixX3d v = random_points(400, 9);
+  const Eigen::RowVector3d t(0.3, -0.2, 0.1);
+  const RowMatrixX3d d = t.replicate(400, 1);
+  const RowMatrixX3d moved = transport_points(v, v, d, 4);
+  CHECK((moved - (v.rowwise() + t)).cwiseAbs().maxCoeff() < 1e-9);
+  const RowMatrixX3d q = random_points(50, 10) * 0.5;
+  const RowMatrixX3d mq = transport_points(q, v, d, 4);
+  CHECK((mq - (q.rowwise() + t)).cwiseAbs().maxCoeff() < 1e-9);
+}

@@ -1,0 +1,471 @@
+"""Boundary refinement: better vertex assignment around articulations (issue 3).
+
+The paper names its main limitation (vertices near articulations are wrongly assigned)
+and its future work (improve their assignment). Given a segmentation, every cluster's
+best rigid motion from the reference frame is fitted (Kabsch), and each vertex's *data
+cost* for cluster ``c`` is how badly that motion explains its trajectory,
+``D[v, c] = sum_f || R_fc x_v(0) + t_fc - x_v(f) ||^2`` (the quantity ERMS sums).
+
+Two refinements are provided:
+
+* ``method="naive"``: every vertex moves to its own or an adjacent cluster with the lowest
+  data cost; clusters are re-split into connected pieces; repeat.
+* ``method="graphcut"`` (default): the labels minimise the data cost plus a Potts
+  smoothness term ``smoothness * F * l^2 * #{mesh edges (u, v) with l_u != l_v}``
+  (``l^2`` the mean squared edge length of the reference frame, ``F`` the frames) with
+  alpha-expansion moves (Boykov, Veksler, Zabih 2001), each solved exactly as a minimum
+  cut (:func:`scipy.sparse.csgraph.maximum_flow`), restricted to a band of ``band``
+  rings around the expanding cluster so that the boundaries move locally; motions are
+  re-fitted between rounds. The smoothness term keeps boundaries short instead of
+  ragged, and stops single vertices from flipping to a cluster that fits them by chance.
+
+Both keep every cluster connected: a piece cut off from its cluster's largest piece joins
+the adjacent cluster that explains it best. The cluster count never grows.
+
+Boundary moves alone stop in a local optimum when a cluster straddles an articulation
+while two others share one rigid part. ``swaps`` adds split-merge moves at a fixed
+cluster count (merge the adjacent pair whose union costs least, split the cluster that
+gains most by a 2-motion k-means, refine again, keep the move only if the total cost
+drops); ``merge_tolerance`` merges adjacent clusters whose union still moves rigidly.
+"""
+
+from __future__ import annotations
+
+from typing import Optional, Tuple
+
+import numpy as np
+from scipy.sparse import coo_matrix, csr_matrix
+from scipy.sparse.csgraph import breadth_first_order, connected_components, maximum_flow
+
+from rigidseg.evaluation import best_rigid_motions
+from rigidseg.truth import mesh_edges
+
+__all__ = ["METHODS", "cluster_motions", "motion_costs", "refine_labels", "enforce_connected"]
+
+METHODS = ("none", "naive", "graphcut")
+
+
+def _relabel(labels: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+    values, inv = np.unique(labels, return_inverse=True)
+    return inv.ravel().astype(np.int64), values
+
+
+def cluster_motions(vertices: np.ndarray, labels: np.ndarray,
+                    reference: int = 0) -> Tuple[np.ndarray, np.ndarray]:
+    """Best rigid motion of every cluster from frame ``reference`` to every frame.
+
+    Parameters
+    ----------
+    vertices : numpy.ndarray ``(F, n, 3)``.
+    labels : numpy.ndarray ``(n,)`` int, clusters 0..K-1.
+    reference : int
+
+    Returns
+    -------
+    rotations ``(F, K, 3, 3)``, translations ``(F, K, 3)``.
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    return best_rigid_motions(v[reference], v, labels)
+
+
+def motion_costs(vertices: np.ndarray, rotations: np.ndarray, translations: np.ndarray,
+                 reference: int = 0) -> np.ndarray:
+    """Data cost ``D[v, c] = sum_f ||R_fc x_v(ref) + t_fc - x_v(f)||^2``, ``(n, K)``.
+
+    Computed in closed form with two matrix products (no ``(F, K, n, 3)`` temporary).
+    """
+    q = np.asarray(vertices, dtype=np.float64)
+    r = np.asarray(rotations, dtype=np.float64)
+    t = np.asarray(translations, dtype=np.float64)
+    n_frames, n = q.shape[0], q.shape[1]
+    k = r.shape[1]
+    p = q[reference]
+    qm = np.transpose(q, (1, 0, 2)).reshape(n, n_frames * 3)          # [v, (f, a)]
+    rm = np.transpose(r, (0, 2, 1, 3)).reshape(n_frames * 3, k * 3)  # [(f, a), (c, b)]
+    tm = np.transpose(t, (0, 2, 1)).reshape(n_frames * 3, k)         # [(f, a), c]
+    q_rp = np.einsum("vcb,vb->vc", (qm @ rm).reshape(n, k, 3), p)    # sum_f q . R p
+    q_t = qm @ tm                                                    # sum_f q . t
+    rt = np.einsum("fcab,fca->cb", r, t)                             # sum_f R^T t
+    cost = (n_frames * (p * p).sum(axis=1)[:, None] + (t * t).sum(axis=(0, 2))[None, :]
+            + (qm * qm).sum(axis=1)[:, None] + 2.0 * p @ rt.T - 2.0 * q_rp - 2.0 * q_t)
+    return np.maximum(cost, 0.0)
+
+
+def _adjacency(edges: np.ndarray, n: int) -> csr_matrix:
+    data = np.ones(2 * len(edges))
+    rows = np.concatenate([edges[:, 0], edges[:, 1]])
+    cols = np.concatenate([edges[:, 1], edges[:, 0]])
+    return coo_matrix((data, (rows, cols)), shape=(n, n)).tocsr()
+
+
+def enforce_connected(labels: np.ndarray, edges: np.ndarray, cost: np.ndarray) -> np.ndarray:
+    """Make every cluster connected without adding clusters.
+
+    Each cluster keeps its largest connected piece; every other piece joins the adjacent
+    cluster whose data cost summed over the piece is lowest (repeated until stable).
+
+    Parameters
+    ----------
+    labels : ``(n,)`` int 0..K-1.
+    edges : ``(E, 2)`` mesh edges.
+    cost : ``(n, K)`` data cost.
+    """
+    lab = np.asarray(labels, dtype=np.int64).copy()
+    n = lab.shape[0]
+    for _ in range(20):
+        same = lab[edges[:, 0]] == lab[edges[:, 1]]
+        se = edges[same]
+        g = coo_matrix((np.ones(len(se)), (se[:, 0], se[:, 1])), shape=(n, n))
+        n_pieces, piece = connected_components(g, directed=False)
+        size = np.bincount(piece, minlength=n_pieces)
+        piece_label = np.zeros(n_pieces, dtype=np.int64)
+        piece_label[piece] = lab
+        # main piece of each label: the largest
+        order = np.lexsort((-size, piece_label))
+        sorted_label = piece_label[order]
+        first = np.ones(n_pieces, dtype=bool)          # by position in ``order``
+        first[1:] = sorted_label[1:] != sorted_label[:-1]
+        main = np.zeros(n_pieces, dtype=bool)
+        main[order[first]] = True
+        stray = np.nonzero(~main)[0]
+        if stray.size == 0:
+            return lab
+        # labels adjacent to each stray piece, and the piece's summed cost per label
+        ce = edges[~same]
+        pu, pv = piece[ce[:, 0]], piece[ce[:, 1]]
+        piece_cost = coo_matrix((np.ones(n), (piece, np.arange(n))), shape=(n_pieces, n)).tocsr() @ cost
+        adj = coo_matrix((np.ones(2 * len(ce)), (np.concatenate([pu, pv]),
+                                                 np.concatenate([lab[ce[:, 1]], lab[ce[:, 0]]]))),
+                         shape=(n_pieces, cost.shape[1])).toarray() > 0
+        changed = False
+        for p in stray:
+            cand = np.nonzero(adj[p])[0]
+            if cand.size == 0:
+                continue  # an isolated mesh component: nothing to join
+            best = cand[np.argmin(piece_cost[p, cand])]
+            lab[piece == p] = best
+            changed = True
+        if not changed:
+            return lab
+    return lab
+
+
+def _dilate(mask: np.ndarray, adj: csr_matrix, rings: int) -> np.ndarray:
+    out = mask.copy()
+    for _ in range(rings):
+        out = out | (adj @ out.astype(np.float64) > 0)
+    return out
+
+
+def _expand(lab: np.ndarray, alpha: int, cost: np.ndarray, edges: np.ndarray, free: np.ndarray,
+            lam: float) -> np.ndarray:
+    """One alpha-expansion restricted to the vertices ``free`` (boolean, none labelled alpha).
+
+    Returns the boolean mask (over all vertices) of the vertices that switch to alpha.
+    """
+    idx = np.nonzero(free)[0]
+    m = idx.size
+    local = np.full(lab.shape[0], -1, dtype=np.int64)
+    local[idx] = np.arange(m)
+    c0 = cost[idx, lab[idx]].copy()     # cost of keeping the label
+    c1 = cost[idx, alpha].copy()        # cost of switching to alpha
+    u, v = edges[:, 0], edges[:, 1]
+    fu, fv = free[u], free[v]
+    # edges with one free end: unary terms on the free end
+    for a_free, a, b in ((fu & ~fv, u, v), (fv & ~fu, v, u)):
+        a_, b_ = a[a_free], b[a_free]
+        np.add.at(c0, local[a_], lam * (lab[a_] != lab[b_]))
+        np.add.at(c1, local[a_], lam * (lab[b_] != alpha))
+    # edges with both ends free: A = lam [l_u != l_v], B = C = lam, D = 0
+    both = fu & fv
+    bu, bv = local[u[both]], local[v[both]]
+    a_term = lam * (lab[u[both]] != lab[v[both]])
+    np.add.at(c1, bu, lam - a_term)      # (C - A) x_u
+    np.add.at(c0, bv, lam)               # (D - C) x_v = -lam x_v  ==  +lam on x_v = 0
+    pair = 2.0 * lam - a_term            # (B + C - A - D) (1 - x_u) x_v  -> edge u -> v
+    # normalise unaries, clip hopeless differences, scale to integers
+    base = np.minimum(c0, c1)
+    c0 -= base
+    c1 -= base
+    cap = 100.0 * lam
+    c0 = np.minimum(c0, cap)
+    c1 = np.minimum(c1, cap)
+    scale = 1000.0 / lam
+    s, t = m, m + 1
+    rows = np.concatenate([np.full(m, s), np.arange(m), bu])
+    cols = np.concatenate([np.arange(m), np.full(m, t), bv])
+    caps = np.concatenate([c1, c0, pair]) * scale
+    caps = np.rint(caps).astype(np.int64)
+    keep = caps > 0
+    graph = csr_matrix((caps[keep].astype(np.int32), (rows[keep], cols[keep])), shape=(m + 2, m + 2))
+    graph.sum_duplicates()
+    flow = maximum_flow(graph, s, t).flow
+    residual = (graph - flow).tocsr()
+    residual.data = (residual.data > 0).astype(np.int8)
+    residual.eliminate_zeros()
+    reached = breadth_first_order(residual, s, directed=True, return_predecessors=False)
+    source_side = np.zeros(m + 2, dtype=bool)
+    source_side[reached] = True
+    switch = np.zeros(lab.shape[0], dtype=bool)
+    switch[idx[~source_side[:m]]] = True
+    return switch
+
+
+def _cluster_cost(v: np.ndarray, mask: np.ndarray, reference: int) -> float:
+    """Summed data cost of the vertices ``mask`` moved by one common best rigid motion."""
+    sub = v[:, mask]
+    r, t = best_rigid_motions(sub[reference], sub, np.zeros(sub.shape[1], dtype=np.int64))
+    return float(motion_costs(sub, r, t, reference).sum())
+
+
+def _split_two(v: np.ndarray, members: np.ndarray, edges: np.ndarray, reference: int,
+               rounds: int = 6) -> Optional[np.ndarray]:
+    """Split cluster ``members`` (vertex indices) in two by 2-motion k-means.
+
+    Seeds: the sign of the first principal component of the vertices' residual
+    trajectories under the cluster's own motion. Returns a boolean mask over ``members``
+    (the second part, connected) or None when no useful split exists.
+    """
+    sub = v[:, members]
+    m = members.size
+    if m < 8:
+        return None
+    zero = np.zeros(m, dtype=np.int64)
+    r, t = best_rigid_motions(sub[reference], sub, zero)
+    pred = sub[reference] @ np.swapaxes(r[:, 0], -1, -2) + t[:, 0, None, :]
+    res = np.transpose(sub - pred, (1, 0, 2)).reshape(m, -1)
+    res = res - res.mean(axis=0)
+    _, vecs = np.linalg.eigh(res.T @ res)       # first principal direction
+    part = (res @ vecs[:, -1] > 0).astype(np.int64)
+    local = np.full(v.shape[1], -1, dtype=np.int64)
+    local[members] = np.arange(m)
+    inner = edges[(local[edges[:, 0]] >= 0) & (local[edges[:, 1]] >= 0)]
+    inner = local[inner]
+    for _ in range(rounds):
+        if part.min() == part.max():
+            return None
+        rr, tt = best_rigid_motions(sub[reference], sub, part)
+        cost = motion_costs(sub, rr, tt, reference)
+        new = np.argmin(cost, axis=1)
+        if new.min() == new.max():
+            return None
+        new = enforce_connected(new, inner, cost)
+        if np.array_equal(new, part):
+            break
+        part = new
+    if part.min() == part.max():
+        return None
+    return part.astype(bool)
+
+
+def _swap_candidates(v, lab, k, edges, reference, max_splits=4):
+    """Best merge (adjacent pair, least added cost) and best split (most saved cost)."""
+    r, t = cluster_motions(v, lab, reference)
+    cost = motion_costs(v, r, t, reference)
+    own = np.bincount(lab, weights=cost[np.arange(lab.size), lab], minlength=k)
+    a, b = lab[edges[:, 0]], lab[edges[:, 1]]
+    cross = a != b
+    pairs = np.unique(np.sort(np.stack([a[cross], b[cross]], axis=1), axis=1), axis=0)
+    merges = []
+    for pa, pb in pairs:
+        merged = _cluster_cost(v, (lab == pa) | (lab == pb), reference)
+        merges.append((merged - own[pa] - own[pb], int(pa), int(pb)))
+    merges.sort()
+    splits = []
+    for c in np.argsort(-own)[:max_splits]:
+        members = np.nonzero(lab == c)[0]
+        part = _split_two(v, members, edges, reference)
+        if part is None:
+            continue
+        sub = np.zeros(lab.size, dtype=bool)
+        sub[members[part]] = True
+        rest = np.zeros(lab.size, dtype=bool)
+        rest[members[~part]] = True
+        gain = own[c] - _cluster_cost(v, sub, reference) - _cluster_cost(v, rest, reference)
+        splits.append((gain, int(c), members[part]))
+    splits.sort(key=lambda x: -x[0])
+    return merges, splits, float(own.sum())
+
+
+def _merge_rigid(v, lab, edges, reference, tol_sq):
+    """Merge adjacent clusters while their union still moves rigidly.
+
+    Repeatedly merges the adjacent pair whose union has the smallest mean squared
+    residual per vertex and frame, as long as it is at most ``tol_sq``. Returns labels
+    0..K'-1.
+    """
+    n_frames = v.shape[0]
+    while True:
+        k = int(lab.max()) + 1
+        if k < 2:
+            return lab
+        a, b = lab[edges[:, 0]], lab[edges[:, 1]]
+        cross = a != b
+        pairs = np.unique(np.sort(np.stack([a[cross], b[cross]], axis=1), axis=1), axis=0)
+        if len(pairs) == 0:
+            return lab
+        size = np.bincount(lab, minlength=k)
+        best, best_pair = np.inf, None
+        for pa, pb in pairs:
+            mask = (lab == pa) | (lab == pb)
+            msq = _cluster_cost(v, mask, reference) / (n_frames * (size[pa] + size[pb]))
+            if msq < best:
+                best, best_pair = msq, (pa, pb)
+        if best > tol_sq:
+            return lab
+        pa, pb = best_pair
+        lab = np.where(lab == pb, pa, lab)
+        lab = _relabel(lab)[0]
+
+
+def _total_cost(v, lab, reference) -> float:
+    r, t = cluster_motions(v, lab, reference)
+    return float(motion_costs(v, r, t, reference)[np.arange(lab.size), lab].sum())
+
+
+def _refine_boundaries(v, lab, k, edges, adj, lam, method, iterations, band, reference, valid):
+    n = lab.shape[0]
+    for _ in range(iterations):
+        r, t = cluster_motions(v, lab, reference)
+        cost = motion_costs(v, r, t, reference)
+        cost[~valid] = 0.0
+        old = lab.copy()
+        if method == "naive" or lam == 0:
+            onehot = coo_matrix((np.ones(n), (np.arange(n), lab)), shape=(n, k)).tocsr()
+            near = (adj @ onehot).toarray() > 0
+            near[np.arange(n), lab] = True
+            lab = np.argmin(np.where(near, cost, np.inf), axis=1)
+        else:
+            for alpha in range(k):
+                inside = lab == alpha
+                if not inside.any():
+                    continue
+                free = _dilate(inside, adj, band) & ~inside & valid
+                if not free.any():
+                    continue
+                lab[_expand(lab, alpha, cost, edges, free, lam)] = alpha
+        lab = enforce_connected(lab, edges, cost)
+        if np.array_equal(lab, old):
+            break
+    return lab
+
+
+def refine_labels(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray, *,
+                  method: str = "graphcut", smoothness: float = 0.05, iterations: int = 30,
+                  band: int = 2, swaps: int = 0, merge_tolerance: float = 0.0,
+                  reference: int = 0, edges: Optional[np.ndarray] = None) -> np.ndarray:
+    """Reassign vertices near cluster boundaries to the cluster whose motion fits them.
+
+    Parameters
+    ----------
+    vertices : numpy.ndarray
+        ``(F, n, 3)`` the frames the segmentation covers (the whole sequence for a
+        global segmentation, the window for a time-varying one).
+    faces : numpy.ndarray
+        ``(m, 3)`` triangles (shared by every frame).
+    labels : array_like of int
+        ``(n,)`` the segmentation; any values, returned with the same values.
+        Vertices labelled ``-1`` (on no face) are left alone.
+    method : {"graphcut", "naive", "none"}
+        See the module docstring; ``"none"`` returns the labels unchanged (the paper).
+    smoothness : float
+        Potts weight per cut edge, in units of ``F * l^2`` (``l^2`` the mean squared edge
+        length of the reference frame; ``"graphcut"`` only).
+    iterations : int
+        Rounds of motion fitting + reassignment (stops early when nothing changes).
+    band : int
+        Rings around a cluster that one expansion may take (``"graphcut"``).
+    swaps : int
+        At most this many split-merge moves at a fixed cluster count: merge the adjacent
+        pair whose union costs least, split the cluster that saves most (2-motion
+        k-means), refine the boundaries again, and keep the move only when the total
+        data cost decreases. 0 disables them.
+    merge_tolerance : float
+        After refining, adjacent clusters whose union moves rigidly (root mean squared
+        residual per vertex and frame at most this many edge lengths -- the root mean
+        square edge length of the reference frame) are merged, and the boundaries
+        refined again. 0 disables merging.
+    reference : int
+        Frame the motions start from.
+    edges : numpy.ndarray, optional
+        ``(E, 2)`` mesh edges, if already known.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(n,)`` refined labels (int64), every cluster connected, never more clusters.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from rigidseg.boundary import refine_labels
+    >>> from rigidseg.synthetic import two_boxes              # doctest: +SKIP
+    >>> V, F, parts = two_boxes()                              # doctest: +SKIP
+    >>> noisy = parts.copy(); noisy[:5] = 1 - noisy[:5]        # doctest: +SKIP
+    >>> refined = refine_labels(V, F, noisy)                   # doctest: +SKIP
+    """
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    labels = np.asarray(labels)
+    v = np.asarray(vertices, dtype=np.float64)
+    if v.ndim != 3 or v.shape[2] != 3 or labels.shape != (v.shape[1],):
+        raise ValueError(f"vertices (F, n, 3) and labels (n,) expected, shapes are {v.shape} "
+                         f"and {labels.shape}")
+    if method == "none" or iterations <= 0:
+        return labels.astype(np.int64)
+    if smoothness < 0 or band < 1 or swaps < 0:
+        raise ValueError(f"smoothness and swaps must be >= 0 and band >= 1, got {smoothness}, "
+                         f"{swaps}, {band}")
+    valid = labels >= 0
+    lab, values = _relabel(np.where(valid, labels, labels[valid].min() if valid.any() else 0))
+    k = values.size
+    if k < 2:
+        return labels.astype(np.int64)
+    if edges is None:
+        edges = mesh_edges(faces)
+    edges = edges[valid[edges[:, 0]] & valid[edges[:, 1]]]
+    n = lab.shape[0]
+    adj = _adjacency(edges, n)
+    ref = v[reference]
+    edge_len_sq = float(np.mean(((ref[edges[:, 0]] - ref[edges[:, 1]]) ** 2).sum(axis=1)))
+    lam = smoothness * v.shape[0] * edge_len_sq
+    args = (k, edges, adj, lam, method, iterations, band, reference, valid)
+    lab = _refine_boundaries(v, lab, *args)
+    if merge_tolerance > 0:
+        merged = _merge_rigid(v, lab, edges, reference, merge_tolerance ** 2 * edge_len_sq)
+        if merged.max() + 1 < k:
+            old_lab = lab
+            k = int(merged.max()) + 1
+            # keep the original label value of the largest old cluster inside each merged one
+            keep = np.zeros(k, dtype=np.int64)
+            for c in range(k):
+                keep[c] = np.bincount(old_lab[merged == c]).argmax()
+            values = values[keep]
+            lab = merged
+            args = (k, edges, adj, lam, method, iterations, band, reference, valid)
+            lab = _refine_boundaries(v, lab, *args)
+    trial_args = (k, edges, adj, lam, method, min(iterations, 10), band, reference, valid)
+    for _ in range(swaps):
+        if k < 3:
+            break
+        merges, splits, total = _swap_candidates(v, lab, k, edges, reference)
+        accepted = False
+        for gain, c, part in splits[:3]:
+            for loss, pa, pb in merges[:4]:
+                if c in (pa, pb) or gain - loss <= 0:
+                    continue
+                trial = lab.copy()
+                trial[lab == pb] = pa
+                trial[part] = pb
+                trial = _refine_boundaries(v, trial, *trial_args)
+                if np.bincount(trial, minlength=k).min() > 0 and \
+                        _total_cost(v, trial, reference) < total * (1 - 1e-4):
+                    lab, accepted = trial, True
+                    break
+            if accepted:
+                break
+        if not accepted:
+            break
+    out = values[lab].astype(np.int64)
+    out[~valid] = labels[~valid]
+    return out

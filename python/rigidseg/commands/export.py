@@ -1,0 +1,68 @@
+"""``rigidseg export``: a result in the formats of other tools."""
+from __future__ import annotations
+
+import argparse
+
+from .view import add_input_options, open_frames
+
+EXAMPLES = """examples:
+  rigidseg export result/ --motions motions.json --labels labels.npy
+  rigidseg export result/ --motions motions.csv --labels labels.json
+  rigidseg export result/ --gltf horse.glb --gltf-fps 30
+  rigidseg export result/ --ply meshes/
+
+--motions: per frame and cluster, the 4x4 rigid transform to the next frame and its
+  residual (and, for global results, the transform from frame 0); .json or .csv.
+--labels: cluster id of every vertex of every frame; .npy (frames x vertices, int32)
+  or .json.
+--gltf: the frame-0 mesh rigidly skinned, one joint per cluster (weight 1) animated by
+  the clusters' transforms: plays in Blender, three.js and glTF viewers. Only for
+  global segmentations of dynamic meshes (rigidseg segment --mode global).
+--ply: one binary PLY per frame coloured by cluster, with a 'cluster' vertex property.
+"""
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("export", help="export motions, labels, a skinned glTF or coloured PLY",
+                       description="Write a result folder's motions, labels, a rigidly skinned "
+                                   "glTF/GLB animation or per-frame coloured PLY meshes.",
+                       epilog=EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("result", help="result folder written by 'rigidseg segment'")
+    p.add_argument("--motions", help="write the rigid motions to this .json or .csv file")
+    p.add_argument("--labels", help="write the labels to this .npy or .json file")
+    p.add_argument("--gltf", help="write the rigidly skinned animation to this .glb or .gltf file")
+    p.add_argument("--gltf-fps", type=float, default=24.0, help="frames per second of the glTF animation (default 24)")
+    p.add_argument("--ply", help="write <key>.ply per frame, coloured by cluster, into this folder")
+    add_input_options(p)
+    p.add_argument("--quiet", action="store_true", help="print nothing on success")
+    p.set_defaults(run=run)
+
+
+def run(args) -> int:
+    from ..errors import InputError
+    from ..exports import write_gltf, write_labels, write_motions, write_ply_frames
+    from ..segmentation import Segmentation
+
+    if not (args.motions or args.labels or args.gltf or args.ply):
+        raise InputError("nothing to export: give --motions, --labels, --gltf and/or --ply")
+    seg = Segmentation.load(args.result)
+    if args.gltf and not (seg.mode == "global" and seg.sequence == "dynamic"):
+        raise InputError(f"--gltf needs a global segmentation of a dynamic mesh (rigidseg segment "
+                         f"--mode global); {args.result} is {seg.mode} on a {seg.sequence} sequence")
+    written = []
+    if args.motions:
+        written.append(write_motions(seg, args.motions))
+    if args.labels:
+        written.append(write_labels(seg, args.labels))
+    if args.gltf or args.ply:
+        sequence = open_frames(seg, args)
+        if args.gltf:
+            written.append(write_gltf(seg, sequence, args.gltf, fps=args.gltf_fps))
+        if args.ply:
+            written += write_ply_frames(seg, sequence, args.ply)
+    if not args.quiet:
+        for path in written[:4]:
+            print(f"wrote {path}")
+        if len(written) > 4:
+            print(f"... and {len(written) - 4} more")
+    return 0

@@ -1,0 +1,47 @@
+"""``rigidseg match``: register consecutive frames and write DIR/matches.npz."""
+from __future__ import annotations
+
+import argparse
+
+EXAMPLES = """examples:
+  rigidseg match capture/ --out matches/
+  rigidseg segment capture/ --matches matches/ --out result/
+"""
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("match", help="register consecutive frames (unconstrained sequences)",
+                       description="Deform every frame onto the next (patch registration) and write "
+                                   "DIR/matches.npz with registered_k, forward_k and backward_k.",
+                       epilog=EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("input", help="folder of mesh frames, or a glob pattern")
+    p.add_argument("--out", required=True, help="folder to write matches.npz into")
+    p.add_argument("--frames", default=None, help="START:STOP:STEP selection of frames")
+    p.add_argument("--workers", type=int, default=0, help="pairs registered at once (default: CPU count)")
+    p.add_argument("--rigidity-weight", type=float, default=None, help="rigidity term weight (default 0.3)")
+    p.add_argument("--iterations", type=int, default=None, help="ICP iterations per level (default 4)")
+    p.add_argument("--quiet", action="store_true", help="print nothing on success")
+    p.set_defaults(run=run)
+
+
+def run(args) -> int:
+    import os
+    from concurrent.futures import ThreadPoolExecutor
+
+    from ..io import load_sequence
+    from ..matching import MatchOptions, iter_matches, save_matches
+
+    seq = load_sequence(args.input, frames=args.frames)
+    opts = MatchOptions(threads=1)
+    if args.rigidity_weight is not None:
+        opts.rigidity_weight = args.rigidity_weight
+    if args.iterations is not None:
+        opts.iterations_per_level = args.iterations
+    workers = args.workers or (os.cpu_count() or 1)
+    with ThreadPoolExecutor(workers) as ex:
+        matches = list(iter_matches(seq, opts, executor=ex, ahead=workers))
+    path = save_matches(args.out, matches)
+    if not args.quiet:
+        secs = sum(m.seconds for m in matches)
+        print(f"{path}: {len(matches)} pairs, {secs:.1f} s of registration")
+    return 0

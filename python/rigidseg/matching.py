@@ -1,0 +1,358 @@
+"""Matching consecutive frames of an unconstrained mesh sequence (paper Section 4).
+
+For each pair of frames ``k -> k+1``:
+
+* :func:`match_pair` deforms frame k onto frame k+1 with the patch registration of the
+  C++ core (after Cagniart et al. 2010, see ``cpp/include/rigidseg/register.hpp``), giving
+  the registered frame F'_k (``registered``), and builds the two nearest-vertex maps of
+  Section 4.2: ``forward`` (each vertex of F'_k -> nearest vertex of F_k+1) and
+  ``backward`` (each vertex of F_k+1 -> nearest vertex of F'_k). The displacement of
+  vertex i is ``registered[i] - vertices_k[i]``.
+* :func:`match_sequence` / :func:`iter_matches` run the pairs through any
+  :class:`concurrent.futures.Executor` (a local thread pool by default: the C++ work
+  releases the GIL; a Dask ``client.get_executor()`` or a process pool run them on other
+  machines or processes; the job function and its arguments are picklable).
+
+Time window (chaining). The per-vertex rigid fits of frame k need the positions of
+frame k's vertices in frames k+1 .. k+w-1. They come from chaining the registrations
+(:func:`window_positions`): ``P_1 = registered_k`` and
+``P_{j+1} = transport(P_j, F_{k+j}, registered_{k+j} - F_{k+j})``, where ``transport``
+moves each point by the displacement field of registration k+j, interpolated at the point
+from its 4 nearest vertices of F_{k+j} (inverse squared distance weights; C++
+``transport_points``). On a dynamic mesh matched to itself the chain reproduces the
+true trajectories exactly; ``tests/test_unconstrained.py`` checks both this and a rigid
+motion chained over several frames.
+
+Matches on disk: ``DIR/matches.npz`` holds, for each pair k, ``registered_k``
+(float64 (V_k, 3)), ``forward_k`` (int64 (V_k,)) and ``backward_k`` (int64 (V_k+1,)),
+plus ``num_pairs``. Users may write the same file with their own correspondences.
+External motion: ``FILE.npz`` with ``disp_k`` (float64 (V_k, 3)) gives the
+displacements directly (:func:`load_displacements`); maps are then nearest-vertex maps of
+``vertices_k + disp_k``.
+
+Example
+-------
+>>> import numpy as np
+>>> from rigidseg import matching, synthetic  # doctest: +SKIP
+>>> v, f = synthetic.sphere()                   # doctest: +SKIP
+>>> m = matching.match_pair(v, f, v + [0.01, 0, 0], f)  # doctest: +SKIP
+>>> m.forward.shape == (len(v),)                # doctest: +SKIP
+True
+"""
+from __future__ import annotations
+
+import dataclasses
+import os
+from concurrent.futures import Executor, Future, ThreadPoolExecutor
+from pathlib import Path
+from typing import Dict, Iterator, List, Optional, Sequence, Tuple, Union
+
+import numpy as np
+
+from .errors import InputError
+
+__all__ = [
+    "MatchOptions",
+    "PairMatch",
+    "match_pair",
+    "match_sequence",
+    "iter_matches",
+    "window_positions",
+    "matches_from_displacements",
+    "save_matches",
+    "load_matches",
+    "load_displacements",
+    "MATCHES_FILE",
+]
+
+MATCHES_FILE = "matches.npz"
+Mesh = Tuple[np.ndarray, np.ndarray]
+
+
+@dataclasses.dataclass
+class MatchOptions:
+    """Registration options (the C++ ``RegisterOptions``; defaults documented there).
+
+    Attributes
+    ----------
+    patch_radii : tuple of float
+        Coarse-to-fine patch radii as fractions of sqrt(surface area); 0 is a rigid level.
+    iterations_per_level : int
+    rigidity_weight : float
+    point_to_point_weight : float
+    target_to_source_weight : float
+    max_normal_angle_deg : float
+    max_distance_factor : float
+    threads : int
+        OpenMP threads per registration (0: the OpenMP default). Jobs run through an
+        executor use 1 unless set.
+    """
+
+    patch_radii: Tuple[float, ...] = (0.0, 0.2, 0.1, 0.05, 0.025)
+    iterations_per_level: int = 4
+    rigidity_weight: float = 0.3
+    point_to_point_weight: float = 0.1
+    target_to_source_weight: float = 0.5
+    max_normal_angle_deg: float = 60.0
+    max_distance_factor: float = 1.0
+    threads: int = 0
+
+    def validate(self) -> "MatchOptions":
+        if not self.patch_radii:
+            raise InputError("patch_radii must hold at least one radius")
+        if any(r < 0 for r in self.patch_radii):
+            raise InputError(f"patch_radii must be >= 0, got {tuple(self.patch_radii)}")
+        if self.iterations_per_level < 1:
+            raise InputError(f"iterations_per_level must be >= 1, got {self.iterations_per_level}")
+        for name in ("rigidity_weight", "point_to_point_weight", "target_to_source_weight"):
+            if getattr(self, name) < 0:
+                raise InputError(f"{name} must be >= 0, got {getattr(self, name)}")
+        if not 0 < self.max_normal_angle_deg <= 180:
+            raise InputError(f"max_normal_angle_deg must be in (0, 180], got {self.max_normal_angle_deg}")
+        if not self.max_distance_factor > 0:
+            raise InputError(f"max_distance_factor must be > 0, got {self.max_distance_factor}")
+        return self
+
+    def to_core(self):
+        from . import _core
+
+        o = _core.RegisterOptions()
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            setattr(o, f.name, list(value) if f.name == "patch_radii" else value)
+        return o
+
+
+@dataclasses.dataclass
+class PairMatch:
+    """Matching of frame k onto frame k+1.
+
+    Attributes
+    ----------
+    registered : (V_k, 3) float64 -- F'_k
+    forward : (V_k,) int64 -- vertex of F'_k -> nearest vertex of F_k+1
+    backward : (V_k+1,) int64 -- vertex of F_k+1 -> nearest vertex of F'_k
+    source : (V_k, 3) float64 or None -- frame k's vertices (for displacements)
+    seconds : float -- registration wall time (0 when loaded)
+    """
+
+    registered: np.ndarray
+    forward: np.ndarray
+    backward: np.ndarray
+    source: Optional[np.ndarray] = None
+    seconds: float = 0.0
+
+    @property
+    def displacements(self) -> np.ndarray:
+        """``registered - source``, (V_k, 3)."""
+        if self.source is None:
+            raise InputError("this match has no source vertices; displacements need frame k")
+        return self.registered - self.source
+
+
+def _register_job(sv, sf, tv, tf, options: Dict) -> Dict[str, np.ndarray]:
+    """One pair's work (module level, picklable, for any executor)."""
+    import time
+
+    from . import _core
+
+    opts = MatchOptions(**options)
+    t0 = time.perf_counter()
+    res = _core.register_meshes(sv, sf, tv, tf, opts.to_core())
+    fwd, _, bwd, _ = _core.vertex_maps(res["registered"], tv)
+    return {"registered": res["registered"], "forward": fwd, "backward": bwd,
+            "seconds": time.perf_counter() - t0}
+
+
+def _as_mesh(v, f, where: str) -> Mesh:
+    from .io import check_mesh
+
+    return check_mesh(v, f, where)
+
+
+def match_pair(source_vertices, source_faces, target_vertices, target_faces,
+               options: Optional[MatchOptions] = None) -> PairMatch:
+    """Register frame k onto frame k+1 and build the forward and backward maps."""
+    sv, sf = _as_mesh(source_vertices, source_faces, "source frame")
+    tv, tf = _as_mesh(target_vertices, target_faces, "target frame")
+    opts = (options or MatchOptions()).validate()
+    out = _register_job(sv, sf, tv, tf, dataclasses.asdict(opts))
+    return PairMatch(out["registered"], out["forward"], out["backward"], sv, out["seconds"])
+
+
+def _frames_of(frames) -> Tuple[int, callable]:
+    if hasattr(frames, "read") and hasattr(frames, "__len__"):
+        return len(frames), frames.read
+    frames = list(frames)
+    return len(frames), lambda i: frames[i]
+
+
+def iter_matches(frames, options: Optional[MatchOptions] = None, executor: Optional[Executor] = None,
+                 ahead: int = 2) -> Iterator[PairMatch]:
+    """Yield the matches of pairs 0->1, 1->2, ... in order, keeping ``ahead`` pairs submitted.
+
+    ``frames`` is a :class:`rigidseg.io.MeshSequence` or a list of ``(vertices, faces)``.
+    With no ``executor`` a local thread pool of ``os.cpu_count()`` workers runs the pairs
+    (one OpenMP thread each). Any :class:`concurrent.futures.Executor` works, e.g. a Dask
+    ``client.get_executor()``.
+    """
+    opts = (options or MatchOptions()).validate()
+    d = dataclasses.asdict(opts)
+    if executor is not None and d["threads"] == 0:
+        d["threads"] = 1
+    n, read = _frames_of(frames)
+    if n < 2:
+        return
+    own = executor is None
+    if own:
+        d["threads"] = d["threads"] or 1
+        executor = ThreadPoolExecutor(max_workers=max(1, os.cpu_count() or 1))
+    try:
+        meshes: Dict[int, Mesh] = {}
+
+        def mesh(i):
+            if i not in meshes:
+                meshes[i] = _as_mesh(*read(i), f"frame {i}")
+            return meshes[i]
+
+        pending: Dict[int, Future] = {}
+        nxt = 0
+        for k in range(n - 1):
+            while nxt < n - 1 and nxt < k + max(1, ahead):
+                sv, sf = mesh(nxt)
+                tv, tf = mesh(nxt + 1)
+                pending[nxt] = executor.submit(_register_job, sv, sf, tv, tf, d)
+                nxt += 1
+            out = pending.pop(k).result()
+            yield PairMatch(out["registered"], np.asarray(out["forward"], dtype=np.int64),
+                            np.asarray(out["backward"], dtype=np.int64), mesh(k)[0], float(out["seconds"]))
+            meshes.pop(k, None)
+    finally:
+        if own:
+            executor.shutdown(wait=True)
+
+
+def match_sequence(frames, options: Optional[MatchOptions] = None,
+                   executor: Optional[Executor] = None) -> List[PairMatch]:
+    """All pair matches of a sequence, every pair submitted at once to the executor."""
+    return list(iter_matches(frames, options, executor, ahead=1 << 30))
+
+
+def window_positions(frames_vertices: Sequence[np.ndarray], matches: Sequence[PairMatch],
+                     k: int, window: int) -> np.ndarray:
+    """Positions of frame k's vertices in frames k+1 .. k+window-1, by chaining.
+
+    Parameters
+    ----------
+    frames_vertices : sequence where item j is frame j's vertices (only k .. k+window-2
+        are read)
+    matches : sequence where item j is the match of pair j -> j+1
+    k : first frame of the window
+    window : number of frames in the window (>= 2); truncated at the sequence's end
+
+    Returns
+    -------
+    (m, V_k, 3) float64 with m = min(window, len(matches) - k + 1) - 1
+    """
+    from . import _core
+
+    m = min(window - 1, len(matches) - k)
+    if m < 1:
+        raise InputError(f"window_positions: frame {k} has no next frame (pairs: {len(matches)})")
+    out = np.empty((m,) + np.shape(matches[k].registered))
+    p = np.ascontiguousarray(matches[k].registered, dtype=np.float64)
+    out[0] = p
+    for j in range(1, m):
+        v = np.ascontiguousarray(frames_vertices[k + j], dtype=np.float64)
+        disp = np.ascontiguousarray(matches[k + j].registered - v)
+        p = _core.transport_points(p, v, disp, min(4, len(v)))
+        out[j] = p
+    return out
+
+
+def matches_from_displacements(frames, displacements: Sequence[np.ndarray]) -> List[PairMatch]:
+    """Matches from external per-vertex displacements (scene flow): F'_k = F_k + disp_k."""
+    from . import _core
+
+    n, read = _frames_of(frames)
+    if len(displacements) < n - 1:
+        raise InputError(f"displacements: {len(displacements)} arrays for {n - 1} frame pairs")
+    out = []
+    for k in range(n - 1):
+        v, _ = read(k)
+        t, _ = read(k + 1)
+        d = np.asarray(displacements[k], dtype=np.float64)
+        if d.shape != np.shape(v):
+            raise InputError(f"disp_{k} should have shape {np.shape(v)} (frame {k}'s vertices), shape is {d.shape}")
+        reg = np.ascontiguousarray(v + d)
+        fwd, _, bwd, _ = _core.vertex_maps(reg, np.ascontiguousarray(t, dtype=np.float64))
+        out.append(PairMatch(reg, fwd, bwd, np.asarray(v, dtype=np.float64)))
+    return out
+
+
+def save_matches(directory: Union[str, Path], matches: Sequence[PairMatch]) -> Path:
+    """Write ``DIR/matches.npz`` (atomically); returns its path."""
+    from .atomic import atomic_file
+
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    arrays = {"num_pairs": np.int64(len(matches))}
+    for k, m in enumerate(matches):
+        arrays[f"registered_{k}"] = np.asarray(m.registered, dtype=np.float64)
+        arrays[f"forward_{k}"] = np.asarray(m.forward, dtype=np.int64)
+        arrays[f"backward_{k}"] = np.asarray(m.backward, dtype=np.int64)
+    path = directory / MATCHES_FILE
+    with atomic_file(path) as fh:
+        np.savez(fh, **arrays)
+    return path
+
+
+def load_matches(path: Union[str, Path], frames=None) -> List[PairMatch]:
+    """Read ``matches.npz`` (a directory holding it, or the file itself).
+
+    With ``frames`` (sequence or list of meshes) every array's shape and index range is
+    checked against the frames, and the matches carry their source vertices.
+    """
+    path = Path(path)
+    if path.is_dir():
+        path = path / MATCHES_FILE
+    if not path.is_file():
+        raise InputError(f"{path}: no such file (write it with `rigidseg match INPUT --out DIR`)")
+    with np.load(path) as z:
+        keys = set(z.files)
+        n = int(z["num_pairs"]) if "num_pairs" in keys else sum(1 for x in keys if x.startswith("registered_"))
+        out = []
+        for k in range(n):
+            for name in (f"registered_{k}", f"forward_{k}", f"backward_{k}"):
+                if name not in keys:
+                    raise InputError(f"{path}: missing array {name!r}")
+            out.append(PairMatch(np.asarray(z[f"registered_{k}"], dtype=np.float64),
+                                 np.asarray(z[f"forward_{k}"], dtype=np.int64),
+                                 np.asarray(z[f"backward_{k}"], dtype=np.int64)))
+    if frames is not None:
+        nf, read = _frames_of(frames)
+        if n < nf - 1:
+            raise InputError(f"{path}: {n} pairs for a sequence of {nf} frames (needs {nf - 1})")
+        sizes = [len(read(i)[0]) for i in range(nf)]
+        for k in range(nf - 1):
+            m = out[k]
+            if m.registered.shape != (sizes[k], 3):
+                raise InputError(f"{path}: registered_{k} should have shape ({sizes[k]}, 3), shape is {m.registered.shape}")
+            if m.forward.shape != (sizes[k],) or (m.forward.size and (m.forward.min() < 0 or m.forward.max() >= sizes[k + 1])):
+                raise InputError(f"{path}: forward_{k} must hold {sizes[k]} indices in [0, {sizes[k + 1]})")
+            if m.backward.shape != (sizes[k + 1],) or (m.backward.size and (m.backward.min() < 0 or m.backward.max() >= sizes[k])):
+                raise InputError(f"{path}: backward_{k} must hold {sizes[k + 1]} indices in [0, {sizes[k]})")
+            m.source = np.asarray(read(k)[0], dtype=np.float64)
+    return out
+
+
+def load_displacements(path: Union[str, Path]) -> List[np.ndarray]:
+    """Read ``disp_0, disp_1, ...`` from an ``.npz`` file."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: no such file")
+    with np.load(path) as z:
+        keys = sorted((int(x[5:]), x) for x in z.files if x.startswith("disp_") and x[5:].isdigit())
+        if not keys or [i for i, _ in keys] != list(range(len(keys))):
+            raise InputError(f"{path}: needs arrays disp_0, disp_1, ... (found {sorted(z.files)[:5]})")
+        return [np.asarray(z[x], dtype=np.float64) for _, x in keys]

@@ -1,0 +1,712 @@
+"""Readers for the animated-mesh formats users already have.
+
+Every reader returns a :class:`rigidseg.io.MeshSequence`, so anything that reads a
+folder of OBJ files reads these too:
+
+* ``.npz``: arrays ``vertices`` ``(frames, V, 3)`` and ``faces`` ``(F, 3)``
+  (``frames``/``positions`` and ``triangles`` are accepted as names too);
+* ``.npy``: one ``(frames, V, 3)`` array, memory-mapped, with the faces from a mesh file
+  or array (``faces=``), or from a mesh file of the same stem beside it;
+* Blender point caches, ``.pc2`` (little-endian, ``POINTCACHE2`` header) and ``.mdd``
+  (big-endian, LightWave/Blender), with the faces from one mesh file whose vertex order
+  is the cache's (``faces=`` or a mesh file of the same stem beside it);
+* glTF 2.0 (``.gltf``/``.glb``) whose animation drives morph targets and/or a skin: the
+  vertices are evaluated at the animation's keyframe times, or at ``fps`` frames per
+  second (all triangle primitives of the default scene, in world space);
+* trimesh ``Trimesh`` and Open3D ``TriangleMesh`` objects, as a list of frames
+  (:func:`from_mesh_objects`).
+
+:func:`dispatch` is what :func:`rigidseg.load_sequence` calls first: it turns the sources
+above into a sequence and leaves every other source unchanged.
+
+Examples
+--------
+>>> import numpy as np, os, tempfile
+>>> from rigidseg.readers import read_npz
+>>> path = os.path.join(tempfile.mkdtemp(), "frames.npz")
+>>> V = np.random.default_rng(0).random((4, 3, 3))
+>>> np.savez(path, vertices=V, faces=np.array([[0, 1, 2]]))
+>>> seq = read_npz(path)
+>>> len(seq), seq.read(2)[0].shape
+(4, (3, 3))
+"""
+from __future__ import annotations
+
+import base64
+import json
+import os
+import struct
+from pathlib import Path
+from typing import Dict, List, Optional, Sequence, Tuple, Union
+
+import numpy as np
+
+from .errors import InputError
+from .io import MESH_EXTENSIONS, ArraySequence, Mesh, MeshSequence, check_mesh, read_mesh
+
+PathLike = Union[str, Path]
+FacesLike = Union[None, PathLike, np.ndarray]
+
+#: File extensions handled here (lower case).
+EXTENSIONS = (".npz", ".npy", ".pc2", ".mdd", ".gltf", ".glb")
+
+
+# --------------------------------------------------------------------------- dispatch
+def handles(source) -> bool:
+    """True when :func:`dispatch` turns ``source`` into a sequence."""
+    if isinstance(source, (str, Path)):
+        return str(source).lower().endswith(EXTENSIONS) and not any(c in str(source) for c in "*?[")
+    if _is_mesh_object(source):
+        return True
+    if isinstance(source, (list, tuple)) and source and all(_is_mesh_object(s) for s in source):
+        return True
+    return False
+
+
+def dispatch(source, faces: FacesLike = None, fps: Optional[float] = None):
+    """``source`` opened as a :class:`MeshSequence` when it is one of this module's
+    formats (a file path, or a list of trimesh/Open3D meshes); otherwise ``source``
+    unchanged.
+
+    Parameters
+    ----------
+    source : str, Path, mesh object, list, ndarray or MeshSequence
+    faces : (F, 3) int array or mesh file path, optional
+        Faces for ``.npy``, ``.pc2`` and ``.mdd`` frames.
+    fps : float, optional
+        glTF only: sample the animation at this rate instead of at its keyframes.
+    """
+    if not handles(source):
+        return source
+    if not isinstance(source, (str, Path)):
+        return from_mesh_objects(source)
+    path = str(source)
+    ext = os.path.splitext(path)[1].lower()
+    if ext == ".npz":
+        return read_npz(path, faces=faces)
+    if ext == ".npy":
+        return read_npy(path, faces=faces)
+    if ext == ".pc2":
+        return read_pc2(path, faces=faces)
+    if ext == ".mdd":
+        return read_mdd(path, faces=faces)
+    return read_gltf(path, fps=fps)
+
+
+def open_input(source, faces: FacesLike = None, fps: Optional[float] = None,
+               frames=None) -> MeshSequence:
+    """:func:`rigidseg.load_sequence` with this module's options (mesh file for the
+    faces, glTF sampling rate)."""
+    from .io import load_sequence
+
+    seq = dispatch(source, faces=faces, fps=fps)
+    if isinstance(seq, MeshSequence):
+        return seq.select(frames)
+    if isinstance(faces, (str, Path)):
+        raise InputError(f"{faces}: a mesh file for the faces is only used with .npy, .pc2 or .mdd input")
+    return load_sequence(seq, faces=faces, frames=frames)
+
+
+def sequence_for_result(seg, source=None, faces: FacesLike = None, fps: Optional[float] = None) -> MeshSequence:
+    """The frames of a :class:`~rigidseg.Segmentation`, in its order.
+
+    Opens ``source`` (default: the input recorded in the result) and picks the frames
+    whose names are the result's (or all of them when the counts agree).
+    """
+    from .io import _Subsequence
+
+    source = seg.source if source is None else source
+    if isinstance(source, (str, Path)) and (not str(source) or str(source) == "<array>"):
+        raise InputError("the result was computed from arrays and records no input: "
+                         "give the frames with --input (Python: sequence=...)")
+    seq = open_input(source, faces=faces, fps=fps)
+    index = {k: i for i, k in enumerate(seq.keys)}
+    if all(k in index for k in seg.keys):
+        picks = [index[k] for k in seg.keys]
+    elif len(seq) == len(seg.keys):
+        picks = list(range(len(seq)))
+    else:
+        raise InputError(f"{seq.source}: has {len(seq)} frames whose names are not the result's "
+                         f"{len(seg.keys)} frames ({seg.keys[0]} ...)")
+    if picks == list(range(len(seq))):
+        return seq
+    return _Subsequence(seq, picks)
+
+
+# --------------------------------------------------------------------------- arrays
+class CachedSequence(MeshSequence):
+    """Frames of a ``(frames, V, 3)`` array (possibly memory-mapped) sharing one face list."""
+
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray, source: str, times=None):
+        self.vertices = vertices
+        self.faces = np.ascontiguousarray(faces, dtype=np.int64)
+        self.source = source
+        stem = Path(source).stem
+        self.keys = [f"{stem}-{i:05d}" for i in range(vertices.shape[0])]
+        self.times = None if times is None else np.asarray(times, dtype=np.float64)
+
+    def read(self, index: int) -> Mesh:
+        return check_mesh(np.asarray(self.vertices[index], dtype=np.float64), self.faces, self.describe(index))
+
+    def describe(self, index: int) -> str:
+        return f"{self.source} frame {index}"
+
+
+def _check_file(path: PathLike) -> Path:
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: no such file")
+    return path
+
+
+def _faces_for(path: Path, faces: FacesLike, num_vertices: int) -> np.ndarray:
+    """Faces given as an array or a mesh file, or found in a mesh file of the same stem."""
+    mesh_path = None
+    if faces is None:
+        found = [path.with_suffix(e) for e in MESH_EXTENSIONS if path.with_suffix(e).is_file()]
+        found += [path.with_suffix(e.upper()) for e in MESH_EXTENSIONS if path.with_suffix(e.upper()).is_file()]
+        if not found:
+            raise InputError(f"{path}: holds no faces; give a mesh file with the same vertex order "
+                             f"(faces=, --mesh) or put {path.stem}.obj beside it")
+        mesh_path = found[0]
+    elif isinstance(faces, (str, Path)):
+        mesh_path = Path(faces)
+    if mesh_path is not None:
+        v, f = read_mesh(mesh_path)
+        if v.shape[0] != num_vertices:
+            raise InputError(f"{mesh_path}: has {v.shape[0]} vertices, {path} has {num_vertices} points "
+                             "per frame; the mesh must be the cache's mesh, in the same vertex order")
+        return f
+    f = np.asarray(faces)
+    if f.ndim != 2 or f.shape[1] != 3:
+        raise InputError(f"faces should have shape (F, 3), shape is {f.shape}")
+    return f
+
+
+def _check_frames_array(v: np.ndarray, where: str) -> None:
+    if v.ndim != 3 or v.shape[2] != 3:
+        raise InputError(f"{where}: vertices should have shape (frames, V, 3), shape is {v.shape}")
+    if v.shape[0] == 0 or v.shape[1] == 0:
+        raise InputError(f"{where}: no frames or no vertices (shape {v.shape})")
+    if not np.issubdtype(v.dtype, np.number):
+        raise InputError(f"{where}: vertices must be numbers, dtype is {v.dtype}")
+
+
+def read_npz(path: PathLike, faces: FacesLike = None) -> CachedSequence:
+    """Frames of a ``.npz`` holding ``vertices`` ``(frames, V, 3)`` and ``faces`` ``(F, 3)``.
+
+    Parameters
+    ----------
+    path : str or Path
+    faces : array or mesh file, optional
+        Used when the file holds no ``faces`` array.
+    """
+    path = _check_file(path)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            names = set(z.files)
+            vname = next((n for n in ("vertices", "frames", "positions") if n in names), None)
+            if vname is None:
+                raise InputError(f"{path}: no 'vertices' array (frames, V, 3); it holds {', '.join(sorted(names)) or 'nothing'}")
+            vertices = z[vname]
+            fname = next((n for n in ("faces", "triangles") if n in names), None)
+            stored_faces = z[fname] if fname else None
+    except InputError:
+        raise
+    except (OSError, ValueError, EOFError) as exc:
+        raise InputError(f"{path}: not a readable .npz file ({exc})") from None
+    _check_frames_array(vertices, str(path))
+    f = stored_faces if stored_faces is not None and faces is None else _faces_for(path, faces, vertices.shape[1])
+    return CachedSequence(vertices, f, str(path.resolve()))
+
+
+def read_npy(path: PathLike, faces: FacesLike = None) -> CachedSequence:
+    """Frames of a ``.npy`` ``(frames, V, 3)`` array (memory-mapped: read on demand)."""
+    path = _check_file(path)
+    try:
+        vertices = np.load(path, mmap_mode="r", allow_pickle=False)
+    except (OSError, ValueError, EOFError) as exc:
+        raise InputError(f"{path}: not a readable .npy file ({exc})") from None
+    _check_frames_array(vertices, str(path))
+    return CachedSequence(vertices, _faces_for(path, faces, vertices.shape[1]), str(path.resolve()))
+
+
+# --------------------------------------------------------------------------- point caches
+PC2_SIGNATURE = b"POINTCACHE2\0"
+
+
+def read_pc2(path: PathLike, faces: FacesLike = None) -> CachedSequence:
+    """Frames of a Blender/3ds Max PC2 point cache, with the faces of a mesh file.
+
+    The format: a 32-byte little-endian header (``char[12] "POINTCACHE2\\0"``,
+    ``int32 version = 1``, ``int32 points``, ``float32 start frame``,
+    ``float32 sample rate``, ``int32 samples``), then ``samples x points x 3``
+    float32 coordinates. ``times`` holds ``start + i * rate`` (in frames).
+    """
+    path = _check_file(path)
+    size = path.stat().st_size
+    with open(path, "rb") as fh:
+        header = fh.read(32)
+    if len(header) < 32 or header[:12] != PC2_SIGNATURE:
+        raise InputError(f"{path}: not a PC2 point cache (no 'POINTCACHE2' signature)")
+    version, points, start, rate, samples = struct.unpack("<iiffi", header[12:32])
+    if version != 1:
+        raise InputError(f"{path}: PC2 version {version}, only version 1 is supported")
+    if points <= 0 or samples <= 0:
+        raise InputError(f"{path}: the header gives {points} points and {samples} samples")
+    need = 32 + 12 * points * samples
+    if size < need:
+        raise InputError(f"{path}: truncated: the header gives {samples} samples of {points} points "
+                         f"({need} bytes), the file has {size}")
+    vertices = np.memmap(path, dtype="<f4", mode="r", offset=32, shape=(samples, points, 3))
+    times = start + rate * np.arange(samples)
+    return CachedSequence(vertices, _faces_for(path, faces, points), str(path.resolve()), times=times)
+
+
+def read_mdd(path: PathLike, faces: FacesLike = None) -> CachedSequence:
+    """Frames of an MDD point cache (LightWave, Blender), with the faces of a mesh file.
+
+    The format, big-endian: ``int32 frames``, ``int32 points``, ``float32 times[frames]``
+    (seconds), then ``frames x points x 3`` float32 coordinates.
+    """
+    path = _check_file(path)
+    size = path.stat().st_size
+    with open(path, "rb") as fh:
+        header = fh.read(8)
+    if len(header) < 8:
+        raise InputError(f"{path}: not an MDD point cache (shorter than its 8-byte header)")
+    frames, points = struct.unpack(">ii", header)
+    need = 8 + 4 * frames + 12 * frames * points if frames > 0 and points > 0 else -1
+    if frames <= 0 or points <= 0 or size != need:
+        raise InputError(f"{path}: not an MDD point cache: the header gives {frames} frames of {points} "
+                         f"points ({need} bytes), the file has {size} bytes")
+    times = np.fromfile(path, dtype=">f4", count=frames, offset=8).astype(np.float64)
+    vertices = np.memmap(path, dtype=">f4", mode="r", offset=8 + 4 * frames, shape=(frames, points, 3))
+    return CachedSequence(vertices, _faces_for(path, faces, points), str(path.resolve()), times=times)
+
+
+# --------------------------------------------------------------------------- mesh objects
+def _is_mesh_object(obj) -> bool:
+    if isinstance(obj, (np.ndarray, str, Path, list, tuple, dict)) or isinstance(obj, MeshSequence):
+        return False
+    return hasattr(obj, "vertices") and (hasattr(obj, "faces") or hasattr(obj, "triangles"))
+
+
+def mesh_arrays(obj, where: str = "mesh") -> Mesh:
+    """Vertices and faces of a trimesh ``Trimesh`` or an Open3D ``TriangleMesh``."""
+    if not _is_mesh_object(obj):
+        raise InputError(f"{where}: {type(obj).__name__} is not a trimesh or Open3D triangle mesh")
+    faces = obj.triangles if hasattr(obj, "triangles") and not hasattr(obj, "faces") else obj.faces
+    return check_mesh(np.asarray(obj.vertices), np.asarray(faces), where)
+
+
+def from_mesh_objects(meshes) -> ArraySequence:
+    """A sequence from a list of trimesh/Open3D meshes, one per frame.
+
+    Examples
+    --------
+    >>> import trimesh
+    >>> from rigidseg.readers import from_mesh_objects
+    >>> box = trimesh.creation.box()
+    >>> seq = from_mesh_objects([box, box.copy().apply_translation([1, 0, 0])])
+    >>> len(seq), float(seq.read(1)[0][:, 0].min())
+    (2, 0.5)
+    """
+    if _is_mesh_object(meshes):
+        raise InputError("one mesh is not a sequence: give a list with one mesh per frame")
+    if not meshes:
+        raise InputError("the list of meshes is empty")
+    pairs = [mesh_arrays(m, f"frame {i}") for i, m in enumerate(meshes)]
+    kind = type(meshes[0])
+    return ArraySequence(pairs, source=f"<{kind.__module__.split('.')[0]}.{kind.__name__} list>")
+
+
+# --------------------------------------------------------------------------- glTF
+_COMPONENT = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16, 5125: np.uint32, 5126: np.float32}
+_NCOMP = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
+_NORM = {np.int8: 127.0, np.uint8: 255.0, np.int16: 32767.0, np.uint16: 65535.0}
+
+
+class GltfFile:
+    """A parsed glTF 2.0 file (``.gltf`` with external or data-URI buffers, or ``.glb``)
+    with accessor decoding and node/animation evaluation."""
+
+    def __init__(self, path: PathLike):
+        self.path = _check_file(path)
+        data = self.path.read_bytes()
+        self.bin: Optional[bytes] = None
+        if data[:4] == b"glTF":
+            self.doc = self._parse_glb(data)
+        else:
+            try:
+                self.doc = json.loads(data.decode("utf-8"))
+            except (UnicodeDecodeError, ValueError) as exc:
+                raise InputError(f"{self.path}: neither a GLB file nor glTF JSON ({exc})") from None
+        if not isinstance(self.doc, dict) or not str(self.doc.get("asset", {}).get("version", "")).startswith("2"):
+            raise InputError(f"{self.path}: not a glTF 2.0 file (asset.version is not 2.x)")
+        self._buffers: Dict[int, bytes] = {}
+
+    def _parse_glb(self, data: bytes) -> dict:
+        if len(data) < 20:
+            raise InputError(f"{self.path}: truncated GLB header")
+        _, version, length = struct.unpack("<4sII", data[:12])
+        if version != 2:
+            raise InputError(f"{self.path}: GLB version {version}, only 2 is supported")
+        if length > len(data):
+            raise InputError(f"{self.path}: truncated GLB: the header gives {length} bytes, the file has {len(data)}")
+        offset, doc = 12, None
+        while offset + 8 <= length:
+            clen, ctype = struct.unpack("<II", data[offset:offset + 8])
+            chunk = data[offset + 8:offset + 8 + clen]
+            if ctype == 0x4E4F534A:  # JSON
+                try:
+                    doc = json.loads(chunk.decode("utf-8"))
+                except (UnicodeDecodeError, ValueError) as exc:
+                    raise InputError(f"{self.path}: the GLB JSON chunk is not valid JSON ({exc})") from None
+            elif ctype == 0x004E4942 and self.bin is None:  # BIN
+                self.bin = chunk
+            offset += 8 + clen + (-clen % 4)
+        if doc is None:
+            raise InputError(f"{self.path}: the GLB file has no JSON chunk")
+        return doc
+
+    # -- data
+    def buffer(self, index: int) -> bytes:
+        if index not in self._buffers:
+            try:
+                buf = self.doc["buffers"][index]
+            except (KeyError, IndexError):
+                raise InputError(f"{self.path}: buffer {index} does not exist") from None
+            uri = buf.get("uri")
+            if uri is None:
+                if self.bin is None:
+                    raise InputError(f"{self.path}: buffer {index} has no uri and there is no GLB binary chunk")
+                raw = self.bin
+            elif uri.startswith("data:"):
+                try:
+                    raw = base64.b64decode(uri.split(",", 1)[1])
+                except (IndexError, ValueError):
+                    raise InputError(f"{self.path}: buffer {index} has a malformed data URI") from None
+            else:
+                from urllib.parse import unquote
+
+                file = self.path.parent / unquote(uri)
+                if not file.is_file():
+                    raise InputError(f"{self.path}: buffer {index} refers to {file}, which does not exist")
+                raw = file.read_bytes()
+            if len(raw) < buf.get("byteLength", 0):
+                raise InputError(f"{self.path}: buffer {index} is shorter than its byteLength")
+            self._buffers[index] = raw
+        return self._buffers[index]
+
+    def accessor(self, index: int) -> np.ndarray:
+        """Decoded accessor ``index``: float64 (or int64 for integer data), shape (count, n)."""
+        try:
+            acc = self.doc["accessors"][index]
+        except (KeyError, IndexError, TypeError):
+            raise InputError(f"{self.path}: accessor {index} does not exist") from None
+        dtype = _COMPONENT.get(acc.get("componentType"))
+        ncomp = _NCOMP.get(acc.get("type"))
+        if dtype is None or ncomp is None:
+            raise InputError(f"{self.path}: accessor {index} has an unknown componentType/type")
+        count = int(acc["count"])
+        if "bufferView" in acc:
+            view = self.doc["bufferViews"][acc["bufferView"]]
+            raw = self.buffer(view["buffer"])
+            start = view.get("byteOffset", 0) + acc.get("byteOffset", 0)
+            item = np.dtype(dtype).itemsize
+            stride = view.get("byteStride") or item * ncomp
+            end = start + stride * (count - 1) + item * ncomp if count else start
+            if end > view.get("byteOffset", 0) + view["byteLength"] or end > len(raw):
+                raise InputError(f"{self.path}: accessor {index} reaches past the end of its buffer")
+            if count == 0:
+                out = np.zeros((0, ncomp), dtype=dtype)
+            else:
+                out = np.ndarray((count, ncomp), dtype=np.dtype(dtype).newbyteorder("<"),
+                                 buffer=raw, offset=start, strides=(stride, item))
+        else:
+            out = np.zeros((count, ncomp), dtype=dtype)
+        out = np.array(out)
+        if "sparse" in acc:
+            sp = acc["sparse"]
+            n = int(sp["count"])
+            idx_view = self.doc["bufferViews"][sp["indices"]["bufferView"]]
+            idx_dtype = np.dtype(_COMPONENT[sp["indices"]["componentType"]]).newbyteorder("<")
+            idx = np.frombuffer(self.buffer(idx_view["buffer"]), dtype=idx_dtype, count=n,
+                                offset=idx_view.get("byteOffset", 0) + sp["indices"].get("byteOffset", 0))
+            val_view = self.doc["bufferViews"][sp["values"]["bufferView"]]
+            vals = np.frombuffer(self.buffer(val_view["buffer"]), dtype=np.dtype(dtype).newbyteorder("<"),
+                                 count=n * ncomp,
+                                 offset=val_view.get("byteOffset", 0) + sp["values"].get("byteOffset", 0))
+            out[idx.astype(np.int64)] = vals.reshape(n, ncomp)
+        if np.issubdtype(out.dtype, np.integer):
+            if acc.get("normalized"):
+                return np.maximum(out.astype(np.float64) / _NORM[dtype], -1.0)
+            return out.astype(np.int64)
+        return out.astype(np.float64)
+
+    # -- animation
+    def _sample(self, sampler: dict, t: float, path: str) -> np.ndarray:
+        times = self.accessor(sampler["input"])[:, 0]
+        values = self.accessor(sampler["output"])
+        interp = sampler.get("interpolation", "LINEAR")
+        n = len(times)
+        if interp == "CUBICSPLINE":
+            values = values.reshape(n, 3, -1)  # in-tangent, value, out-tangent
+        else:
+            values = values.reshape(n, -1)
+        if t <= times[0] or n == 1:
+            out = values[0, 1] if interp == "CUBICSPLINE" else values[0]
+            return out.copy()
+        if t >= times[-1]:
+            out = values[-1, 1] if interp == "CUBICSPLINE" else values[-1]
+            return out.copy()
+        k = int(np.searchsorted(times, t, side="right") - 1)
+        t0, t1 = times[k], times[k + 1]
+        s = (t - t0) / (t1 - t0) if t1 > t0 else 0.0
+        if interp == "STEP":
+            return values[k].copy()
+        if interp == "CUBICSPLINE":
+            d = t1 - t0
+            p0, m0 = values[k, 1], d * values[k, 2]
+            p1, m1 = values[k + 1, 1], d * values[k + 1, 0]
+            s2, s3 = s * s, s * s * s
+            out = (2 * s3 - 3 * s2 + 1) * p0 + (s3 - 2 * s2 + s) * m0 + (-2 * s3 + 3 * s2) * p1 + (s3 - s2) * m1
+            if path == "rotation":
+                out = out / np.linalg.norm(out)
+            return out
+        a, b = values[k], values[k + 1]
+        if path == "rotation":
+            return _slerp(a, b, s)
+        return (1 - s) * a + s * b
+
+    def keyframe_times(self, animation: int) -> np.ndarray:
+        anim = self.doc["animations"][animation]
+        times = [self.accessor(s["input"])[:, 0] for s in anim["samplers"]]
+        return np.unique(np.concatenate(times)) if times else np.zeros(0)
+
+    def pose(self, animation: Optional[int], t: float):
+        """Per node: local TRS and morph weights at time ``t``."""
+        nodes = self.doc.get("nodes", [])
+        trs = []
+        weights: Dict[int, np.ndarray] = {}
+        for i, node in enumerate(nodes):
+            if "matrix" in node:
+                trs.append(np.array(node["matrix"], dtype=np.float64).reshape(4, 4).T)
+            else:
+                trs.append([np.array(node.get("translation", [0, 0, 0]), dtype=np.float64),
+                            np.array(node.get("rotation", [0, 0, 0, 1]), dtype=np.float64),
+                            np.array(node.get("scale", [1, 1, 1]), dtype=np.float64)])
+            if "weights" in node:
+                weights[i] = np.array(node["weights"], dtype=np.float64)
+        if animation is not None:
+            anim = self.doc["animations"][animation]
+            for ch in anim["channels"]:
+                target = ch["target"]
+                node, path = target.get("node"), target["path"]
+                if node is None:
+                    continue
+                value = self._sample(anim["samplers"][ch["sampler"]], t, path)
+                if path == "weights":
+                    weights[node] = value
+                elif path in ("translation", "rotation", "scale") and isinstance(trs[node], list):
+                    trs[node][("translation", "rotation", "scale").index(path)] = value
+        local = [m if isinstance(m, np.ndarray) else _trs_matrix(*m) for m in trs]
+        return local, weights
+
+    def world_matrices(self, local: List[np.ndarray]) -> List[np.ndarray]:
+        nodes = self.doc.get("nodes", [])
+        parent = [-1] * len(nodes)
+        for i, node in enumerate(nodes):
+            for c in node.get("children", []):
+                parent[c] = i
+        world: List[Optional[np.ndarray]] = [None] * len(nodes)
+
+        def get(i: int) -> np.ndarray:
+            if world[i] is None:
+                chain = []
+                j = i
+                while j >= 0 and world[j] is None:
+                    chain.append(j)
+                    j = parent[j]
+                    if len(chain) > len(nodes):
+                        raise InputError(f"{self.path}: the node hierarchy has a cycle")
+                m = np.eye(4) if j < 0 else world[j]
+                for k in reversed(chain):
+                    m = m @ local[k]
+                    world[k] = m
+            return world[i]
+
+        return [get(i) for i in range(len(nodes))]
+
+
+def _trs_matrix(t: np.ndarray, q: np.ndarray, s: np.ndarray) -> np.ndarray:
+    m = np.eye(4)
+    m[:3, :3] = quat_to_matrix(q) * s[None, :]
+    m[:3, 3] = t
+    return m
+
+
+def quat_to_matrix(q: np.ndarray) -> np.ndarray:
+    """Rotation matrix of a glTF quaternion ``(x, y, z, w)`` (normalised first)."""
+    x, y, z, w = np.asarray(q, dtype=np.float64) / np.linalg.norm(q)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def _slerp(a: np.ndarray, b: np.ndarray, s: float) -> np.ndarray:
+    a = a / np.linalg.norm(a)
+    b = b / np.linalg.norm(b)
+    dot = float(np.dot(a, b))
+    if dot < 0:
+        b, dot = -b, -dot
+    if dot > 0.9995:
+        out = a + s * (b - a)
+        return out / np.linalg.norm(out)
+    theta = np.arccos(dot)
+    return (np.sin((1 - s) * theta) * a + np.sin(s * theta) * b) / np.sin(theta)
+
+
+class GltfSequence(MeshSequence):
+    """The animated triangle meshes of a glTF file, evaluated at ``times`` (seconds).
+
+    All triangle primitives of the default scene are concatenated (in node order) into
+    one mesh in world space; morph targets are applied first, then the skin (linear
+    blend skinning with ``JOINTS_0``/``WEIGHTS_0``, as the glTF specification defines).
+    """
+
+    def __init__(self, gltf: GltfFile, animation: Optional[int], times: np.ndarray):
+        self.gltf = gltf
+        self.animation = animation
+        self.times = np.asarray(times, dtype=np.float64)
+        self.source = str(gltf.path.resolve())
+        stem = gltf.path.stem
+        self.keys = [f"{stem}-{i:05d}" for i in range(len(self.times))]
+        self._prims = self._primitives()
+        offsets = np.cumsum([0] + [len(p["position"]) for p in self._prims])
+        self.faces = np.concatenate([p["indices"] + o for p, o in zip(self._prims, offsets[:-1])])
+
+    def _primitives(self) -> list:
+        doc, path = self.gltf.doc, self.gltf.path
+        scenes = doc.get("scenes", [])
+        if scenes:
+            roots = scenes[doc.get("scene", 0)].get("nodes", [])
+        else:
+            roots = list(range(len(doc.get("nodes", []))))
+        order, stack = [], list(reversed(roots))
+        while stack:
+            i = stack.pop()
+            order.append(i)
+            stack.extend(reversed(doc["nodes"][i].get("children", [])))
+        prims = []
+        for node_index in order:
+            node = doc["nodes"][node_index]
+            if "mesh" not in node:
+                continue
+            mesh = doc["meshes"][node["mesh"]]
+            for p_index, prim in enumerate(mesh["primitives"]):
+                where = f"{path}: mesh {mesh.get('name', node['mesh'])} primitive {p_index}"
+                mode = prim.get("mode", 4)
+                if mode != 4:
+                    raise InputError(f"{where}: mode {mode} is not triangles (only mode 4 is supported)")
+                attrs = prim["attributes"]
+                if "POSITION" not in attrs:
+                    raise InputError(f"{where}: has no POSITION attribute")
+                position = self.gltf.accessor(attrs["POSITION"])
+                if "indices" in prim:
+                    indices = self.gltf.accessor(prim["indices"]).reshape(-1)
+                else:
+                    indices = np.arange(len(position))
+                if len(indices) % 3:
+                    raise InputError(f"{where}: {len(indices)} indices is not a multiple of 3")
+                targets = [self.gltf.accessor(t["POSITION"]) if "POSITION" in t else np.zeros_like(position)
+                           for t in prim.get("targets", [])]
+                item = {"node": node_index, "mesh": node["mesh"], "position": position,
+                        "indices": indices.reshape(-1, 3).astype(np.int64), "targets": targets,
+                        "default_weights": np.array(mesh.get("weights", [0.0] * len(targets)), dtype=np.float64)}
+                if "skin" in node:
+                    if "JOINTS_0" not in attrs or "WEIGHTS_0" not in attrs:
+                        raise InputError(f"{where}: skinned, but has no JOINTS_0/WEIGHTS_0")
+                    joints = [self.gltf.accessor(attrs[f"JOINTS_{k}"]) for k in range(8) if f"JOINTS_{k}" in attrs]
+                    wts = [self.gltf.accessor(attrs[f"WEIGHTS_{k}"]) for k in range(8) if f"WEIGHTS_{k}" in attrs]
+                    item["joints"] = np.concatenate(joints, axis=1)
+                    item["weights"] = np.concatenate(wts, axis=1)
+                    item["skin"] = node["skin"]
+                prims.append(item)
+        if not prims:
+            raise InputError(f"{path}: the scene has no mesh")
+        return prims
+
+    def read(self, index: int) -> Mesh:
+        t = float(self.times[index])
+        local, node_weights = self.gltf.pose(self.animation, t)
+        world = self.gltf.world_matrices(local)
+        out = []
+        for p in self._prims:
+            v = p["position"].copy()
+            if p["targets"]:
+                w = node_weights.get(p["node"], p["default_weights"])
+                for wk, target in zip(w, p["targets"]):
+                    if wk:
+                        v += wk * target
+            if "skin" in p:
+                skin = self.gltf.doc["skins"][p["skin"]]
+                joints = skin["joints"]
+                if "inverseBindMatrices" in skin:
+                    ibm = self.gltf.accessor(skin["inverseBindMatrices"]).reshape(-1, 4, 4).transpose(0, 2, 1)
+                else:
+                    ibm = np.broadcast_to(np.eye(4), (len(joints), 4, 4))
+                jm = np.stack([world[j] for j in joints]) @ ibm               # (J, 4, 4)
+                if p["joints"].max() >= len(joints):
+                    raise InputError(f"{self.gltf.path}: JOINTS_0 refers to joint {int(p['joints'].max())}, "
+                                     f"the skin has {len(joints)}")
+                blend = np.einsum("vk,vkij->vij", p["weights"], jm[p["joints"]])  # (V, 4, 4)
+                v = np.einsum("vij,vj->vi", blend[:, :3, :3], v) + blend[:, :3, 3]
+            else:
+                m = world[p["node"]]
+                v = v @ m[:3, :3].T + m[:3, 3]
+            out.append(v)
+        return check_mesh(np.concatenate(out), self.faces, self.describe(index))
+
+    def describe(self, index: int) -> str:
+        return f"{self.source} at t={self.times[index]:.4g} s (frame {index})"
+
+
+def read_gltf(path: PathLike, fps: Optional[float] = None, animation: Union[int, str, None] = 0) -> GltfSequence:
+    """Frames of a glTF/GLB animation (morph targets and/or skinning).
+
+    Parameters
+    ----------
+    path : str or Path
+        ``.gltf`` (buffers external or as data URIs) or ``.glb``.
+    fps : float, optional
+        Sample the animation every ``1 / fps`` seconds from its first to its last
+        keyframe; default: at the keyframe times of all its channels.
+    animation : int or str
+        The animation (index or name).
+    """
+    if fps is not None and not (fps > 0 and np.isfinite(fps)):
+        raise InputError(f"fps must be a positive number, got {fps!r}")
+    gltf = GltfFile(path)
+    anims = gltf.doc.get("animations", [])
+    if not anims:
+        raise InputError(f"{gltf.path}: has no animation (a static glTF is one frame, not a sequence)")
+    if isinstance(animation, str):
+        names = [a.get("name") for a in anims]
+        if animation not in names:
+            raise InputError(f"{gltf.path}: no animation named {animation!r} (it has {names})")
+        animation = names.index(animation)
+    if not (0 <= int(animation) < len(anims)):
+        raise InputError(f"{gltf.path}: animation {animation} does not exist (it has {len(anims)})")
+    keys = gltf.keyframe_times(int(animation))
+    if len(keys) == 0:
+        raise InputError(f"{gltf.path}: animation {animation} has no keyframes")
+    if fps is None:
+        times = keys
+    else:
+        n = int(np.floor((keys[-1] - keys[0]) * fps + 1e-9)) + 1
+        times = keys[0] + np.arange(n) / fps
+    return GltfSequence(gltf, int(animation), times)

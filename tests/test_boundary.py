@@ -1,0 +1,165 @@
+"""Boundary refinement (rigidseg.boundary): data costs, exact expansion moves, recovery."""
+
+import itertools
+
+import numpy as np
+import pytest
+
+from rigidseg import boundary as bd
+from rigidseg import evaluation as ev
+from rigidseg import skinning as sk
+from rigidseg.truth import clean_labels, mesh_edges
+
+
+def _strip(nx=30, ny=5):
+    xs, ys = np.meshgrid(np.linspace(0, 1, nx), np.linspace(0, 0.15, ny), indexing="ij")
+    v = np.stack([xs.ravel(), ys.ravel(), np.zeros(xs.size)], axis=1)
+    idx = np.arange(nx * ny).reshape(nx, ny)
+    f = []
+    for i in range(nx - 1):
+        for j in range(ny - 1):
+            a, b, c, d = idx[i, j], idx[i + 1, j], idx[i + 1, j + 1], idx[i, j + 1]
+            f += [(a, b, c), (a, c, d)]
+    return v, np.array(f)
+
+
+def _bend(angle, at):
+    c, s = np.cos(angle), np.sin(angle)
+    t = np.eye(4)
+    t[:2, :2] = [[c, -s], [s, c]]
+    t[:3, 3] = np.array([at, 0, 0]) - t[:3, :3] @ [at, 0, 0]
+    return t
+
+
+def _three_part_animation(frames=10):
+    """A strip cut at x = 1/3 and 2/3 into three rigid parts bending at the cuts."""
+    rest, faces = _strip()
+    part = np.digitize(rest[:, 0], [1 / 3, 2 / 3])
+    weights = np.eye(3)[part]
+    t = []
+    for a in np.linspace(0, 0.8, frames):
+        t0 = np.eye(4)
+        t1 = _bend(a, 1 / 3)
+        t2 = t1 @ _bend(-1.3 * a, 2 / 3)
+        t.append(np.stack([t0, t1, t2]))
+    verts = sk.linear_blend_skinning(rest, weights, np.stack(t))
+    return verts, faces, part
+
+
+def test_motion_costs_match_brute_force():
+    rng = np.random.default_rng(0)
+    v = rng.normal(size=(4, 25, 3))
+    lab = rng.integers(0, 3, 25)
+    r, t = bd.cluster_motions(v, lab)
+    cost = bd.motion_costs(v, r, t)
+    brute = np.zeros((25, 3))
+    for c in range(3):
+        for f in range(4):
+            brute[:, c] += ((v[0] @ r[f, c].T + t[f, c] - v[f]) ** 2).sum(axis=1)
+    np.testing.assert_allclose(cost, brute, atol=1e-9)
+
+
+def test_expansion_move_is_exact():
+    rng = np.random.default_rng(1)
+    n = 9
+    edges = np.array([(i, j) for i in range(n) for j in range(i + 1, n) if rng.random() < 0.35])
+    lam = 0.7
+
+    def energy(l, cost):
+        return cost[np.arange(n), l].sum() + lam * (l[edges[:, 0]] != l[edges[:, 1]]).sum()
+
+    for trial in range(60):
+        lab = rng.integers(0, 3, n)
+        cost = rng.random((n, 3)) * 3
+        alpha = trial % 3
+        free = (lab != alpha) & (rng.random(n) < 0.8)
+        new = lab.copy()
+        new[bd._expand(lab, alpha, cost, edges, free, lam)] = alpha
+        idx = np.nonzero(free)[0]
+        best = np.inf
+        for bits in itertools.product([0, 1], repeat=idx.size):
+            l2 = lab.copy()
+            l2[idx[np.array(bits, dtype=bool)]] = alpha
+            best = min(best, energy(l2, cost))
+        # integer scaling of the capacities: 1/1000 of lambda per term
+        assert energy(new, cost) <= best + 0.01
+
+
+@pytest.mark.parametrize("method", ["naive", "graphcut"])
+def test_refinement_recovers_rigid_parts(method):
+    verts, faces, part = _three_part_animation()
+    rest = verts[0]
+    noisy = part.copy()
+    # push both boundaries by two columns, the wrong way
+    noisy[(rest[:, 0] > 1 / 3 - 0.07) & (rest[:, 0] < 1 / 3)] = 1
+    noisy[(rest[:, 0] > 2 / 3) & (rest[:, 0] < 2 / 3 + 0.07)] = 1
+    noisy = noisy * 10 + 5   # arbitrary label values come back unchanged
+    assert ev.frame_assignment_error(noisy, part) > 0.05
+    assert ev.rigid_reconstruction_error(verts, noisy) > 1.0
+    refined = bd.refine_labels(verts, faces, noisy, method=method)
+    assert set(np.unique(refined)) <= {5, 15, 25}
+    assert ev.frame_assignment_error(refined, part) == 0
+    assert ev.rigid_reconstruction_error(verts, refined) == pytest.approx(0, abs=1e-6)
+
+
+def test_refinement_keeps_clusters_connected_and_count():
+    verts, faces, part = _three_part_animation()
+    rng = np.random.default_rng(3)
+    noisy = part.copy()
+    flip = rng.random(part.size) < 0.15
+    noisy[flip] = rng.integers(0, 3, flip.sum())
+    noisy = clean_labels(noisy, faces, min_fraction=0.02)
+    k = np.unique(noisy).size
+    refined = bd.refine_labels(verts, faces, noisy, swaps=2)
+    assert np.unique(refined).size <= k
+    # every cluster is one connected piece
+    assert np.unique(clean_labels(refined, faces, min_fraction=0)).size == np.unique(refined).size
+    assert ev.rigid_reconstruction_error(verts, refined) <= ev.rigid_reconstruction_error(verts, noisy)
+
+
+def test_swaps_fix_a_wrong_split():
+    # part 0 cut in two clusters, parts 1 and 2 in one: a split-merge move repairs it at
+    # once, while boundary moves alone need many rounds of migration
+    verts, faces, part = _three_part_animation()
+    rest = verts[0]
+    wrong = np.where(rest[:, 0] < 1 / 6, 0, np.where(rest[:, 0] < 1 / 3, 1, 2))
+    assert ev.frame_assignment_error(wrong, part) > 0.15
+    merges, splits, _ = bd._swap_candidates(verts, wrong, 3, mesh_edges(faces), 0)
+    assert merges[0][1:] == (0, 1)                  # the pair moving together
+    assert splits[0][1] == 2                        # the cluster holding two motions
+    plain = bd.refine_labels(verts, faces, wrong, iterations=1, swaps=0)
+    swapped = bd.refine_labels(verts, faces, wrong, iterations=1, swaps=2)
+    assert ev.frame_assignment_error(plain, part) > 0.05
+    assert ev.frame_assignment_error(swapped, part) == 0
+
+
+def test_merge_tolerance_merges_same_motion():
+    verts, faces, part = _three_part_animation()
+    rest = verts[0]
+    split = part.copy()
+    split[(part == 0) & (rest[:, 0] < 1 / 6)] = 3   # part 0 cut in two pieces
+    kept = bd.refine_labels(verts, faces, split)
+    assert np.unique(kept).size == 4
+    merged = bd.refine_labels(verts, faces, split, merge_tolerance=0.05)
+    assert np.unique(merged).size == 3
+    assert ev.frame_assignment_error(merged, part) == 0
+
+
+def test_none_and_validation():
+    verts, faces, part = _three_part_animation()
+    np.testing.assert_array_equal(bd.refine_labels(verts, faces, part, method="none"), part)
+    with pytest.raises(ValueError, match="method"):
+        bd.refine_labels(verts, faces, part, method="magic")
+    with pytest.raises(ValueError, match=r"labels \(n,\)"):
+        bd.refine_labels(verts, faces, part[:-1])
+
+
+def test_enforce_connected_joins_stray_piece():
+    _, faces = _strip(nx=10, ny=3)
+    edges = mesh_edges(faces)
+    lab = np.zeros(30, dtype=np.int64)
+    lab[15:] = 1
+    lab[3] = 1                      # a stray vertex of cluster 1 inside cluster 0
+    cost = np.zeros((30, 2))
+    out = bd.enforce_connected(lab, edges, cost)
+    assert out[3] == 0 and (out[15:] == 1).all()

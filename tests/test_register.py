@@ -1,0 +1,133 @@
+"""Registration, kd-tree and matching (issue 4). Seeded randomness, brute-force oracles."""
+import numpy as np
+import pytest
+
+from rigidseg import _core, matching, remesh
+from rigidseg.errors import InputError
+
+
+def ellipsoid(n_u=24, n_v=48, phase=0.0, axes=(1.0, 0.6, 0.35)):
+    verts = [[0, 0, 1], [0, 0, -1]]
+    for i in range(n_u):
+        th = np.pi * (i + 1) / (n_u + 1)
+        for j in range(n_v):
+            ph = 2 * np.pi * j / n_v + (phase * 0.5 if i % 2 else 0.0)
+            verts.append([np.sin(th) * np.cos(ph), np.sin(th) * np.sin(ph), np.cos(th)])
+    idx = lambda i, j: 2 + i * n_v + (j % n_v)  # noqa: E731
+    faces = []
+    for j in range(n_v):
+        faces += [[0, idx(0, j), idx(0, j + 1)], [1, idx(n_u - 1, j + 1), idx(n_u - 1, j)]]
+    for i in range(n_u - 1):
+        for j in range(n_v):
+            faces += [[idx(i, j), idx(i + 1, j), idx(i + 1, j + 1)], [idx(i, j), idx(i + 1, j + 1), idx(i, j + 1)]]
+    return np.array(verts) * np.array(axes), np.array(faces, dtype=np.int64)
+
+
+def rotation(angle, axis):
+    axis = np.asarray(axis, float) / np.linalg.norm(axis)
+    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * k @ k
+
+
+def test_kdtree_matches_brute_force_and_owns_points():
+    rng = np.random.default_rng(0)
+    pts = rng.random((400, 3))
+    q = rng.random((60, 3))
+    tree = _core.KdTree(pts)
+    expect = ((q[:, None] - pts[None]) ** 2).sum(-1)
+    pts[:] = 0.0  # the tree holds a copy
+    idx, d_sq = tree.nearest(q)
+    assert idx.dtype == np.int64 and d_sq.dtype == np.float64
+    np.testing.assert_array_equal(idx, expect.argmin(1))
+    np.testing.assert_allclose(d_sq, expect.min(1), atol=1e-14)
+    kidx, kd_sq = tree.k_nearest(q, 3)
+    np.testing.assert_allclose(kd_sq, np.sort(expect, 1)[:, :3], atol=1e-14)
+    with pytest.raises(ValueError, match="1 <= k"):
+        tree.k_nearest(q, 401)
+
+
+def test_rigidly_moved_retriangulated_mesh_registers_within_a_fraction_of_an_edge():
+    vs, fs = ellipsoid()
+    vt, ft = ellipsoid(22, 44, phase=1.0)
+    r, t = rotation(0.15, [0, 0.3, 1]), np.array([0.05, 0.02, -0.03])
+    vt = vt @ r.T + t
+    truth = vs @ r.T + t
+    m = matching.match_pair(vs, fs, vt, ft)
+    edge = remesh.mean_edge_length(vs, fs)
+    err = np.linalg.norm(m.registered - truth, axis=1) / edge
+    assert np.median(err) < 0.3
+    assert np.percentile(err, 90) < 0.5
+
+
+def test_maps_are_complete_valid_indices():
+    vs, fs = ellipsoid(12, 24)
+    vt, ft = ellipsoid(10, 20, phase=1.0)
+    m = matching.match_pair(vs, fs, vt * 1.01, ft)
+    assert m.forward.shape == (len(vs),) and m.backward.shape == (len(vt),)
+    assert m.forward.dtype == np.int64 and m.backward.dtype == np.int64
+    assert m.forward.min() >= 0 and m.forward.max() < len(vt)
+    assert m.backward.min() >= 0 and m.backward.max() < len(vs)
+    assert m.displacements.shape == vs.shape
+
+
+def test_register_rejects_bad_input():
+    vs, fs = ellipsoid(6, 12)
+    with pytest.raises(InputError, match=r"shape \(V, 3\)"):
+        matching.match_pair(vs[:, :2], fs, vs, fs)
+    with pytest.raises(InputError, match="iterations_per_level"):
+        matching.match_pair(vs, fs, vs, fs, matching.MatchOptions(iterations_per_level=0))
+
+
+def test_matches_roundtrip_and_validation(tmp_path):
+    vs, fs = ellipsoid(8, 16)
+    frames = [(vs, fs), (vs + 0.01, fs), (vs + 0.02, fs)]
+    ms = matching.match_sequence(frames)
+    path = matching.save_matches(tmp_path, ms)
+    with np.load(path) as z:
+        assert {"registered_0", "forward_0", "backward_0", "registered_1"} <= set(z.files)
+    back = matching.load_matches(tmp_path, frames)
+    for a, b in zip(ms, back):
+        np.testing.assert_array_equal(a.forward, b.forward)
+        np.testing.assert_allclose(a.registered, b.registered)
+    with pytest.raises(InputError, match="pairs for a sequence"):
+        matching.load_matches(tmp_path, frames + [(vs, fs)])
+
+
+def test_executor_gives_the_same_result_as_local():
+    from concurrent.futures import ThreadPoolExecutor
+
+    vs, fs = ellipsoid(8, 16)
+    frames = [(vs @ rotation(0.05 * k, [0, 0, 1]).T, fs) for k in range(4)]
+    local = matching.match_sequence(frames, matching.MatchOptions(threads=1))
+    with ThreadPoolExecutor(2) as ex:
+        other = list(matching.iter_matches(frames, matching.MatchOptions(threads=1), executor=ex))
+    for a, b in zip(local, other):
+        np.testing.assert_array_equal(a.forward, b.forward)
+        np.testing.assert_allclose(a.registered, b.registered)
+
+
+def test_chained_window_follows_a_rigid_motion():
+    vs, fs = ellipsoid(16, 32)
+    rs = [rotation(0.04 * k, [0.2, 0, 1]) for k in range(4)]
+    frames = [vs @ r.T for r in rs]
+    ms = matching.matches_from_displacements([(v, fs) for v in frames],
+                                             [frames[k + 1] - frames[k] for k in range(3)])
+    pos = matching.window_positions(frames, ms, 0, 4)
+    assert pos.shape == (3, len(vs), 3)
+    for j in range(3):
+        np.testing.assert_allclose(pos[j], frames[j + 1], atol=1e-9)
+
+
+def test_horse_remeshed_matching_error(shared_data):
+    from rigidseg.skinning import read_obj
+
+    files = sorted((shared_data / "horse-gallop").glob("*.obj"))
+    v0, f = read_obj(files[10])
+    v1, _ = read_obj(files[11])
+    a = remesh.retriangulate(v0, f, int(1.1 * len(v0)), seed=1)
+    b = remesh.retriangulate(v1, f, int(0.9 * len(v0)), seed=2)
+    m = matching.match_pair(a.vertices, a.faces, b.vertices, b.faces)
+    err = np.linalg.norm(m.registered - remesh.true_positions(a, v1, f), axis=1)
+    err /= remesh.mean_edge_length(b.vertices, b.faces)
+    assert np.median(err) <= 0.3
+    assert np.percentile(err, 90) <= 1.0

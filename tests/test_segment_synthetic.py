@@ -1,0 +1,102 @@
+"""The segmentation on sequences the package generates, with known parts."""
+import numpy as np
+import pytest
+
+import rigidseg
+from rigidseg import _core
+from rigidseg.evaluation import frame_assignment_error
+from rigidseg.synthetic import articulated_figure, two_boxes
+
+
+def assert_clusters_connected(labels, faces):
+    edges = _core.mesh_edges(faces, len(labels))
+    pieces = _core.connected_pieces(labels.astype(np.int64), edges)
+    for c in np.unique(labels[labels >= 0]):
+        assert len(np.unique(pieces[labels == c])) == 1, f"cluster {c} is not connected"
+
+
+@pytest.mark.parametrize("mode", ["global", "time-varying"])
+def test_two_boxes_split_exactly_at_the_seam(mode):
+    V, F, parts = two_boxes(num_frames=6)
+    seg = rigidseg.segment(V, faces=F, mode=mode)
+    for labels in seg.labels:
+        assert len(np.unique(labels)) == 2
+        left, right = labels[parts == 0], labels[parts == 1]
+        assert len(np.unique(left)) == 1 and len(np.unique(right)) == 1
+        assert left[0] != right[0]
+        assert set(np.unique(labels[parts == -1])) <= {left[0], right[0]}
+
+
+@pytest.fixture(scope="module")
+def figure():
+    return articulated_figure(num_vertices=3000, num_frames=24, seed=3)
+
+
+@pytest.mark.parametrize("mode", ["global", "time-varying"])
+def test_figure_parts_recovered(figure, mode):
+    seg = rigidseg.segment(figure.vertices, faces=figure.faces, mode=mode)
+    fae = [frame_assignment_error(l, figure.parts) for l in seg.labels]
+    assert max(fae) < 0.05, f"FAE per frame {np.round(fae, 3)}"
+    for labels in seg.labels:
+        assert_clusters_connected(labels, figure.faces)
+
+
+def test_figure_soft_skin_still_close(figure):
+    soft = articulated_figure(num_vertices=3000, num_frames=24, seed=3, blend=0.05)
+    seg = rigidseg.segment(soft.vertices, faces=soft.faces, mode="global")
+    assert frame_assignment_error(seg.labels[0], soft.parts) < 0.10
+
+
+def test_global_mode_motions_reproduce_the_rigid_parts(figure):
+    seg = rigidseg.segment(figure.vertices, faces=figure.faces, mode="global")
+    labels = seg.labels[0]
+    T = seg.global_transforms
+    assert T.shape == (len(seg.global_cluster_ids), len(seg), 4, 4)
+    # Moving frame 0 by each cluster's transform reproduces every frame (rigid parts),
+    # up to the joint vertices, which follow their parent part.
+    V0 = figure.vertices[0]
+    for f in (5, len(seg) - 1):
+        rec = np.empty_like(V0)
+        for c, cid in enumerate(seg.global_cluster_ids):
+            m = labels == cid
+            rec[m] = V0[m] @ T[c, f, :3, :3].T + T[c, f, :3, 3]
+        err = np.linalg.norm(rec - figure.vertices[f], axis=1)
+        assert np.median(err) < 1e-9
+    # Transforms to the next frame agree with the cumulative ones.
+    c = 0
+    step = seg.motions[0].to_next[c]
+    assert np.allclose(step, T[c, 1], atol=1e-9)
+
+
+def test_same_seed_same_labels_and_ids_are_never_reused(figure):
+    a = rigidseg.segment(figure.vertices, faces=figure.faces, mode="time-varying", seed=7)
+    b = rigidseg.segment(figure.vertices, faces=figure.faces, mode="time-varying", seed=7)
+    for la, lb in zip(a.labels, b.labels):
+        assert np.array_equal(la, lb)
+    created = [i for e in a.events if e["type"] == "split" for i in e["into"][1:]]
+    assert len(created) == len(set(created))
+
+
+def test_num_clusters_forces_exact_count(figure):
+    for K in (6, 10, 13):
+        seg = rigidseg.segment(figure.vertices, faces=figure.faces, mode="global", num_clusters=K)
+        assert seg.num_clusters[0] == K
+        assert_clusters_connected(seg.labels[0], figure.faces)
+
+
+def test_paper_distances_are_selectable(figure):
+    for distance in ("frobenius", "residual"):
+        seg = rigidseg.segment(figure.vertices, faces=figure.faces, mode="global", distance=distance)
+        assert frame_assignment_error(seg.labels[0], figure.parts) < 0.10
+
+
+def test_skipping_rigid_clusters_changes_cost_not_result(figure):
+    fast = rigidseg.segment(figure.vertices, faces=figure.faces, mode="global")
+    paper = rigidseg.segment(figure.vertices, faces=figure.faces, mode="global", skip_rigid=False)
+    assert frame_assignment_error(fast.labels[0], paper.labels[0]) < 0.02
+
+
+def test_frames_selection_and_window_truncation(figure):
+    seg = rigidseg.segment(figure.vertices, faces=figure.faces, mode="time-varying", frames="2:14:2")
+    assert len(seg) == 6 and seg.keys[0] == "frame_00002" and seg.keys[1] == "frame_00004"
+    assert seg.motions[-1].to_next is None and seg.motions[-2].to_next is not None
