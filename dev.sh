@@ -4,7 +4,8 @@
 # and is quick when that is already done.
 #
 #   bash dev.sh demo    set up, then run the built-in example
-#   bash dev.sh test    set up, then run every test (C++ under ctest, Python with pytest)
+#   bash dev.sh test    set up (with chromium for the viewer test), then run every test
+#                       (C++ under ctest, Python with pytest)
 #   bash dev.sh build   set up only
 #   bash dev.sh bench   set up (with the bench extra), then run the benchmarks in bench/
 set -euo pipefail
@@ -108,7 +109,7 @@ run_python_tests() {
 
 case "${1:-}" in
   demo) setup test; shift; "$VENV/bin/rigidseg" demo "$@" ;;
-  test) setup test; shift; run_cpp_tests; run_python_tests "$@" ;;
+  test) APT_PACKAGES+=(chromium); setup test; shift; run_cpp_tests; run_python_tests "$@" ;;
   build) setup test ;;
   bench) setup test,bench; shift; "$PY" "$ROOT/bench/run_all.py" "$@" ;;
   *) echo "usage: bash dev.sh demo|test|build|bench" >&2; exit 2 ;;

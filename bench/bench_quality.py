@@ -137,7 +137,7 @@ def posthoc_refine(vertices, faces, labels, mode, window, options):
         return refine_labels(vertices, faces, labels[0], edges=edges, **options)[None]
     out = np.empty_like(labels)
     n_frames = vertices.shape[0]
-    tv_options = dict(options, swaps=0)
+    tv_options = dict(options, swaps=0, iterations=min(int(options.get("iterations", 30)), 5))
     for k in range(n_frames):
         frames = np.arange(k, min(k + window, n_frames)) if k < n_frames - 1 else np.array([k - 1, k])
         ref = 0 if k < n_frames - 1 else 1

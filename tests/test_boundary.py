@@ -163,3 +163,18 @@ def test_enforce_connected_joins_stray_piece():
     cost = np.zeros((30, 2))
     out = bd.enforce_connected(lab, edges, cost)
     assert out[3] == 0 and (out[15:] == 1).all()
+
+
+def test_refine_with_params_hook():
+    import types
+
+    verts, faces, part = _three_part_animation()
+    rest = verts[0]
+    noisy = part.copy()
+    noisy[(rest[:, 0] > 1 / 3 - 0.07) & (rest[:, 0] < 1 / 3)] = 1
+    paper = types.SimpleNamespace(boundary="none")
+    np.testing.assert_array_equal(bd.refine_with_params(verts, faces, noisy, paper), noisy)
+    new = types.SimpleNamespace(boundary="graphcut", boundary_swaps=0)
+    assert ev.frame_assignment_error(bd.refine_with_params(verts, faces, noisy, new), part) == 0
+    window = bd.refine_with_params(verts[2:7], faces, noisy, new, time_varying=True)
+    assert ev.frame_assignment_error(window, part) == 0

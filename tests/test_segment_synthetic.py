@@ -100,3 +100,12 @@ def test_frames_selection_and_window_truncation(figure):
     seg = rigidseg.segment(figure.vertices, faces=figure.faces, mode="time-varying", frames="2:14:2")
     assert len(seg) == 6 and seg.keys[0] == "frame_00002" and seg.keys[1] == "frame_00004"
     assert seg.motions[-1].to_next is None and seg.motions[-2].to_next is not None
+
+
+def test_synthetic_meshes_are_closed_and_consistently_oriented():
+    for F, n in ((articulated_figure(num_vertices=1500, num_frames=2).faces, None), (two_boxes(2)[1], None)):
+        half = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+        # every directed half-edge once, and its opposite present: closed and oriented
+        assert len(np.unique(half, axis=0)) == len(half)
+        fwd = {tuple(h) for h in half}
+        assert all((b, a) in fwd for a, b in half)

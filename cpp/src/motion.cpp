@@ -158,7 +158,8 @@ ClusterMotions fit_cluster_motions(const Eigen::Ref<const RowMatrixX3d>& referen
   // One origin for all clusters keeps the moments additive (the union of two clusters
   // is the sum of their moments) and well conditioned.
   const Eigen::Vector3d origin = reference.colwise().mean().transpose();
-#pragma omp parallel for schedule(static)
+  // Serial on purpose: one pass is about a millisecond at 15k vertices, less than what
+  // waking an OpenMP team costs on a busy 2-core machine (measured: 10x slower).
   for (Index f = 0; f < m; ++f) {
     for (Index v = 0; v < n; ++v) {
       const Index c = labels[v];

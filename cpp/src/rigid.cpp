@@ -32,7 +32,8 @@ RigidFit fit_rigid(const PairMoments& m) {
   const Eigen::Matrix3d cov = m.sum_pq / n - cp * cq.transpose();
   const Eigen::Matrix3d scatter = m.sum_pp / n - cp * cp.transpose();
 
-  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(scatter);
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es;
+  es.compute(scatter);
   const Eigen::Vector3d ev = es.eigenvalues().cwiseMax(0.0);  // ascending
   // Affine rank of the source: eigenvalues that are not round-off relative to the
   // largest spread (and to the coordinates' magnitude, so a point far from the origin

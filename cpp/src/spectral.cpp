@@ -186,27 +186,33 @@ VectorXi absorb_small_pieces(const VectorXi& pieces, Index num_pieces,
   return out;
 }
 
+// Median of a copy (the input order is kept).
+double median_of(std::vector<double> values) {
+  if (values.empty()) return 0.0;
+  const size_t mid = values.size() / 2;
+  std::nth_element(values.begin(), values.begin() + static_cast<std::ptrdiff_t>(mid), values.end());
+  return values[mid];
+}
+
 // Join adjacent pieces whose shared boundary shows no motion discontinuity (see
-// SpectralOptions::min_cut_contrast), the lowest contrast first.
+// SpectralOptions::min_cut_contrast), the lowest contrast first. Medians, not means:
+// a piece that still contains other articulations has a few large distances inside
+// it, which must not hide the contrast of this boundary.
 VectorXi join_low_contrast(const VectorXi& pieces, Index num_pieces,
                            const Eigen::Ref<const RowMatrixX2i>& edges,
                            const Eigen::Ref<const Eigen::VectorXd>& distances, double min_contrast,
                            Index* joins) {
   std::vector<Index> owner(static_cast<size_t>(num_pieces));
   std::iota(owner.begin(), owner.end(), Index{0});
-  std::vector<double> inner_sum(static_cast<size_t>(num_pieces), 0.0);
-  std::vector<Index> inner_count(static_cast<size_t>(num_pieces), 0);
-  std::map<std::pair<Index, Index>, std::pair<double, Index>> cut;
+  std::vector<std::vector<double>> inner(static_cast<size_t>(num_pieces));
+  std::map<std::pair<Index, Index>, std::vector<double>> cut;
   for (Index e = 0; e < edges.rows(); ++e) {
     Index a = pieces[edges(e, 0)], b = pieces[edges(e, 1)];
     if (a == b) {
-      inner_sum[a] += distances[e];
-      ++inner_count[a];
+      inner[a].push_back(distances[e]);
     } else {
       if (a > b) std::swap(a, b);
-      auto& c = cut[{a, b}];
-      c.first += distances[e];
-      ++c.second;
+      cut[{a, b}].push_back(distances[e]);
     }
   }
   *joins = 0;
@@ -215,10 +221,9 @@ VectorXi join_low_contrast(const VectorXi& pieces, Index num_pieces,
     double lowest = std::numeric_limits<double>::infinity();
     std::pair<Index, Index> best{-1, -1};
     for (const auto& [ab, c] : cut) {
-      const auto [a, b] = ab;
-      const double inner = (inner_sum[a] + inner_sum[b]) /
-                           static_cast<double>(std::max<Index>(1, inner_count[a] + inner_count[b]));
-      const double contrast = (c.first / static_cast<double>(c.second)) / std::max(inner, floor);
+      std::vector<double> both = inner[ab.first];
+      both.insert(both.end(), inner[ab.second].begin(), inner[ab.second].end());
+      const double contrast = median_of(c) / std::max(median_of(std::move(both)), floor);
       if (contrast < lowest) {
         lowest = contrast;
         best = ab;
@@ -226,18 +231,18 @@ VectorXi join_low_contrast(const VectorXi& pieces, Index num_pieces,
     }
     if (!(lowest < min_contrast)) break;
     const auto [a, b] = best;  // fold b into a
-    const auto cab = cut[best];
+    std::vector<double> joined = std::move(cut[best]);
     cut.erase(best);
     owner[b] = a;
-    inner_sum[a] += inner_sum[b] + cab.first;
-    inner_count[a] += inner_count[b] + cab.second;
-    std::map<std::pair<Index, Index>, std::pair<double, Index>> updated;
-    for (const auto& [xy, c] : cut) {
+    inner[a].insert(inner[a].end(), inner[b].begin(), inner[b].end());
+    inner[a].insert(inner[a].end(), joined.begin(), joined.end());
+    inner[b].clear();
+    std::map<std::pair<Index, Index>, std::vector<double>> updated;
+    for (auto& [xy, c] : cut) {
       Index x = xy.first == b ? a : xy.first, y = xy.second == b ? a : xy.second;
       if (x > y) std::swap(x, y);
       auto& u = updated[{x, y}];
-      u.first += c.first;
-      u.second += c.second;
+      u.insert(u.end(), c.begin(), c.end());
     }
     cut.swap(updated);
     ++*joins;

@@ -40,7 +40,8 @@ from scipy.sparse.csgraph import breadth_first_order, connected_components, maxi
 from rigidseg.evaluation import best_rigid_motions
 from rigidseg.truth import mesh_edges
 
-__all__ = ["METHODS", "cluster_motions", "motion_costs", "refine_labels", "enforce_connected"]
+__all__ = ["METHODS", "cluster_motions", "motion_costs", "refine_labels", "refine_with_params",
+           "enforce_connected"]
 
 METHODS = ("none", "naive", "graphcut")
 
@@ -469,3 +470,44 @@ def refine_labels(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray, *
     out = values[lab].astype(np.int64)
     out[~valid] = labels[~valid]
     return out
+
+
+def refine_with_params(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray, params, *,
+                       time_varying: bool = False, reference: int = 0,
+                       edges: Optional[np.ndarray] = None) -> np.ndarray:
+    """The pipeline's hook: :func:`refine_labels` with the options of a ``Params``.
+
+    Reads ``params.boundary`` (``"graphcut"``, ``"naive"``; anything else -- ``"none"``, or
+    the pipeline's own per-window ``"motion"`` -- returns the labels unchanged) and
+    ``boundary_smoothness`` (0.05), ``boundary_iterations`` (30), ``boundary_band`` (2),
+    ``boundary_swaps`` (10), ``boundary_merge_tolerance`` (0), with those defaults when a
+    field is absent. In time-varying mode (``time_varying=True``: one frame's window,
+    label ids that must persist) split-merge moves and merging are off and at most 5
+    rounds are run.
+
+    Parameters
+    ----------
+    vertices : numpy.ndarray ``(F, n, 3)`` the frames covered (sequence or window).
+    faces : numpy.ndarray ``(m, 3)``.
+    labels : numpy.ndarray ``(n,)``.
+    params : rigidseg.Params
+    time_varying : bool
+    reference : int
+        Frame of ``vertices`` the motions start from.
+    edges : numpy.ndarray, optional
+
+    Returns
+    -------
+    numpy.ndarray ``(n,)`` int64, the same label values.
+    """
+    method = getattr(params, "boundary", "graphcut")
+    if method not in ("graphcut", "naive"):
+        return np.asarray(labels).astype(np.int64)
+    iterations = int(getattr(params, "boundary_iterations", 30))
+    options = dict(method=method, smoothness=float(getattr(params, "boundary_smoothness", 0.05)),
+                   iterations=min(iterations, 5) if time_varying else iterations,
+                   band=int(getattr(params, "boundary_band", 2)),
+                   swaps=0 if time_varying else int(getattr(params, "boundary_swaps", 10)),
+                   merge_tolerance=0.0 if time_varying else
+                   float(getattr(params, "boundary_merge_tolerance", 0.0)))
+    return refine_labels(vertices, faces, labels, reference=reference, edges=edges, **options)

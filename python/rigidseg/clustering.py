@@ -300,9 +300,6 @@ def reassign_boundary(ctx: FrameContext, state: ClusterState, params: Params, sw
         state.labels[bv[first]] = ids[bc[first]]
         moved_total += int(first.sum())
         enforce_connectivity(state, edges, ctx.min_vertices)
-    if moved_total:
-        for cid in list(state.confirmed):
-            state.confirmed.pop(cid)
     return moved_total
 
 

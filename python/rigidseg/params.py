@@ -13,6 +13,7 @@ from .errors import InputError
 MODES = ("time-varying", "global")
 SEQUENCE_KINDS = ("auto", "dynamic", "unconstrained")
 DISTANCES = ("log", "frobenius", "residual")
+MOTIONS = ("cumulative", "incremental")
 LENGTH_UNITS = ("auto", "bbox", "edge")
 EIGENGAP_MODES = ("relative", "absolute")
 BOUNDARY_MODES = ("motion", "none")
@@ -32,6 +33,12 @@ class Params:
         count and faces.
     window : int
         Frames per time window (k .. k+window-1), truncated at the end (paper: 5).
+    motion : {"cumulative", "incremental"}
+        How the window's motions are compared. ``cumulative`` (the paper): one-ring fits
+        from frame k to each frame k+j, d_ij summed over j. ``incremental``: one-ring
+        fits between consecutive frames only, d_ij summed over the window's consecutive
+        pairs; each pair is computed once and reused by the next w-1 windows (about
+        w-1 times less work per frame).
     distance : {"log", "frobenius", "residual"}
         Distance between rigid motions (paper Section 6.3.2).
     length_unit : {"auto", "bbox", "edge"}
@@ -82,6 +89,7 @@ class Params:
     mode: str = "time-varying"
     sequence: str = "auto"
     window: int = 5
+    motion: str = "cumulative"
     distance: str = "log"
     length_unit: str = "auto"
     eps: float = 1e-3
@@ -105,6 +113,7 @@ class Params:
         _choice("mode", self.mode, MODES)
         _choice("sequence", self.sequence, SEQUENCE_KINDS)
         _choice("distance", self.distance, DISTANCES)
+        _choice("motion", self.motion, MOTIONS)
         _choice("length_unit", self.length_unit, LENGTH_UNITS)
         _choice("eigengap_mode", self.eigengap_mode, EIGENGAP_MODES)
         _choice("boundary", self.boundary, BOUNDARY_MODES)

@@ -84,6 +84,9 @@ def segment(
     params: Optional[Params] = None,
     progress: Optional[ProgressCallback] = None,
     faces: Optional[np.ndarray] = None,
+    matches=None,
+    displacements=None,
+    executor=None,
     **overrides,
 ) -> Segmentation:
     """Segment a mesh sequence into rigidly moving parts.
@@ -100,6 +103,15 @@ def segment(
         Called after each frame.
     faces : (F, 3) array, optional
         Faces, when ``sequence`` is a vertex array.
+    matches : path or list of PairMatch, optional
+        Unconstrained sequences: precomputed matches (``rigidseg match`` writes
+        ``DIR/matches.npz``) instead of the registration; implies an unconstrained run.
+    displacements : path or list of arrays, optional
+        Unconstrained sequences: external displacements (``disp_k`` of frame k towards
+        k+1) instead of the registration; implies an unconstrained run.
+    executor : concurrent.futures.Executor, optional
+        Runs the registrations of an unconstrained sequence (default: a local thread
+        pool), e.g. a Dask ``client.get_executor()``.
     **overrides
         Any :class:`Params` field, e.g. ``window=7``.
 
@@ -125,8 +137,14 @@ def segment(
         raise InputError(f"{seq.source}: a sequence needs at least 2 frames, it has {len(seq)}")
     if params.window > len(seq):
         raise InputError(f"window {params.window} is larger than the sequence ({len(seq)} frames)")
+    matching = {"matches": matches, "displacements": displacements, "executor": executor}
+    if matches is not None or displacements is not None:
+        if params.sequence == "dynamic":
+            raise InputError("matches and displacements are for unconstrained sequences "
+                             "(use --sequence unconstrained or auto)")
+        return _unconstrained(seq, params, progress, reason=None, **matching)
     if params.sequence == "unconstrained":
-        return _unconstrained(seq, params, progress, reason=None)
+        return _unconstrained(seq, params, progress, reason=None, **matching)
     try:
         return _segment_dynamic(seq, params, progress)
     except ConnectivityChanged as change:
@@ -135,10 +153,10 @@ def segment(
                 f"{change.where}: {change.why}; a dynamic sequence needs the first frame's vertex count "
                 "and faces in every frame (use --sequence unconstrained or auto)"
             ) from None
-        return _unconstrained(seq, params, progress, reason=change)
+        return _unconstrained(seq, params, progress, reason=change, **matching)
 
 
-def _unconstrained(seq: MeshSequence, params: Params, progress, reason) -> Segmentation:
+def _unconstrained(seq: MeshSequence, params: Params, progress, reason, **matching) -> Segmentation:
     try:
         from .unconstrained import segment_unconstrained
     except ImportError:
@@ -147,7 +165,7 @@ def _unconstrained(seq: MeshSequence, params: Params, progress, reason) -> Segme
             f"{seq.source}: unconstrained mesh sequences (each frame its own connectivity){where} "
             "are not supported by this version of rigidseg"
         ) from None
-    return segment_unconstrained(seq, params, progress)
+    return segment_unconstrained(seq, params, progress, **matching)
 
 
 def _segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[ProgressCallback]) -> Segmentation:
@@ -186,6 +204,7 @@ def _segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[Progr
             cache.append(V)
         return V
 
+    motion_field = WindowDistances(topology, edges, params, length_unit)
     window: deque = deque()
     read_next = 0
     labels_out: List[np.ndarray] = []
@@ -200,8 +219,7 @@ def _segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[Progr
                 ref = window[0]
                 targets = np.concatenate(list(window)[1:], axis=0)
                 with timer("motion"):
-                    d = _core.window_edge_distances(topology, ref, targets, edges, params.distance,
-                                                    length_unit, True)
+                    d = motion_field.window_distances(k, window)
                 distance_sum += d
                 ctx = frame_context(k, seq.keys[k], ref, targets, edges, d, params, length_unit,
                                     mean_edge, num_valid)
@@ -228,6 +246,7 @@ def _segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[Progr
                 global_ids, global_T, motions_out = _global_motions(read, N, state.labels)
             labels_out = [state.labels.astype(np.int32)] * N
     finally:
+        frames.close()  # stop the read-ahead thread (OpenMesh reads must not overlap the fallback's)
         if cache is not None:
             cache.close()
 
@@ -247,6 +266,43 @@ def resolve_length_unit(params: Params, bbox_diagonal: float, mean_edge: float) 
     if unit == "auto":
         unit = "edge" if params.distance == "residual" else "bbox"
     return bbox_diagonal if unit == "bbox" else mean_edge
+
+
+class WindowDistances:
+    """Per-edge motion distances of the window starting at frame k (Params.motion).
+
+    ``cumulative`` fits every one-ring from frame k to each later window frame;
+    ``incremental`` fits consecutive frames only and keeps each pair's distances until
+    the window slides past it, so each frame costs one fit per vertex.
+    """
+
+    def __init__(self, topology, edges: np.ndarray, params: Params, length_unit: float):
+        self.topology, self.edges, self.params, self.unit = topology, edges, params, length_unit
+        self.pairs: Dict[int, np.ndarray] = {}  # m -> distances of the pair (m, m+1)
+
+    def _pair(self, frames: List[np.ndarray], first: int, m: int) -> np.ndarray:
+        if m not in self.pairs:
+            a, b = frames[m - first], frames[m - first + 1]
+            self.pairs[m] = _core.window_edge_distances(self.topology, a, b, self.edges,
+                                                        self.params.distance, self.unit, True)
+        return self.pairs[m]
+
+    def window_distances(self, k: int, window) -> np.ndarray:
+        frames = list(window)
+        if self.params.motion == "cumulative":
+            targets = np.concatenate(frames[1:], axis=0)
+            return _core.window_edge_distances(self.topology, frames[0], targets, self.edges,
+                                               self.params.distance, self.unit, True)
+        for old in [m for m in self.pairs if m < k]:
+            del self.pairs[old]
+        total = np.zeros(len(self.edges))
+        pairs = len(frames) - 1
+        for m in range(k, k + pairs):
+            total += self._pair(frames, k, m)
+        # Same scale as the cumulative distance for a steady motion (relative motion
+        # growing like j over the window: sum of j^2 against `pairs` equal steps), so
+        # eps and the thresholds keep their meaning in both modes.
+        return total * (sum(j * j for j in range(1, pairs + 1)) / pairs)
 
 
 def segment_step(ctx: FrameContext, state: ClusterState, params: Params, timer: Optional[Timer] = None) -> None:

@@ -57,7 +57,10 @@ def read_obj(path: PathLike) -> Tuple[np.ndarray, np.ndarray]:
     """Read the vertices and faces of a Wavefront OBJ file.
 
     Only ``v`` and ``f`` records are used; ``f`` entries may carry ``/vt/vn`` parts and
-    negative (relative) indices; polygons are fan-triangulated.
+    negative (relative) indices; polygons are fan-triangulated. The vertex order is the
+    file's (the skinning weights index it) and coordinates stay float64:
+    :func:`rigidseg.io.read_mesh` (OpenMesh) stores single precision, which moves the
+    shared characters' vertices by up to 2e-7 and would blur the 1e-6 joint-set test.
 
     Parameters
     ----------

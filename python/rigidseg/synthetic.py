@@ -96,8 +96,10 @@ def _slab_mesh(h: float):
     pad = np.zeros((nx + 2, ny + 2), dtype=bool)
     pad[1:-1, 1:-1] = inside
     walls = []
-    for (di, dj), (p0, p1) in {(-1, 0): ((0, 1), (0, 0)), (1, 0): ((1, 0), (1, 1)),
-                               (0, -1): ((0, 0), (1, 0)), (0, 1): ((1, 1), (0, 1))}.items():
+    # Each wall runs against the top face's boundary half-edge, so every edge has two
+    # opposite half-edges (a consistently oriented, manifold surface).
+    for (di, dj), (p0, p1) in {(-1, 0): ((0, 0), (0, 1)), (1, 0): ((1, 1), (1, 0)),
+                               (0, -1): ((1, 0), (0, 0)), (0, 1): ((0, 1), (1, 1))}.items():
         out = inside & ~pad[1 + di:nx + 1 + di, 1 + dj:ny + 1 + dj]
         i, j = np.nonzero(out)
         u = index[i + p0[0], j + p0[1]]

@@ -28,8 +28,8 @@ struct SpectralOptions {
   double eigengap_threshold = 20.0;  ///< split only if the best score reaches it
   Index min_cluster_vertices = 1;    ///< pieces smaller than this are absorbed
   /// Adjacent pieces whose shared boundary is no motion discontinuity are joined again:
-  /// contrast = mean distance on their shared edges / mean distance on the edges inside
-  /// them; pairs under this contrast merge (lowest first). 0 disables the test (paper).
+  /// contrast = median distance on their shared edges / median distance on the edges
+  /// inside them; pairs under this contrast merge (lowest first). 0 disables the test.
   double min_cut_contrast = 0.0;
   std::uint64_t seed = 0;            ///< k-means++ seeding
   int kmeans_restarts = 4;           ///< best of this many seeded runs (lowest inertia)

@@ -21,7 +21,7 @@ def add_parser(sub) -> None:
     p.add_argument("--frames", type=int, default=40, help="number of frames (default 40)")
     p.add_argument("--seed", type=int, default=0, help="seed of the figure's motion")
     p.add_argument("--blend", type=float, default=0.0, help="soft-skin width at joints (0: rigid parts)")
-    p.add_argument("--out", help="also save the global-mode result (and the frames as OBJ) here")
+    p.add_argument("--out", help="also save the global-mode result here (with its frames as frames.npz)")
     p.add_argument("--overwrite", action="store_true")
     p.set_defaults(run=run)
 
@@ -58,6 +58,16 @@ def run(args) -> int:
         overlap = 100.0 * np.mean(labels[mine] == c) if c is not None else 0.0
         print(f"{name:<15} {int(mine.sum()):>8}  {('-' if c is None else str(c)):>7}  {overlap:6.1f}%")
     if args.out:
-        seg.save(args.out, overwrite=args.overwrite)
-        print(f"\nglobal result saved to {args.out}")
+        from pathlib import Path
+
+        from ..atomic import atomic_file
+
+        out = Path(args.out)
+        # The frames go beside the result, and summary.json points at them, so that
+        # view/render/export/evaluate find the geometry without --input.
+        seg.source = str(out.resolve() / "frames.npz")
+        seg.save(out, overwrite=args.overwrite)
+        with atomic_file(out / "frames.npz") as fh:
+            np.savez(fh, vertices=V, faces=F, parts=fig.parts)
+        print(f"\nglobal result saved to {out} (frames in {out / 'frames.npz'})")
     return 0

@@ -11,6 +11,7 @@ EXAMPLES = """examples:
   rigidseg segment capture/ --out result/
   rigidseg segment 'frames/*.ply' --out result/ --mode global --num-clusters 12
   rigidseg segment capture/ --out again/ --params result/summary.json --overwrite
+  rigidseg match capture/ --out matches/ && rigidseg segment capture/ --matches matches/ --out result/
 """
 
 # CLI flag -> Params field, with the type argparse converts to.
@@ -25,6 +26,7 @@ FLAGS = [
     ("--max-clusters", "max_clusters", int, "most parts one spectral split may create"),
     ("--num-clusters", "num_clusters", int, "global mode: end with exactly K clusters"),
     ("--distance", "distance", str, "log | frobenius | residual"),
+    ("--motion", "motion", str, "cumulative (paper) | incremental (consecutive frames, faster)"),
     ("--length-unit", "length_unit", str, "auto | bbox | edge"),
     ("--eps", "eps", float, "edge weight 1/(d + eps)"),
     ("--rigid-tolerance", "rigid_tolerance", float, "skip splitting clusters this rigid (mean edge lengths)"),
@@ -45,6 +47,12 @@ def add_parser(sub) -> None:
         p.add_argument(flag, dest=field, type=kind, default=None, help=text)
     p.add_argument("--no-skip-rigid", dest="skip_rigid", action="store_false", default=None,
                    help="run the spectral split on every cluster, even rigid ones (the paper's behaviour)")
+    p.add_argument("--matches", metavar="DIR",
+                   help="unconstrained sequences: read DIR/matches.npz (from `rigidseg match`) "
+                        "instead of registering the frames")
+    p.add_argument("--displacements", metavar="FILE.npz",
+                   help="unconstrained sequences: per-vertex displacements disp_k of frame k "
+                        "towards k+1 (external motion, e.g. scene flow) instead of the registration")
     p.add_argument("--params", help="start from the parameters of an earlier run (its summary.json)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing result folder")
     p.add_argument("--export-meshes", action="store_true", help="also write meshes/<frame>.ply coloured by cluster")
@@ -74,7 +82,10 @@ def run(args) -> int:
     if out.exists() and not args.overwrite:
         raise InputError(f"{out}: already exists (use --overwrite to replace it)")
     sequence = load_sequence(args.input)
-    seg = segment(sequence, params=params, progress=ProgressBar(enabled=args.progress))
+    if args.matches and args.displacements:
+        raise InputError("give either --matches or --displacements, not both")
+    seg = segment(sequence, params=params, progress=ProgressBar(enabled=args.progress),
+                  matches=args.matches, displacements=args.displacements)
     seg.save(out, overwrite=args.overwrite, export_meshes=args.export_meshes,
              sequence=sequence.select(params.frames))
     if not args.quiet:

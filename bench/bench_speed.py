@@ -1,0 +1,178 @@
+"""Speed and memory of the segmentation (issue 2), with Dem Bones as the peer.
+
+Cases, each in both modes, median of ``--repeats`` runs:
+
+* horse-gallop (48 x 8,431) and the procedural figure at 15k vertices (200 frames,
+  seed 0), already in memory: seconds per stage and frames per second, for the paper's
+  cumulative motions and the incremental ones;
+* the same 15k sequence as a folder of OBJ files: the whole ``rigidseg segment`` command
+  against the time OpenMesh takes just to read the files, and peak memory (RSS) for 50
+  and 200 frames (it must not grow with the number of frames);
+* Dem Bones in rigid mode (``py-dem-bones``: ``solve_skinning(V[0], V, K, faces=F,
+  max_influences=1, iterations=30)`` with rigidseg's K) on the same sequences, in the
+  same run, as the frames-per-second ratio.
+
+    python bench/bench_speed.py --data ../shared/data --json bench/results/speed.json
+    python bench/bench_speed.py --quick        # fewer frames and repeats
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import pathlib
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+HERE = pathlib.Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+from bench_quality import dem_bones_labels, machine_info, read_horse  # noqa: E402
+
+
+def timed(fn, repeats):
+    """Median seconds of ``repeats`` calls, and the last result."""
+    seconds, result = [], None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        result = fn()
+        seconds.append(time.perf_counter() - t0)
+    return statistics.median(seconds), result
+
+
+def write_obj_folder(folder: pathlib.Path, V: np.ndarray, F: np.ndarray) -> None:
+    folder.mkdir(parents=True, exist_ok=True)
+    face_lines = "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in F)
+    for i, v in enumerate(V):
+        with open(folder / f"frame_{i:04d}.obj", "w") as fh:
+            fh.write("".join(f"v {x:.9g} {y:.9g} {z:.9g}\n" for x, y, z in v))
+            fh.write(face_lines)
+
+
+def child_segment(folder: str, mode: str, out: str) -> None:
+    """Run the CLI in this process and print seconds and peak RSS as JSON."""
+    from rigidseg.cli import main
+
+    t0 = time.perf_counter()
+    code = main(["segment", folder, "--out", out, "--mode", mode, "--overwrite", "--quiet"])
+    seconds = time.perf_counter() - t0
+    rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(json.dumps({"code": code, "seconds": seconds, "peak_rss_mb": rss_mb}))
+
+
+def run_child(folder, mode, out):
+    r = subprocess.run([sys.executable, __file__, "--child", str(folder), mode, str(out)],
+                       capture_output=True, text=True)
+    if r.returncode != 0:
+        raise RuntimeError(r.stderr)
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+def bench_in_memory(name, V, F, repeats, rows, dem_bones=True):
+    import rigidseg
+
+    frames = V.shape[0]
+    for mode in ("time-varying", "global"):
+        for motion in ("cumulative", "incremental"):
+            secs, seg = timed(lambda: rigidseg.segment(V, faces=F, mode=mode, motion=motion), repeats)
+            rows.append({"case": name, "input": "memory", "method": f"rigidseg {mode} {motion}",
+                         "frames": frames, "vertices": V.shape[1], "K": max(seg.num_clusters),
+                         "seconds": secs, "fps": frames / secs,
+                         "stages": {k: round(v, 3) for k, v in seg.timings.items()}})
+            print(_fmt(rows[-1]), flush=True)
+    if dem_bones:
+        K = rows[-1]["K"]  # rigidseg's global K
+        secs, _ = timed(lambda: dem_bones_labels(V, F, K), max(1, repeats // 2))
+        rows.append({"case": name, "input": "memory", "method": "Dem Bones rigid", "frames": frames,
+                     "vertices": V.shape[1], "K": K, "seconds": secs, "fps": frames / secs})
+        print(_fmt(rows[-1]), flush=True)
+
+
+def bench_folder(V, F, repeats, rows, scratch: pathlib.Path):
+    from rigidseg.io import load_sequence, read_mesh
+
+    for frames in (50, V.shape[0]):
+        folder = scratch / f"objs_{frames}"
+        write_obj_folder(folder, V[:frames], F)
+        seq = load_sequence(str(folder))
+        read_secs, _ = timed(lambda: [read_mesh(p) for p in seq.paths], repeats)
+        rows.append({"case": "figure-15k", "input": f"folder ({frames} OBJ)", "method": "OpenMesh read only",
+                     "frames": frames, "vertices": V.shape[1], "seconds": read_secs, "fps": frames / read_secs})
+        print(_fmt(rows[-1]), flush=True)
+        for mode in ("time-varying", "global"):
+            runs = [run_child(folder, mode, scratch / "out") for _ in range(repeats)]
+            secs = statistics.median(r["seconds"] for r in runs)
+            rows.append({"case": "figure-15k", "input": f"folder ({frames} OBJ)", "method": f"rigidseg segment {mode}",
+                         "frames": frames, "vertices": V.shape[1], "seconds": secs, "fps": frames / secs,
+                         "vs_read": secs / read_secs,
+                         "peak_rss_mb": max(r["peak_rss_mb"] for r in runs)})
+            print(_fmt(rows[-1]), flush=True)
+
+
+def _fmt(r):
+    extra = ""
+    if "vs_read" in r:
+        extra += f"  {r['vs_read']:.2f}x read time"
+    if "peak_rss_mb" in r:
+        extra += f"  peak {r['peak_rss_mb']:.0f} MB"
+    k = f"K={r['K']:<3}" if r.get("K") is not None else "     "
+    return (f"{r['case']:<12} {r['input']:<18} {r['method']:<36} {r['frames']:>4}x{r['vertices']:<6} {k} "
+            f"{r['seconds']:8.2f} s {r['fps']:8.1f} fps{extra}")
+
+
+def ratios(rows):
+    out = {}
+    for case in {r["case"] for r in rows}:
+        db = [r for r in rows if r["case"] == case and r["method"] == "Dem Bones rigid"]
+        if not db:
+            continue
+        for r in rows:
+            if r["case"] == case and r["method"].startswith("rigidseg") and r["input"] == "memory":
+                out[f"{case}: {r['method']} / Dem Bones fps"] = round(r["fps"] / db[0]["fps"], 2)
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--data", default=os.environ.get("RIGIDSEG_DATA", str(HERE.parent.parent / "shared" / "data")))
+    ap.add_argument("--json", default=str(HERE / "results" / "speed.json"))
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--quick", action="store_true", help="60 frames, 1 repeat")
+    ap.add_argument("--no-dem-bones", action="store_true")
+    ap.add_argument("--child", nargs=3, help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.child:
+        child_segment(*args.child)
+        return 0
+    from rigidseg.synthetic import articulated_figure
+
+    repeats = 1 if args.quick else args.repeats
+    frames = 60 if args.quick else 200
+    rows = []
+    print("machine:", json.dumps(machine_info()))
+    horse = pathlib.Path(args.data) / "horse-gallop"
+    if horse.is_dir():
+        V, F = read_horse(horse)
+        bench_in_memory("horse-gallop", V, F, repeats, rows, not args.no_dem_bones)
+    fig = articulated_figure(num_vertices=15000, num_frames=frames, seed=0)
+    bench_in_memory("figure-15k", fig.vertices, fig.faces, repeats, rows, not args.no_dem_bones)
+    with tempfile.TemporaryDirectory(prefix="rigidseg-bench-") as scratch:
+        bench_folder(fig.vertices, fig.faces, repeats, rows, pathlib.Path(scratch))
+    result = {"machine": machine_info(), "repeats": repeats, "rows": rows, "ratios": ratios(rows)}
+    print("\nratios:")
+    for k, v in result["ratios"].items():
+        print(f"  {k}: {v}")
+    out = pathlib.Path(args.json)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(result, indent=1))
+    print(f"\nwritten {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

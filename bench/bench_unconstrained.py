@@ -1,0 +1,198 @@
+"""Unconstrained sequences (issue 4): segmentation quality of re-meshed animations against
+the same animation as a dynamic mesh, and whole-pipeline speed.
+
+Datasets (every frame re-triangulated on its own by ``rigidseg.remesh.retriangulate`` at
+0.8-1.25x the original vertex count, truth carried through):
+
+* horse-gallop (no ground truth): the unconstrained labels are compared with the dynamic
+  result mapped through the re-meshing truth (each new vertex takes the dynamic label of
+  its source point), "FAE vs dynamic";
+* a skinned animation (``rigidseg.skinning``, default cylinder/poses-1) with its optimal
+  segmentation (``rigidseg.truth``): FAE of the dynamic run and of the unconstrained run,
+  both against the truth carried through the re-meshing.
+
+Both modes, default parameters. Speed: whole time-varying pipeline (registration in the
+executor + segmentation) on a 15k-vertex unconstrained sequence (horse frames
+re-triangulated at 15k vertices), frames per second, median of ``--repeats``.
+
+    python bench/bench_unconstrained.py --data ../shared/data
+    python bench/bench_unconstrained.py --horse-frames 0:12 --speed-frames 8 --repeats 1
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import pathlib
+import sys
+import time
+
+import numpy as np
+
+HERE = pathlib.Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+
+
+def remeshed(frames, faces, seed=0, size=None):
+    from rigidseg import remesh
+
+    out = []
+    for k, v in enumerate(frames):
+        rng = np.random.default_rng([seed, k])
+        n = int(rng.uniform(0.8, 1.25) * (size or len(v)))
+        out.append(remesh.retriangulate(v, faces, n, seed=int(rng.integers(2 ** 31)), oversample=3))
+    return out
+
+
+def fae_frames(labels, truth):
+    from rigidseg.evaluation import frame_assignment_error
+
+    return [frame_assignment_error(np.asarray(l, dtype=np.int64), np.asarray(t, dtype=np.int64))
+            for l, t in zip(labels, truth)]
+
+
+def summary(fae):
+    return {"fae_worst": float(np.max(fae)), "fae_mean": float(np.mean(fae))}
+
+
+def run(seq, **kw):
+    import rigidseg
+
+    t0 = time.perf_counter()
+    seg = rigidseg.segment(seq, **kw)
+    return seg, time.perf_counter() - t0
+
+
+def bench_horse(data, frames_sel, log):
+    from rigidseg import remesh
+    from rigidseg.io import load_sequence
+
+    seq = load_sequence(str(data / "horse-gallop"), frames=frames_sel)
+    V = np.stack([seq.read(i)[0] for i in range(len(seq))])
+    F = seq.read(0)[1]
+    t0 = time.perf_counter()
+    frs = remeshed(V, F, seed=1)
+    log(f"horse-gallop: {len(frs)} frames re-meshed in {time.perf_counter() - t0:.1f} s")
+    unc = [(fr.vertices, fr.faces) for fr in frs]
+    rows = []
+    for mode in ("global", "time-varying"):
+        dyn, t_dyn = run(V, faces=F, mode=mode)
+        ref = [remesh.carry_labels(fr, dyn.labels[k], F) for k, fr in enumerate(frs)]
+        seg, t_unc = run(unc, mode=mode)
+        fae = fae_frames(seg.labels, ref)
+        rows.append({"dataset": "horse-gallop", "mode": mode, "frames": len(frs),
+                     "vertices": int(np.mean([len(v) for v, _ in unc])),
+                     "dynamic": {"clusters": float(np.mean(dyn.num_clusters)), "seconds": t_dyn,
+                                 "fae_worst": None, "fae_mean": None},
+                     "unconstrained": {"clusters": float(np.mean(seg.num_clusters)), "seconds": t_unc,
+                                       **summary(fae)},
+                     "note": "unconstrained FAE against the dynamic result (no ground truth)"})
+        log(format_rows(rows[-1:], header=False))
+    return rows
+
+
+def bench_skinned(data, name, log):
+    from rigidseg import remesh
+    from rigidseg.skinning import make_animation
+    from rigidseg.truth import ground_truth
+
+    character, poses = name.split("/")
+    anim = make_animation(data / "skinned" / character, poses)
+    gt = ground_truth(anim.vertices, anim.transforms, anim.faces, anim.smooth_weights, anim.bones, oracle=False)
+    frs = remeshed(anim.vertices, anim.faces, seed=2)
+    unc = [(fr.vertices, fr.faces) for fr in frs]
+    rows = []
+    for mode in ("global", "time-varying"):
+        truth = [gt.global_labels] * len(frs) if mode == "global" else list(gt.tv_labels)
+        dyn, t_dyn = run(anim.vertices, faces=anim.faces, mode=mode)
+        seg, t_unc = run(unc, mode=mode)
+        carried = [remesh.carry_labels(fr, truth[k], anim.faces) for k, fr in enumerate(frs)]
+        rows.append({"dataset": name, "mode": mode, "frames": len(frs),
+                     "vertices": int(np.mean([len(v) for v, _ in unc])),
+                     "dynamic": {"clusters": float(np.mean(dyn.num_clusters)), "seconds": t_dyn,
+                                 **summary(fae_frames(dyn.labels, truth))},
+                     "unconstrained": {"clusters": float(np.mean(seg.num_clusters)), "seconds": t_unc,
+                                       **summary(fae_frames(seg.labels, carried))},
+                     "note": "both against the optimal segmentation (carried through the re-meshing)"})
+        log(format_rows(rows[-1:], header=False))
+    return rows
+
+
+def bench_speed(data, n_frames, size, repeats, log):
+    from rigidseg.io import load_sequence
+
+    seq = load_sequence(str(data / "horse-gallop"), frames=f"0:{n_frames}")
+    V = [seq.read(i)[0] for i in range(len(seq))]
+    F = seq.read(0)[1]
+    t0 = time.perf_counter()
+    frs = remeshed(V, F, seed=3, size=int(size / 1.025))  # factors 0.8-1.25: mean ~size
+    log(f"speed: {len(frs)} frames of ~{size} vertices re-meshed in {time.perf_counter() - t0:.1f} s")
+    unc = [(fr.vertices, fr.faces) for fr in frs]
+    secs, stages = [], []
+    for _ in range(repeats):
+        seg, t = run(unc, mode="time-varying")
+        secs.append(t)
+        stages.append(seg.timings)
+    med = float(np.median(secs))
+    return {"frames": len(frs), "vertices": int(np.mean([len(v) for v, _ in unc])), "seconds": secs,
+            "median_seconds": med, "frames_per_second": len(frs) / med,
+            "stages_last_run": {k: round(v, 3) for k, v in stages[-1].items()}}
+
+
+def _pct(x):
+    return "-" if x is None else f"{100 * x:.1f}"
+
+
+def format_rows(rows, header=True) -> str:
+    head = (f"{'dataset':<22} {'mode':<12} {'frames':>6} {'verts':>6} | {'dyn FAE w/m':>12} {'clus':>5} {'s':>6} | "
+            f"{'unc FAE w/m':>12} {'clus':>5} {'s':>6}")
+    lines = [head, "-" * len(head)] if header else []
+    for r in rows:
+        d, u = r["dynamic"], r["unconstrained"]
+        lines.append(f"{r['dataset']:<22} {r['mode']:<12} {r['frames']:>6} {r['vertices']:>6} | "
+                     f"{_pct(d['fae_worst']) + '/' + _pct(d['fae_mean']):>12} {d['clusters']:>5.1f} {d['seconds']:>6.1f} | "
+                     f"{_pct(u['fae_worst']) + '/' + _pct(u['fae_mean']):>12} {u['clusters']:>5.1f} {u['seconds']:>6.1f}")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--data", default=os.environ.get("RIGIDSEG_DATA", str(HERE.parent.parent / "shared" / "data")))
+    ap.add_argument("--horse-frames", default="0:24", help="START:STOP:STEP of horse-gallop for the quality rows, or 'off'")
+    ap.add_argument("--skinned", default="cylinder/poses-1", help="CHARACTER/POSES, or 'off'")
+    ap.add_argument("--speed-frames", type=int, default=12, help="frames of the 15k-vertex speed run (0: skip)")
+    ap.add_argument("--speed-vertices", type=int, default=15000)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--json", default=str(HERE / "results" / "unconstrained.json"))
+    args = ap.parse_args(argv)
+
+    from bench_quality import machine_info
+    from rigidseg.atomic import atomic_file
+
+    data = pathlib.Path(args.data)
+    if not data.is_dir():
+        print(f"bench_unconstrained: data folder {data} not found (set RIGIDSEG_DATA)", file=sys.stderr)
+        return 2
+    log = lambda text: print(text, flush=True)  # noqa: E731
+    print(format_rows([]), flush=True)
+    rows = bench_horse(data, args.horse_frames, log) if args.horse_frames != "off" else []
+    if args.skinned != "off":
+        rows += bench_skinned(data, args.skinned, log)
+    speed = bench_speed(data, args.speed_frames, args.speed_vertices, args.repeats, log) if args.speed_frames else None
+    print()
+    print(format_rows(rows))
+    if speed:
+        print(f"\nspeed: {speed['frames']} frames x {speed['vertices']} vertices, time-varying, whole pipeline: "
+              f"{speed['frames_per_second']:.2f} frames/s (median of {args.repeats}: {speed['median_seconds']:.1f} s); "
+              f"stages of the last run {speed['stages_last_run']}")
+    out = {"machine": machine_info(), "horse_frames": args.horse_frames, "rows": rows, "speed": speed}
+    path = pathlib.Path(args.json)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_file(path, "w") as fh:
+        json.dump(out, fh, indent=1)
+    print(f"\nmachine: {out['machine']}\nwritten {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,623 @@
+"""The frame loop for unconstrained mesh sequences (paper Sections 4-5, issue 4).
+
+Every frame k has its own vertices and connectivity. Per frame:
+
+1. its own :class:`_core.MeshTopology` (edges, one-rings);
+2. the positions of frame k's vertices in frames k+1 .. k+w-1, by chaining the
+   registrations of the pairs k -> k+1, ..., k+w-2 -> k+w-1 (:func:`chain_window`: the
+   chaining of :func:`rigidseg.matching.window_positions` with a displacement
+   interpolation that reproduces rigid motions exactly, :func:`transport_affine`;
+   with inverse-distance interpolation the one-ring fits of a rigid part see rotations
+   of a few hundredths of a radian that are not there, enough to hide the articulations);
+3. motion distances on frame k's edges, then the same segmentation step as dynamic meshes
+   (:func:`rigidseg.pipeline.segment_step`: merge in time-varying mode, refine, boundary);
+4. each cluster's rigid motion towards frame k+1 (from the registered positions F'_k);
+5. the labels carried to frame k+1 by :func:`carry_labels` (paper 5.3: forward map, then
+   the backward map for the vertices still unlabelled; a cluster landing on two connected
+   components of frame k+1 is split).
+
+Cluster ids stay stable across frames: a cluster keeps its id on frame k+1; when the
+transfer splits it across components, its largest piece keeps the id and the others get
+new ids (``state.next_id``, never reused) with an event
+``{"type": "split", "reason": "transfer", ...}``. Split pieces smaller than the minimum
+cluster size that touch another cluster on their component are map noise (a few vertices
+that bled across a contact) and join that cluster instead.
+
+``ClusterState.confirmed`` (per id, the residual at which a spectral split last left the
+cluster whole) is kept across the transfer, except for ids the transfer split: it
+describes a cluster's motion, which the transfer does not change, and re-running every
+spectral split on every frame would only add flicker from registration noise (the
+dynamic loop keeps it too).
+
+Units: translations in motion distances are divided by frame 0's bounding-box diagonal or
+mean edge length (``Params.length_unit``), and residual tolerances use frame 0's mean edge
+length, for every frame, as in the dynamic loop: thresholds then mean the same thing over
+the whole sequence even when the resolution of the frames varies. On a dynamic mesh given
+as an unconstrained sequence with exact displacements the result agrees with the dynamic
+loop's (``tests/test_unconstrained.py``).
+
+Global mode (paper 5.4): no merging; the refinement runs at every frame whose window has at
+least 2 frames, and the labels go forward as in time-varying mode; the last frame's
+segmentation (the finest) is then mapped back to every frame in reverse order with
+:func:`carry_labels` (backward map first, then the forward map). Maps and registered
+positions needed by that pass are spilled to a temporary file, so memory stays bounded by
+the window (plus the registrations running ahead).
+
+Matching comes from one of:
+
+* the patch registration of :mod:`rigidseg.matching`, run ahead of the loop in a
+  :class:`concurrent.futures.Executor` (a local thread pool by default; a Dask
+  ``client.get_executor()`` works);
+* ``matches``: a ``matches.npz`` (or its folder) as written by ``rigidseg match``, or a
+  list of :class:`rigidseg.matching.PairMatch`, read pair by pair;
+* ``displacements``: an ``.npz`` with ``disp_k`` (or a list of arrays), external motion
+  (scene flow): F'_k = F_k + disp_k, maps by nearest vertices.
+
+Every cluster is connected in every frame: the refinement splits into connected pieces,
+the transfer cuts labels into connected pieces, and the pieces this module re-assigns join
+an adjacent cluster.
+
+A transfer split piece that touches another cluster joins it when it is smaller than the
+minimum cluster size or when its motion towards the following frame is explained better by
+that neighbour's rigid motion than by its own cluster's: labels bleed across a contact
+when parts fused in one frame are apart in the next, and those pieces are not new parts.
+"""
+from __future__ import annotations
+
+import dataclasses
+import os
+import tempfile
+from concurrent.futures import Executor
+from pathlib import Path
+from typing import Callable, Dict, Iterator, List, Optional, Sequence, Tuple, Union
+
+import numpy as np
+
+from . import _core
+from .clustering import ClusterState, dense_labels
+from .errors import InputError
+from .io import MeshSequence, check_mesh
+from .matching import MATCHES_FILE, MatchOptions, PairMatch, iter_matches, matches_from_displacements
+from .params import Params
+from .segmentation import FrameMotion, Segmentation
+
+__all__ = ["segment_unconstrained", "carry_labels", "chain_window", "transport_affine"]
+
+MatchesLike = Union[str, Path, Sequence[PairMatch], None]
+DisplacementsLike = Union[str, Path, Sequence[np.ndarray], None]
+
+
+# --------------------------------------------------------------------------- frames
+@dataclasses.dataclass
+class _Frame:
+    vertices: np.ndarray
+    faces: np.ndarray
+    topology: Optional[object] = None
+    edges: Optional[np.ndarray] = None
+    on_edge: Optional[np.ndarray] = None
+
+
+class _FrameStore:
+    """Frames read on demand and kept until dropped (memory: the window plus the
+    registrations running ahead). ``read``/``__len__`` let :func:`iter_matches` share it."""
+
+    def __init__(self, seq: MeshSequence, timer):
+        self.seq = seq
+        self.timer = timer
+        self.frames: Dict[int, _Frame] = {}
+
+    def __len__(self) -> int:
+        return len(self.seq)
+
+    def get(self, i: int) -> _Frame:
+        fr = self.frames.get(i)
+        if fr is None:
+            with self.timer("read"):
+                v, f = self.seq.read(i)
+                v, f = check_mesh(v, f, self.seq.describe(i))
+            fr = self.frames[i] = _Frame(np.ascontiguousarray(v, dtype=np.float64),
+                                         np.ascontiguousarray(f, dtype=np.int64))
+        return fr
+
+    def read(self, i: int):
+        fr = self.get(i)
+        return fr.vertices, fr.faces
+
+    def topology(self, i: int) -> _Frame:
+        fr = self.get(i)
+        if fr.topology is None:
+            with self.timer("topology"):
+                fr.topology = _core.MeshTopology(fr.faces, len(fr.vertices))
+                fr.edges = np.asarray(fr.topology.edges)
+                fr.on_edge = np.zeros(len(fr.vertices), dtype=bool)
+                fr.on_edge[fr.edges.ravel()] = True
+            if len(fr.edges) == 0:
+                raise InputError(f"{self.seq.describe(i)}: the mesh has no edges")
+        return fr
+
+    def drop_below(self, i: int) -> None:
+        for j in [j for j in self.frames if j < i]:
+            del self.frames[j]
+
+
+class _Lookup:
+    """``obj[i]`` through a function, with a fixed ``len`` (for window_positions)."""
+
+    def __init__(self, n: int, get: Callable[[int], object]):
+        self.n, self.get = n, get
+
+    def __len__(self) -> int:
+        return self.n
+
+    def __getitem__(self, i: int):
+        return self.get(i)
+
+
+# --------------------------------------------------------------------------- matches
+def _check_pair(m: PairMatch, k: int, n_k: int, n_next: int, where: str) -> PairMatch:
+    reg = np.ascontiguousarray(m.registered, dtype=np.float64)
+    fwd = np.ascontiguousarray(m.forward, dtype=np.int64)
+    bwd = np.ascontiguousarray(m.backward, dtype=np.int64)
+    if reg.shape != (n_k, 3):
+        raise InputError(f"{where}: registered_{k} should have shape ({n_k}, 3) (frame {k}'s vertices), "
+                         f"shape is {reg.shape}")
+    if fwd.shape != (n_k,) or (fwd.size and (fwd.min() < 0 or fwd.max() >= n_next)):
+        raise InputError(f"{where}: forward_{k} must hold {n_k} indices in [0, {n_next})")
+    if bwd.shape != (n_next,) or (bwd.size and (bwd.min() < 0 or bwd.max() >= n_k)):
+        raise InputError(f"{where}: backward_{k} must hold {n_next} indices in [0, {n_k})")
+    return PairMatch(reg, fwd, bwd, m.source, m.seconds)
+
+
+class _PairSource:
+    """Pair matches k -> k+1, requested in increasing k, checked against the frames."""
+
+    def __init__(self, store: _FrameStore, matches: MatchesLike, displacements: DisplacementsLike,
+                 executor: Optional[Executor], options: Optional[MatchOptions], ahead: int):
+        self.store = store
+        self.n_pairs = len(store) - 1
+        self._close = []
+        self._iter: Optional[Iterator[PairMatch]] = None
+        self._get: Optional[Callable[[int], PairMatch]] = None
+        self.where = "matches"
+        if matches is not None and displacements is not None:
+            raise InputError("give either matches or displacements, not both")
+        if matches is not None:
+            self._get = self._from_matches(matches)
+        elif displacements is not None:
+            self._get = self._from_displacements(displacements)
+        else:
+            self.where = "registration"
+            self._iter = iter_matches(store, options, executor, ahead=max(1, ahead))
+        self.next_k = 0
+
+    def _from_matches(self, matches):
+        if isinstance(matches, (str, Path)):
+            path = Path(matches)
+            if path.is_dir():
+                path = path / MATCHES_FILE
+            if not path.is_file():
+                raise InputError(f"{path}: no such file (write it with `rigidseg match INPUT --out DIR`)")
+            z = np.load(path)
+            self._close.append(z)
+            self.where = str(path)
+            keys = set(z.files)
+            n = int(z["num_pairs"]) if "num_pairs" in keys else sum(1 for x in keys if x.startswith("registered_"))
+            if n < self.n_pairs:
+                raise InputError(f"{path}: {n} pairs for a sequence of {self.n_pairs + 1} frames "
+                                 f"(needs {self.n_pairs})")
+
+            def get(k):
+                for name in (f"registered_{k}", f"forward_{k}", f"backward_{k}"):
+                    if name not in keys:
+                        raise InputError(f"{path}: missing array {name!r}")
+                return PairMatch(z[f"registered_{k}"], z[f"forward_{k}"], z[f"backward_{k}"])
+            return get
+        matches = list(matches)
+        if len(matches) < self.n_pairs:
+            raise InputError(f"matches: {len(matches)} pairs for a sequence of {self.n_pairs + 1} frames "
+                             f"(needs {self.n_pairs})")
+        return lambda k: matches[k]
+
+    def _from_displacements(self, displacements):
+        if isinstance(displacements, (str, Path)):
+            path = Path(displacements)
+            if not path.is_file():
+                raise InputError(f"{path}: no such file")
+            z = np.load(path)
+            self._close.append(z)
+            self.where = str(path)
+            names = {x for x in z.files if x.startswith("disp_") and x[5:].isdigit()}
+            n = 0
+            while f"disp_{n}" in names:
+                n += 1
+            if n == 0:
+                raise InputError(f"{path}: needs arrays disp_0, disp_1, ... (found {sorted(z.files)[:5]})")
+            read = lambda k: z[f"disp_{k}"]  # noqa: E731
+        else:
+            disp = list(displacements)
+            n, read, self.where = len(disp), (lambda k: disp[k]), "displacements"
+        if n < self.n_pairs:
+            raise InputError(f"{self.where}: {n} displacement arrays for {self.n_pairs} frame pairs")
+        store = self.store
+
+        def get(k):
+            d = np.asarray(read(k), dtype=np.float64)
+            v = store.get(k).vertices
+            if d.shape != v.shape:
+                raise InputError(f"{self.where}: disp_{k} should have shape {v.shape} (frame {k}'s vertices), "
+                                 f"shape is {d.shape}")
+            # reuses the conversion of rigidseg.matching on this one pair
+            return matches_from_displacements([store.read(k), store.read(k + 1)], [d])[0]
+        return get
+
+    def pair(self, k: int) -> PairMatch:
+        if k != self.next_k:
+            raise RuntimeError(f"pairs must be requested in order (asked {k}, next {self.next_k})")
+        self.next_k += 1
+        if self._iter is not None:
+            m = next(self._iter)
+        else:
+            m = self._get(k)
+        n_k = len(self.store.get(k).vertices)
+        n_next = len(self.store.get(k + 1).vertices)
+        m = _check_pair(m, k, n_k, n_next, self.where)
+        if m.source is None:
+            m.source = self.store.get(k).vertices
+        return m
+
+    def close(self) -> None:
+        if self._iter is not None:
+            self._iter.close()  # shuts the local pool down (GeneratorExit in iter_matches)
+        for z in self._close:
+            z.close()
+
+
+class _PairSpill:
+    """Maps and registered positions of every pair, in a temporary file (global mode)."""
+
+    def __init__(self):
+        fd, self.path = tempfile.mkstemp(prefix="rigidseg-pairs-", suffix=".bin")
+        self.fh = os.fdopen(fd, "w+b")
+        self.index: Dict[int, Tuple[int, int, int]] = {}
+        self.end = 0
+
+    def append(self, k: int, m: PairMatch) -> None:
+        n_k, n_next = len(m.forward), len(m.backward)
+        self.fh.seek(self.end)
+        self.fh.write(np.ascontiguousarray(m.registered, dtype=np.float64).tobytes())
+        self.fh.write(np.ascontiguousarray(m.forward, dtype=np.int64).tobytes())
+        self.fh.write(np.ascontiguousarray(m.backward, dtype=np.int64).tobytes())
+        self.index[k] = (self.end, n_k, n_next)
+        self.end += 8 * (3 * n_k + n_k + n_next)
+
+    def read(self, k: int) -> PairMatch:
+        off, n_k, n_next = self.index[k]
+        self.fh.seek(off)
+        buf = self.fh.read(8 * (4 * n_k + n_next))
+        reg = np.frombuffer(buf, dtype=np.float64, count=3 * n_k).reshape(n_k, 3)
+        fwd = np.frombuffer(buf, dtype=np.int64, count=n_k, offset=24 * n_k)
+        bwd = np.frombuffer(buf, dtype=np.int64, count=n_next, offset=32 * n_k)
+        return PairMatch(reg, fwd, bwd)
+
+    def close(self) -> None:
+        self.fh.close()
+        try:
+            os.unlink(self.path)
+        except FileNotFoundError:
+            pass
+
+
+# --------------------------------------------------------------------------- transfer
+def carry_labels(state: ClusterState, scatter: np.ndarray, gather: np.ndarray, edges: np.ndarray,
+                 on_edge: np.ndarray, min_vertices: int, frame: int, key: str,
+                 motion: Optional[Tuple[np.ndarray, np.ndarray]] = None) -> Dict[str, int]:
+    """Carry ``state.labels`` (cluster ids of the source frame) to the destination frame.
+
+    Runs :func:`_core.transfer_labels` on dense labels and maps its output back to cluster
+    ids: a kept label keeps its cluster's id; a piece split onto another mesh component
+    gets a new id (``state.next_id``) and a ``split`` event with ``reason="transfer"``,
+    unless it touches another cluster and is either smaller than ``min_vertices`` or, with
+    ``motion`` = (destination positions, their positions in the following frame), moves
+    with that neighbour rather than with its own cluster (the piece's vertices are better
+    predicted by the neighbour's rigid motion than by the kept piece's): then it joins the
+    neighbour it shares the most edges with. Such pieces are labels that bled across a
+    contact (parts fused in the source frame, apart in the destination), not a cluster
+    that now spans two meshes. A component no label reached gets a new
+    id (event ``new``). Ids that do not reach the destination get a ``lost`` event.
+    Vertices on no edge are labelled -1. On return ``state.labels`` holds the destination's
+    labels.
+
+    Frame k -> k+1: ``scatter`` = forward map, ``gather`` = backward map; frame k+1 -> k
+    (global mode): ``scatter`` = backward map, ``gather`` = forward map.
+
+    Returns the counters of the C++ transfer (``scattered``, ``gathered``, ``split``,
+    ``absorbed``) and ``rejoined`` (split pieces that joined a neighbour).
+    """
+    ids, dense = dense_labels(state.labels)
+    C = len(ids)
+    r = _core.transfer_labels(dense, np.asarray(scatter, dtype=np.int64), np.asarray(gather, dtype=np.int64),
+                              edges)
+    out = np.asarray(r["labels"], dtype=np.int64).copy()
+    parent = np.asarray(r["parent"], dtype=np.int64)
+    L = int(r["num_labels"])
+    out[~on_edge] = -1
+    sizes = np.bincount(out[out >= 0], minlength=L)
+
+    # Split pieces that touch another label rejoin it when small or moving with it.
+    rejoined = 0
+    T = None
+    if motion is not None and L > C:
+        T, _, _ = _core.fit_cluster_motions(np.ascontiguousarray(motion[0]), np.ascontiguousarray(motion[1]),
+                                            out, L)
+        T = T[:, 0]
+    pieces = [l for l in range(C, L) if parent[l] >= 0 and sizes[l] > 0]
+    for l in sorted(pieces, key=lambda x: (sizes[x], x)):
+        a, b = out[edges[:, 0]], out[edges[:, 1]]
+        touching = np.concatenate([b[(a == l) & (b != l)], a[(b == l) & (a != l)]])
+        touching = touching[touching >= 0]
+        if len(touching) == 0:
+            continue
+        values, counts = np.unique(touching, return_counts=True)
+        target = int(values[np.argmax(counts)])
+        if sizes[l] >= min_vertices:
+            if T is None or sizes[parent[l]] == 0:
+                continue
+            mine = out == l
+            src, dst = motion[0][mine], motion[1][mine]
+
+            def error(M):
+                return float((((src @ M[:3, :3].T) + M[:3, 3] - dst) ** 2).sum())
+
+            if not error(T[target]) < error(T[parent[l]]):
+                continue
+        out[out == l] = target
+        sizes[target] += sizes[l]
+        sizes[l] = 0
+        rejoined += 1
+
+    # Dense output labels -> cluster ids.
+    new_id = np.full(L, -1, dtype=np.int64)
+    new_id[:C] = ids
+    splits: Dict[int, List[int]] = {}
+    for l in range(C, L):
+        if sizes[l] == 0:
+            continue
+        new_id[l] = state.next_id
+        state.next_id += 1
+        if parent[l] >= 0:
+            splits.setdefault(int(parent[l]), []).append(l)
+        else:
+            state.events.append({"frame": frame, "key": key, "type": "new", "reason": "transfer",
+                                 "cluster": int(new_id[l]), "size": int(sizes[l])})
+    labels = np.where(out >= 0, new_id[np.maximum(out, 0)], -1)
+    for p, pieces in sorted(splits.items()):
+        cid = int(ids[p])
+        state.confirmed.pop(cid, None)
+        into = [cid] + [int(new_id[l]) for l in pieces]
+        state.events.append({"frame": frame, "key": key, "type": "split", "reason": "transfer",
+                             "cluster": cid, "into": into,
+                             "sizes": [int(sizes[p])] + [int(sizes[l]) for l in pieces]})
+    for p in range(C):
+        if sizes[p] == 0:
+            cid = int(ids[p])
+            state.confirmed.pop(cid, None)
+            state.events.append({"frame": frame, "key": key, "type": "lost", "reason": "transfer",
+                                 "cluster": cid})
+    state.labels = labels.astype(np.int64)
+    return {"scattered": int(r["scattered"]), "gathered": int(r["gathered"]), "split": len(
+        [l for ls in splits.values() for l in ls]), "absorbed": int(r["absorbed"]), "rejoined": rejoined}
+
+
+def _frame_motion(vertices: np.ndarray, registered: np.ndarray, labels: np.ndarray) -> FrameMotion:
+    ids, dense = dense_labels(labels)
+    T, _, mean = _core.fit_cluster_motions(vertices, np.ascontiguousarray(registered), dense, len(ids))
+    return FrameMotion(cluster_ids=ids, to_next=T[:, 0], residual=mean[:, 0])
+
+
+def transport_affine(points: np.ndarray, vertices: np.ndarray, displacements: np.ndarray,
+                     k: int = 8, ridge: float = 1e-2) -> np.ndarray:
+    """Move points by a displacement field sampled at vertices, with linear precision.
+
+    Each point takes the displacement of a local affine fit (weighted least squares over
+    its ``k`` nearest vertices, weights ``1 / (d^2 + h^2)`` with ``h`` the typical spacing
+    of those neighbours, a small ridge ``ridge * trace / 3`` on the linear part for
+    directions the neighbours do not span, e.g. the surface normal); a point sitting on a
+    vertex takes exactly that vertex's displacement. A rigid or affine field is reproduced
+    (up to the ridge, ~1e-3 of an edge) at points on the surface, which inverse-distance
+    interpolation (``_core.transport_points``) is not: there the error grows with the
+    rotation times the neighbour spacing and makes the one-ring fits of the window noisy.
+    """
+    points = np.ascontiguousarray(points, dtype=np.float64)
+    vertices = np.ascontiguousarray(vertices, dtype=np.float64)
+    k = min(k, len(vertices))
+    idx, d2 = _core.KdTree(vertices).k_nearest(points, k)
+    X = vertices[idx] - points[:, None]
+    D = np.asarray(displacements, dtype=np.float64)[idx]
+    h2 = max(float(np.median(d2[:, -1])), 1e-300)
+    w = 1.0 / (d2 + h2)
+    w /= w.sum(axis=1, keepdims=True)
+    xm = (w[:, None, :] @ X)[:, 0]
+    dm = (w[:, None, :] @ D)[:, 0]
+    Xc, Dc = X - xm[:, None], D - dm[:, None]
+    WXt = (Xc * w[:, :, None]).transpose(0, 2, 1)
+    C = WXt @ Xc
+    B = WXt @ Dc
+    C += (ridge * np.trace(C, axis1=1, axis2=2) / 3 + 1e-300)[:, None, None] * np.eye(3)
+    A = np.linalg.solve(C, B)
+    moved = points + dm - (xm[:, None, :] @ A)[:, 0]
+    on_vertex = d2[:, 0] <= 1e-18 * h2  # a point sitting on a vertex takes its displacement
+    moved[on_vertex] = points[on_vertex] + D[on_vertex, 0]
+    return moved
+
+
+def chain_window(frames_vertices, matches, k: int, window: int) -> np.ndarray:
+    """Positions of frame k's vertices in frames k+1 .. k+window-1 by chaining the matches.
+
+    Like :func:`rigidseg.matching.window_positions` (``P_1 = registered_k``,
+    ``P_{j+1} = P_j`` moved by the displacement field of pair k+j), with the field
+    interpolated by :func:`transport_affine`. Returns (m, V_k, 3).
+    """
+    m = min(window - 1, len(matches) - k)
+    if m < 1:
+        raise InputError(f"chain_window: frame {k} has no next frame (pairs: {len(matches)})")
+    p = np.ascontiguousarray(matches[k].registered, dtype=np.float64)
+    out = np.empty((m,) + p.shape)
+    out[0] = p
+    for j in range(1, m):
+        v = np.ascontiguousarray(frames_vertices[k + j], dtype=np.float64)
+        p = transport_affine(p, v, matches[k + j].registered - v)
+        out[j] = p
+    return out
+
+
+def _min_vertices(params: Params, labels: np.ndarray) -> int:
+    return max(1, int(np.ceil(params.min_cluster_size * int((labels >= 0).sum()))))
+
+
+# --------------------------------------------------------------------------- the loop
+def segment_unconstrained(seq: MeshSequence, params: Params, progress=None, *, matches: MatchesLike = None,
+                          displacements: DisplacementsLike = None, executor: Optional[Executor] = None,
+                          match_options: Optional[MatchOptions] = None, ahead: Optional[int] = None
+                          ) -> Segmentation:
+    """Segment an unconstrained mesh sequence (each frame its own connectivity).
+
+    Parameters
+    ----------
+    seq : MeshSequence
+    params : Params
+    progress : callable(done, total), optional
+        Called after each frame of the forward pass.
+    matches : path or list of PairMatch, optional
+        Precomputed matches (``rigidseg match`` output or the user's own): no registration.
+    displacements : path or list of (V_k, 3) arrays, optional
+        External per-vertex displacements of frame k towards k+1: no registration.
+    executor : concurrent.futures.Executor, optional
+        Runs the registrations (default: a local thread pool of ``os.cpu_count()`` workers,
+        one OpenMP thread each); e.g. a Dask ``client.get_executor()``.
+    match_options : MatchOptions, optional
+        Registration options.
+    ahead : int, optional
+        Registrations kept submitted beyond the ones the current window needs
+        (default: the CPU count).
+
+    Returns
+    -------
+    Segmentation
+        ``sequence="unconstrained"``; ``labels[k]`` has frame k's vertex count.
+    """
+    from . import __version__
+    from .pipeline import Timer, frame_context, resolve_length_unit, segment_step
+
+    timer = Timer()
+    N, w = len(seq), params.window
+    is_global = params.mode == "global"
+    store = _FrameStore(seq, timer)
+
+    first = store.topology(0)
+    V0 = first.vertices
+    lengths = np.linalg.norm(V0[first.edges[:, 0]] - V0[first.edges[:, 1]], axis=1)
+    mean_edge = float(lengths.mean())
+    diag = float(np.linalg.norm(V0.max(axis=0) - V0.min(axis=0)))
+    if not (mean_edge > 0 and diag > 0):
+        raise InputError(f"{seq.describe(0)}: the mesh is degenerate (all vertices coincide)")
+    length_unit = resolve_length_unit(params, diag, mean_edge)
+    state = ClusterState.from_components(first.edges, len(V0))
+
+    workers = os.cpu_count() or 1
+    # iter_matches keeps `ahead` pairs submitted from the one the window waits for: the
+    # window's last pair plus `workers` more run while this thread segments.
+    pairs_ahead = (ahead if ahead is not None else workers) + 1
+    source = _PairSource(store, matches, displacements, executor, match_options, pairs_ahead)
+    spill = _PairSpill() if is_global else None
+    pairs: Dict[int, PairMatch] = {}
+    labels_out: List[np.ndarray] = []
+    motions_out: List[FrameMotion] = []
+    fetched = 0
+    try:
+        for k in range(N):
+            last = min(k + w - 1, N - 1)  # the window is frames k .. last
+            if fetched < last:
+                _fetch_pairs(source, pairs, fetched, last, timer)
+                fetched = last
+            fr = store.topology(k)
+            if last > k:
+                with timer("chain"):
+                    targets = chain_window(_Lookup(N, lambda i: store.get(i).vertices),
+                                           _Lookup(N - 1, pairs.__getitem__), k, w)
+                    targets = np.ascontiguousarray(targets.reshape(-1, 3))
+                with timer("motion"):
+                    d = _core.window_edge_distances(fr.topology, fr.vertices, targets, fr.edges,
+                                                    params.distance, length_unit, True)
+                num_valid = int((state.labels >= 0).sum())
+                ctx = frame_context(k, seq.keys[k], fr.vertices, targets, fr.edges, d, params, length_unit,
+                                    mean_edge, num_valid)
+                segment_step(ctx, state, params, timer)
+                if not is_global:
+                    with timer("cluster_motion"):
+                        motions_out.append(_frame_motion(fr.vertices, pairs[k].registered, state.labels))
+            elif not is_global:
+                motions_out.append(FrameMotion(cluster_ids=dense_labels(state.labels)[0]))
+            if not is_global:
+                labels_out.append(state.labels.astype(np.int32))
+            if k < N - 1:
+                nxt = store.topology(k + 1)
+                m = pairs.pop(k)
+                after = pairs.get(k + 1)
+                with timer("transfer"):
+                    carry_labels(state, m.forward, m.backward, nxt.edges, nxt.on_edge,
+                                 _min_vertices(params, np.where(nxt.on_edge, 0, -1)), k + 1, seq.keys[k + 1],
+                                 motion=None if after is None else (nxt.vertices, after.registered))
+                if spill is not None:
+                    with timer("spill"):
+                        spill.append(k, m)
+            store.drop_below(k + 1)
+            if progress:
+                progress(k + 1, N)
+
+        if is_global:
+            with timer("map_back"):
+                labels_out, motions_out = _map_back(seq, store, spill, state, params, N, timer)
+    finally:
+        source.close()
+        if spill is not None:
+            spill.close()
+
+    return Segmentation(
+        keys=list(seq.keys), labels=labels_out,
+        num_clusters=[int(len(np.unique(l[l >= 0]))) for l in labels_out],
+        motions=motions_out, events=state.events, params=params, mode=params.mode, sequence="unconstrained",
+        source=seq.source, timings=timer.seconds, version=__version__,
+    )
+
+
+def _fetch_pairs(source: _PairSource, pairs: Dict[int, PairMatch], start: int, stop: int, timer) -> None:
+    """Pairs start .. stop-1 into ``pairs``; the wall time blocked on them is ``match_wait``
+    (frames read meanwhile are counted under ``read``/``topology``, not twice)."""
+    import time
+
+    before = sum(timer.seconds.get(s, 0.0) for s in ("read", "topology"))
+    t0 = time.perf_counter()
+    for j in range(start, stop):
+        pairs[j] = source.pair(j)
+    inner = sum(timer.seconds.get(s, 0.0) for s in ("read", "topology")) - before
+    timer.seconds["match_wait"] = timer.seconds.get("match_wait", 0.0) + time.perf_counter() - t0 - inner
+
+
+def _map_back(seq: MeshSequence, store: _FrameStore, spill: _PairSpill, state: ClusterState, params: Params,
+              N: int, timer) -> Tuple[List[np.ndarray], List[FrameMotion]]:
+    """Global mode: the last frame's labels mapped back to frames N-2 .. 0 (paper 5.4)."""
+    labels: List[Optional[np.ndarray]] = [None] * N
+    motions: List[Optional[FrameMotion]] = [None] * N
+    labels[N - 1] = state.labels.astype(np.int32)
+    motions[N - 1] = FrameMotion(cluster_ids=dense_labels(state.labels)[0])
+    for k in range(N - 2, -1, -1):
+        fr = store.topology(k)
+        m = spill.read(k)
+        carry_labels(state, m.backward, m.forward, fr.edges, fr.on_edge,
+                     _min_vertices(params, np.where(fr.on_edge, 0, -1)), k, seq.keys[k],
+                     motion=(fr.vertices, m.registered))
+        labels[k] = state.labels.astype(np.int32)
+        motions[k] = _frame_motion(fr.vertices, m.registered, state.labels)
+        for j in [j for j in store.frames if j != k]:
+            del store.frames[j]  # only the frame in use stays in memory
+    return labels, motions  # type: ignore[return-value]

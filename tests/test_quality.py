@@ -1,0 +1,69 @@
+"""Segmentation quality on the shared data (issue 3 targets), as regression guards.
+
+These run the whole pipeline on real sequences; they use ``shared_data`` (skipped
+without ``RIGIDSEG_DATA``). Targets that the default parameters do not reach yet are
+marked ``xfail`` (not strict) so that they report XPASS once they do.
+"""
+
+import numpy as np
+import pytest
+
+import rigidseg
+from rigidseg import boundary as bd
+from rigidseg import evaluation as ev
+from rigidseg import skinning as sk
+from rigidseg import truth as tr
+
+# Dem Bones rigid (py-dem-bones 0.13.1, max_influences=1, iterations=30) on horse-gallop,
+# measured with rigidseg.evaluation.rigid_reconstruction_error (issue 3 gives the same).
+DEM_BONES_ERMS = {10: 6.29, 20: 3.30}
+
+
+def _horse(shared_data):
+    seq = rigidseg.load_sequence(str(shared_data / "horse-gallop"))
+    frames = [seq.read(i) for i in range(len(seq))]
+    return np.stack([v for v, _ in frames]), frames[0][1]
+
+
+@pytest.mark.parametrize("k", [10, 20])
+def test_horse_refined_erms_beats_dem_bones(shared_data, k):
+    v, f = _horse(shared_data)
+    seg = rigidseg.segment(v, faces=f, mode="global", num_clusters=k)
+    labels = seg.labels[0].astype(np.int64)
+    refined = bd.refine_labels(v, f, labels, method="graphcut", swaps=10)
+    assert np.unique(refined).size == k
+    erms_plain = ev.rigid_reconstruction_error(v, labels)
+    erms = ev.rigid_reconstruction_error(v, refined)
+    assert erms <= erms_plain
+    # issue 3: at most 0.85x Dem Bones rigid at the same K (measured 5.25 at K=10, 2.30 at K=20)
+    assert erms <= 0.85 * DEM_BONES_ERMS[k], f"ERMS {erms:.2f} at K={k}"
+
+
+def _skinned(shared_data, name, poses, rigid):
+    anim = sk.make_animation(shared_data / "skinned" / name, poses, rigid=rigid)
+    gt = tr.ground_truth(anim.vertices, anim.transforms, anim.faces, anim.smooth_weights)
+    return anim, gt
+
+
+def test_cylinder_rigid_global_recovered(shared_data):
+    anim, gt = _skinned(shared_data, "cylinder", "poses-1", rigid=True)
+    seg = rigidseg.segment(anim.vertices, faces=anim.faces, mode="global")
+    fae = ev.frame_assignment_error(seg.labels[0].astype(np.int64), gt.global_labels)
+    assert fae <= 0.02                     # issue 3: rigid weights, global FAE <= 2%
+
+
+@pytest.mark.xfail(strict=False, reason="default parameters not tuned yet for smooth skin (issue 3)")
+def test_cylinder_smooth_global_near_oracle(shared_data):
+    anim, gt = _skinned(shared_data, "cylinder", "poses-1", rigid=False)
+    seg = rigidseg.segment(anim.vertices, faces=anim.faces, mode="global")
+    fae = ev.frame_assignment_error(seg.labels[0].astype(np.int64), gt.global_labels)
+    oracle = ev.frame_assignment_error(gt.oracle_global, gt.global_labels)
+    assert fae <= oracle + 0.05
+
+
+@pytest.mark.xfail(strict=False, reason="default parameters not tuned yet (issue 3)")
+def test_cylinder_rigid_time_varying_recovered(shared_data):
+    anim, gt = _skinned(shared_data, "cylinder", "poses-1", rigid=True)
+    seg = rigidseg.segment(anim.vertices, faces=anim.faces, mode="time-varying")
+    fae = ev.frame_assignment_errors(np.stack(seg.labels).astype(np.int64), gt.tv_labels)
+    assert fae.mean() <= 0.02
