@@ -109,3 +109,11 @@ def test_synthetic_meshes_are_closed_and_consistently_oriented():
         assert len(np.unique(half, axis=0)) == len(half)
         fwd = {tuple(h) for h in half}
         assert all((b, a) in fwd for a, b in half)
+
+
+def test_sequence_kind_is_an_ordinary_keyword():
+    V, F, _ = two_boxes(num_frames=6)
+    seg = rigidseg.segment(V, faces=F, mode="global", sequence="dynamic")
+    assert seg.sequence == "dynamic" and seg.num_clusters[0] == 2
+    with pytest.raises(rigidseg.InputError, match="sequence must be one of"):
+        rigidseg.segment(V, faces=F, sequence="video")

@@ -79,7 +79,7 @@ class FrameCache:
 
 
 def segment(
-    sequence,
+    source,
     mode: Optional[str] = None,
     params: Optional[Params] = None,
     progress: Optional[ProgressCallback] = None,
@@ -93,8 +93,9 @@ def segment(
 
     Parameters
     ----------
-    sequence : MeshSequence, path, (frames, V, 3) array or list of (V, F)
-        The input, as accepted by :func:`rigidseg.load_sequence`.
+    source : MeshSequence, path, (frames, V, 3) array or list of (V, F)
+        The input, as accepted by :func:`rigidseg.load_sequence` (named ``source`` so
+        that ``sequence="unconstrained"`` can be passed like any other parameter).
     mode : {"time-varying", "global"}, optional
         Shortcut for ``params.mode``.
     params : Params, optional
@@ -102,7 +103,7 @@ def segment(
     progress : callable(done, total), optional
         Called after each frame.
     faces : (F, 3) array, optional
-        Faces, when ``sequence`` is a vertex array.
+        Faces, when ``source`` is a vertex array.
     matches : path or list of PairMatch, optional
         Unconstrained sequences: precomputed matches (``rigidseg match`` writes
         ``DIR/matches.npz``) instead of the registration; implies an unconstrained run.
@@ -132,7 +133,7 @@ def segment(
     if mode is not None:
         overrides["mode"] = mode
     params = params.replace(**overrides) if overrides else params.validate()
-    seq = load_sequence(sequence, faces=faces, frames=params.frames)
+    seq = load_sequence(source, faces=faces, frames=params.frames)
     if len(seq) < 2:
         raise InputError(f"{seq.source}: a sequence needs at least 2 frames, it has {len(seq)}")
     if params.window > len(seq):
