@@ -10,7 +10,7 @@ Cases, each in both modes, median of ``--repeats`` runs:
   and 200 frames (it must not grow with the number of frames);
 * Dem Bones in rigid mode (``py-dem-bones``: ``solve_skinning(V[0], V, K, faces=F,
   max_influences=1, iterations=30)`` with rigidseg's K) on the same sequences, in the
-  same run, as the frames-per-second ratio.
+  same run (in a process of its own), as the frames-per-second ratio.
 
     python bench/bench_speed.py --data ../shared/data --json bench/results/speed.json
     python bench/bench_speed.py --quick        # fewer frames and repeats
@@ -65,6 +65,23 @@ def child_segment(folder: str, mode: str, out: str) -> None:
     print(json.dumps({"code": code, "seconds": seconds, "peak_rss_mb": rss_mb}))
 
 
+def dem_bones_seconds(V, F, K, repeats):
+    """Median seconds of Dem Bones in its own process: two OpenMP runtimes in one process
+    (rigidseg's libgomp and the wheel's) leave spinning threads that slow each other
+    down (measured: 15x), which would not be a fair comparison."""
+    with tempfile.TemporaryDirectory() as tmp:
+        path = pathlib.Path(tmp) / "seq.npz"
+        np.savez(path, V=V, F=F)
+        runs = []
+        for _ in range(repeats):
+            r = subprocess.run([sys.executable, __file__, "--child-dem-bones", str(path), str(K)],
+                               capture_output=True, text=True)
+            if r.returncode != 0:
+                raise RuntimeError(r.stderr)
+            runs.append(float(r.stdout.strip().splitlines()[-1]))
+    return statistics.median(runs)
+
+
 def run_child(folder, mode, out):
     r = subprocess.run([sys.executable, __file__, "--child", str(folder), mode, str(out)],
                        capture_output=True, text=True)
@@ -87,7 +104,7 @@ def bench_in_memory(name, V, F, repeats, rows, dem_bones=True):
             print(_fmt(rows[-1]), flush=True)
     if dem_bones:
         K = rows[-1]["K"]  # rigidseg's global K
-        secs, _ = timed(lambda: dem_bones_labels(V, F, K), max(1, repeats // 2))
+        secs = dem_bones_seconds(V, F, K, max(1, repeats // 2))
         rows.append({"case": name, "input": "memory", "method": "Dem Bones rigid", "frames": frames,
                      "vertices": V.shape[1], "K": K, "seconds": secs, "fps": frames / secs})
         print(_fmt(rows[-1]), flush=True)
@@ -145,7 +162,14 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="60 frames, 1 repeat")
     ap.add_argument("--no-dem-bones", action="store_true")
     ap.add_argument("--child", nargs=3, help=argparse.SUPPRESS)
+    ap.add_argument("--child-dem-bones", nargs=2, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.child_dem_bones:
+        data = np.load(args.child_dem_bones[0])
+        t0 = time.perf_counter()
+        dem_bones_labels(data["V"], data["F"], int(args.child_dem_bones[1]))
+        print(time.perf_counter() - t0)
+        return 0
     if args.child:
         child_segment(*args.child)
         return 0

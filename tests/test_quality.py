@@ -52,7 +52,6 @@ def test_cylinder_rigid_global_recovered(shared_data):
     assert fae <= 0.02                     # issue 3: rigid weights, global FAE <= 2%
 
 
-@pytest.mark.xfail(strict=False, reason="default parameters not tuned yet for smooth skin (issue 3)")
 def test_cylinder_smooth_global_near_oracle(shared_data):
     anim, gt = _skinned(shared_data, "cylinder", "poses-1", rigid=False)
     seg = rigidseg.segment(anim.vertices, faces=anim.faces, mode="global")
@@ -61,7 +60,6 @@ def test_cylinder_smooth_global_near_oracle(shared_data):
     assert fae <= oracle + 0.05
 
 
-@pytest.mark.xfail(strict=False, reason="default parameters not tuned yet (issue 3)")
 def test_cylinder_rigid_time_varying_recovered(shared_data):
     anim, gt = _skinned(shared_data, "cylinder", "poses-1", rigid=True)
     seg = rigidseg.segment(anim.vertices, faces=anim.faces, mode="time-varying")

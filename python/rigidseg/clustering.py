@@ -163,26 +163,104 @@ def apply_split(state: ClusterState, cluster_id: int, vertices: np.ndarray, resu
     return [int(i) for i in new_ids]
 
 
+def join_rigid_pieces(ctx: FrameContext, vertices: np.ndarray, pieces: np.ndarray,
+                      params: Params) -> Tuple[np.ndarray, int]:
+    """Join adjacent pieces of a split whose union still moves rigidly.
+
+    A cut is only worth keeping between pieces that move differently: adjacent pieces
+    whose union's rigid fit over the window has an rms residual (worst window frame) of
+    at most ``rigid_tolerance`` mean edge lengths are joined again, the most rigid union
+    first. One-ring motions bleed across articulations, so the motion distances inside
+    a rigid part are not zero near its border, and spectral clustering may cut that
+    band off; the vertex positions themselves show that it moves with the part.
+
+    Returns the pieces (0.., largest first) and their number.
+    """
+    pieces = np.asarray(pieces, dtype=np.int64).copy()
+    n = ctx.reference.shape[0]
+    m = ctx.targets.shape[0] // n
+    ref = ctx.reference[vertices]
+    tgt = ctx.targets.reshape(m, n, 3)[:, vertices].reshape(-1, 3)
+    local = np.full(n, -1, dtype=np.int64)
+    local[vertices] = np.arange(len(vertices))
+    inside = (local[ctx.edges[:, 0]] >= 0) & (local[ctx.edges[:, 1]] >= 0)
+    e = local[ctx.edges[inside]]
+    tol = params.rigid_tolerance * ctx.mean_edge
+    rejected = set()
+    while True:
+        ids, dense = np.unique(pieces, return_inverse=True)
+        if len(ids) < 2:
+            break
+
+        a, b = dense[e[:, 0]], dense[e[:, 1]]
+        cross = a != b
+        if not cross.any():
+            break
+        keys = np.unique(np.minimum(a[cross], b[cross]) * len(ids) + np.maximum(a[cross], b[cross]))
+        best, best_pair = np.inf, None
+        for key in keys:
+            pa, pb = int(key // len(ids)), int(key % len(ids))
+            if (int(ids[pa]), int(ids[pb])) in rejected:
+                continue
+            union = np.where((dense == pa) | (dense == pb), 0, -1).astype(np.int64)
+            _, rms, _ = _core.fit_cluster_motions(ref, tgt, union, 1)
+            r = float(rms[0].max())
+            if r <= tol and r < best:
+                best, best_pair = r, (pa, pb)
+            elif r > tol:
+                rejected.add((int(ids[pa]), int(ids[pb])))
+        if best_pair is None:
+            break
+        pieces[dense == best_pair[1]] = ids[best_pair[0]]
+    ids, dense = np.unique(pieces, return_inverse=True)
+    sizes = np.bincount(dense)
+    order = np.lexsort((np.array([np.flatnonzero(dense == i)[0] for i in range(len(ids))]), -sizes))
+    rank = np.empty(len(ids), dtype=np.int64)
+    rank[order] = np.arange(len(ids))
+    return rank[dense], len(ids)
+
+
 def refine(ctx: FrameContext, state: ClusterState, params: Params) -> None:
-    """Spectral clustering inside each cluster (paper 5.1), skipping rigid ones."""
+    """Spectral clustering inside each cluster (paper 5.1), skipping rigid ones.
+
+    With ``params.split_passes > 1`` the pieces a split creates are examined again in
+    the same frame (up to that many passes), so a cluster holding several articulations
+    is cut until every piece is rigid or left whole by the eigengap.
+    """
+    todo = None
+    for _ in range(max(1, params.split_passes)):
+        todo = _refine_pass(ctx, state, params, todo)
+        if not todo:
+            break
+
+
+def _refine_pass(ctx: FrameContext, state: ClusterState, params: Params, only=None) -> List[int]:
     ids, _, rms, _ = cluster_motions(ctx, state.labels)
     sizes = np.bincount(dense_labels(state.labels)[1][state.labels >= 0], minlength=len(ids))
+    created: List[int] = []
     for ci, cid in enumerate(ids):
         cid = int(cid)
+        if only is not None and cid not in only:
+            continue
         if sizes[ci] < 2 * ctx.min_vertices or sizes[ci] < 3:
             continue
         residual = float(rms[ci].max()) / ctx.mean_edge
-        if params.skip_rigid:
+        if params.skip_rigid or params.rigid_join:
             if residual <= params.rigid_tolerance:
                 continue
+        if params.skip_rigid:
             before = state.confirmed.get(cid)
             if before is not None and params.recheck_growth > 0 and residual <= params.recheck_growth * before:
                 continue
         result, vertices = spectral_split(ctx, state.labels == cid, params)
+        if result["num_pieces"] > 1 and params.rigid_join:
+            labels, count = join_rigid_pieces(ctx, vertices, result["labels"], params)
+            result = dict(result, labels=labels, num_pieces=count)
         if result["num_pieces"] <= 1:
             state.confirmed[cid] = residual
             continue
-        apply_split(state, cid, vertices, result, ctx.frame, ctx.key)
+        created.extend(apply_split(state, cid, vertices, result, ctx.frame, ctx.key))
+    return created
 
 
 def merge(ctx: FrameContext, state: ClusterState, params: Params) -> None:
@@ -255,8 +333,8 @@ def reassign_boundary(ctx: FrameContext, state: ClusterState, params: Params, sw
     The paper's main limitation is vertex assignment near articulations: spectral
     clustering cuts somewhere inside the transition zone. Here a vertex on a cluster
     boundary joins a neighbouring cluster when that cluster's rigid motion over the
-    window predicts the vertex's positions clearly better (half the squared error) than
-    its own cluster's. Clusters stay connected (stray pieces rejoin a neighbour).
+    window predicts the vertex's positions clearly better (``params.boundary_factor``
+    times the squared error, 0.5 by default) than its own cluster's. Clusters stay connected (stray pieces rejoin a neighbour).
     Selectable with ``Params.boundary`` (``"none"`` is the paper's behaviour).
 
     Returns the number of vertices moved.
@@ -289,7 +367,7 @@ def reassign_boundary(ctx: FrameContext, state: ClusterState, params: Params, sw
             return ((pred - targets[:, verts].transpose(1, 0, 2)) ** 2).sum(axis=(1, 2))
 
         other_cost, own_cost = cost(v, c), cost(v, own)
-        better = other_cost < 0.5 * own_cost
+        better = other_cost < params.boundary_factor * own_cost
         better &= (own_cost - other_cost) > (1e-3 * ctx.mean_edge) ** 2 * m
         if not better.any():
             break

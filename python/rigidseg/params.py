@@ -74,10 +74,29 @@ class Params:
         A split is kept only where it cuts a motion discontinuity: adjacent pieces whose
         shared edges' mean motion distance is under this multiple of the mean distance
         inside them are joined again. 0 disables the test (the paper's behaviour).
+    rigid_join : bool
+        After a split, adjacent pieces whose union still moves rigidly (rms residual at
+        most ``rigid_tolerance`` mean edge lengths over the window) are joined again
+        (``false``: the paper's behaviour).
+    split_passes : int
+        Refinement passes per frame: pieces created by a split are examined again in
+        the same frame, up to this many passes (1: the paper's single pass).
     boundary : {"motion", "none"}
         After each refinement, move boundary vertices to the adjacent cluster whose
         rigid motion explains their window trajectory clearly better (``"none"``: the
         paper's behaviour).
+    boundary_factor : float
+        Boundary reassignment moves a vertex when the other cluster's squared prediction
+        error is under this fraction of its own cluster's (in (0, 1]; no paper value:
+        the paper has no reassignment).
+    sequence_refine : {"graphcut", "naive", "none"}
+        Global mode: after the frame loop, reassign vertices near cluster boundaries to
+        the cluster whose rigid motion over the whole sequence (up to
+        ``sequence_refine_frames`` frames, evenly spaced) explains them best:
+        ``graphcut`` with a smoothness term and split-merge moves at a fixed count,
+        ``naive`` without them, ``none`` (the paper) not at all.
+    sequence_refine_frames : int
+        Most frames the whole-sequence refinement reads (bounds its memory).
     kmeans_restarts : int
         Seeded k-means++ restarts per split.
     seed : int
@@ -101,9 +120,14 @@ class Params:
     merge_threshold: float = 1e-3
     skip_rigid: bool = True
     rigid_tolerance: float = 0.05
-    recheck_growth: float = 1.5
+    recheck_growth: float = 1.2
     cut_contrast: float = 4.0
+    rigid_join: bool = True
+    split_passes: int = 1
+    boundary_factor: float = 0.5
     boundary: str = "motion"
+    sequence_refine: str = "graphcut"
+    sequence_refine_frames: int = 64
     kmeans_restarts: int = 4
     seed: int = 0
     frames: Optional[str] = None
@@ -120,7 +144,13 @@ class Params:
         _int("window", self.window, 2)
         _int("max_clusters", self.max_clusters, 2)
         _int("kmeans_restarts", self.kmeans_restarts, 1)
+        _choice("sequence_refine", self.sequence_refine, ("graphcut", "naive", "none"))
+        _int("sequence_refine_frames", self.sequence_refine_frames, 2)
         _int("seed", self.seed, 0)
+        _int("split_passes", self.split_passes, 1)
+        if not (isinstance(self.boundary_factor, (int, float)) and not isinstance(self.boundary_factor, bool)
+                and 0 < self.boundary_factor <= 1):
+            raise InputError(f"boundary_factor must be a number in (0, 1], got {self.boundary_factor!r}")
         _positive("eps", self.eps)
         _positive("eigengap_threshold", self.eigengap_threshold, allow_zero=True)
         _positive("merge_threshold", self.merge_threshold, allow_zero=True)
@@ -137,6 +167,8 @@ class Params:
                 raise InputError("num_clusters is only available in global mode (--mode global)")
         if not isinstance(self.skip_rigid, bool):
             raise InputError(f"skip_rigid must be true or false, got {self.skip_rigid!r}")
+        if not isinstance(self.rigid_join, bool):
+            raise InputError(f"rigid_join must be true or false, got {self.rigid_join!r}")
         if self.frames is not None:
             parse_frames(self.frames)
         return self

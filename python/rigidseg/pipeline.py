@@ -238,12 +238,22 @@ def _segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[Progr
 
         global_ids = global_T = None
         if is_global:
+            read = (lambda i: seq.read(i)[0]) if cache is None else cache.read
+            refine_on = params.sequence_refine != "none"
             if params.num_clusters is not None:
+                # K first (merge/split), then the whole-sequence refinement of the new
+                # boundaries, which may absorb a piece of a forced split: K once more.
+                with timer("num_clusters"):
+                    _force_cluster_count(state, edges, V0, distance_sum / max(N - 1, 1), params,
+                                         min_vertices, length_unit, mean_edge, N - 1, seq.keys[-1])
+            if refine_on:
+                with timer("sequence_refine"):
+                    _refine_over_sequence(state, read, N, F0, edges, params)
+            if params.num_clusters is not None and refine_on:
                 with timer("num_clusters"):
                     _force_cluster_count(state, edges, V0, distance_sum / max(N - 1, 1), params,
                                          min_vertices, length_unit, mean_edge, N - 1, seq.keys[-1])
             with timer("global_motion"):
-                read = (lambda i: seq.read(i)[0]) if cache is None else cache.read
                 global_ids, global_T, motions_out = _global_motions(read, N, state.labels)
             labels_out = [state.labels.astype(np.int32)] * N
     finally:
@@ -366,16 +376,35 @@ def _global_motions(read, N: int, labels: np.ndarray):
     return ids, T0, motions
 
 
+def _refine_over_sequence(state: ClusterState, read, N: int, faces: np.ndarray, edges: np.ndarray,
+                          params: Params) -> None:
+    """Global mode: boundary refinement against the clusters' motions over the whole
+    sequence (``rigidseg.boundary``), on at most ``sequence_refine_frames`` frames."""
+    from .boundary import refine_labels
+
+    count = min(N, params.sequence_refine_frames)
+    picks = np.unique(np.round(np.linspace(0, N - 1, count)).astype(int))
+    frames = np.stack([np.array(read(int(i))) for i in picks])
+    refined = refine_labels(frames, faces, state.labels, method=params.sequence_refine, reference=0,
+                            edges=edges, swaps=10 if params.sequence_refine == "graphcut" else 0)
+    moved = int((refined != state.labels).sum())
+    if moved:
+        state.labels = refined.astype(np.int64)
+        state.events.append({"frame": N - 1, "key": "", "type": "refine", "moved": moved})
+
+
 def _force_cluster_count(state: ClusterState, edges: np.ndarray, V0: np.ndarray, mean_distance: np.ndarray,
                          params: Params, min_vertices: int, length_unit: float, mean_edge: float,
-                         frame: int, key: str) -> None:
+                         frame: int, key: str) -> bool:
     """Global mode with ``num_clusters``: merge or split until exactly K clusters.
+    Returns whether anything changed.
 
     Uses the per-edge motion distances averaged over the whole sequence: merging joins
     the adjacent pair with the smallest mean distance across their shared edges;
     splitting cuts the cluster with the most internal motion disagreement in two.
     """
     K = params.num_clusters
+    events_before = len(state.events)
     weights = 1.0 / (mean_distance + params.eps)
     ctx = FrameContext(frame, key, V0, V0, edges, mean_distance, weights, length_unit, mean_edge,
                        min(min_vertices, 3))
@@ -385,11 +414,11 @@ def _force_cluster_count(state: ClusterState, edges: np.ndarray, V0: np.ndarray,
         ids, dense = dense_labels(state.labels)
         C = len(ids)
         if C == K:
-            return
+            return len(state.events) > events_before
         if C > K:
             pairs, _, counts, (inv, idx) = cluster_adjacency(dense, edges, V0, C)
             if len(pairs) == 0:
-                return  # disconnected components cannot merge
+                return len(state.events) > events_before  # disconnected components cannot merge
             mean_d = np.bincount(inv, weights=mean_distance[idx], minlength=len(pairs)) / counts
             p = int(np.argmin(mean_d))
             a, b = int(ids[pairs[p, 0]]), int(ids[pairs[p, 1]])
@@ -403,7 +432,7 @@ def _force_cluster_count(state: ClusterState, edges: np.ndarray, V0: np.ndarray,
         disagreement = np.bincount(dense[edges[inside, 0]], weights=mean_distance[inside], minlength=C)
         order = [int(i) for i in np.argsort(-disagreement, kind="stable") if int(ids[i]) not in failed]
         if not order:
-            return
+            return len(state.events) > events_before
         cid = int(ids[order[0]])
         # A requested count overrides the "is this a motion discontinuity" test.
         result, vertices = spectral_split(ctx, state.labels == cid, forced, num_clusters=2)
