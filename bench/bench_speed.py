@@ -54,6 +54,20 @@ def write_obj_folder(folder: pathlib.Path, V: np.ndarray, F: np.ndarray) -> None
             fh.write(face_lines)
 
 
+def peak_rss_mb() -> float:
+    """This process's peak resident memory: VmHWM belongs to the address space made at
+    exec, unlike getrusage's ru_maxrss, which Linux carries over from the (forked)
+    parent and so reports the bench's own size."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
 def child_segment(folder: str, mode: str, out: str) -> None:
     """Run the CLI in this process and print seconds and peak RSS as JSON."""
     from rigidseg.cli import main
@@ -61,7 +75,7 @@ def child_segment(folder: str, mode: str, out: str) -> None:
     t0 = time.perf_counter()
     code = main(["segment", folder, "--out", out, "--mode", mode, "--overwrite", "--quiet"])
     seconds = time.perf_counter() - t0
-    rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    rss_mb = peak_rss_mb()
     print(json.dumps({"code": code, "seconds": seconds, "peak_rss_mb": rss_mb}))
 
 

@@ -117,3 +117,21 @@ def test_sequence_kind_is_an_ordinary_keyword():
     assert seg.sequence == "dynamic" and seg.num_clusters[0] == 2
     with pytest.raises(rigidseg.InputError, match="sequence must be one of"):
         rigidseg.segment(V, faces=F, sequence="video")
+
+
+def test_timer_stages_nest_without_double_counting():
+    import time
+
+    from rigidseg.pipeline import Timer
+
+    t = Timer()
+    t0 = time.perf_counter()
+    with t("outer"):
+        time.sleep(0.02)
+        with t("inner"):
+            time.sleep(0.03)
+        time.sleep(0.01)
+    wall = time.perf_counter() - t0
+    assert abs(sum(t.seconds.values()) - wall) < 0.005
+    assert 0.03 <= t.seconds["inner"] < 0.045          # its own sleep only
+    assert 0.03 <= t.seconds["outer"] < 0.045          # 0.02 + 0.01, the inner stage excluded

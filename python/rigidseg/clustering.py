@@ -28,10 +28,12 @@ class FrameContext:
     targets : (m * V, 3) float64
         Positions of the same vertices in frames k+1 .. k+m, frame-major.
     edges : (E, 2) int64
-    distances : (E,) float64
-        Motion distance d_ij summed over the window.
-    weights : (E,) float64
-        1 / (d_ij + eps).
+    distances : (E,) float64, or a callable returning it
+        Motion distance d_ij summed over the window. A callable is evaluated on first
+        use (see :meth:`motion_graph`): frames whose clusters are all skipped as rigid
+        never pay for the per-vertex fits.
+    weights : (E,) float64 or None
+        1 / (d_ij + eps); computed with the distances when None.
     length_unit : float
         Unit of translations in distances.
     mean_edge : float
@@ -50,6 +52,16 @@ class FrameContext:
     length_unit: float
     mean_edge: float
     min_vertices: int
+    eps: float = 1e-3
+
+    def motion_graph(self) -> Tuple[np.ndarray, np.ndarray]:
+        """The edge distances and weights, computed now if they were deferred."""
+        if callable(self.distances):
+            self.distances = np.asarray(self.distances())
+            self.weights = None
+        if self.weights is None:
+            self.weights = 1.0 / (self.distances + self.eps)
+        return self.distances, self.weights
 
 
 @dataclass
@@ -131,8 +143,8 @@ def spectral_split(ctx: FrameContext, mask: np.ndarray, params: Params, num_clus
 
     Returns the C++ result dict (``labels`` local to ``vertices``) and ``vertices``.
     """
-    weights = ctx.weights if weights is None else weights
-    distances = ctx.distances if distances is None else distances
+    if weights is None or distances is None:
+        distances, weights = ctx.motion_graph()
     vertices = np.flatnonzero(mask)
     local = np.full(mask.shape[0], -1, dtype=np.int64)
     local[vertices] = np.arange(len(vertices))

@@ -35,18 +35,29 @@ class ConnectivityChanged(Exception):
 
 
 class Timer:
-    """Accumulates seconds per named stage."""
+    """Accumulates seconds per named stage. Stages may nest (deferred motion distances
+    run inside refine or merge); a nested stage's time counts for it alone, so the
+    stages add up to the wall time."""
 
     def __init__(self):
         self.seconds: Dict[str, float] = {}
+        self._stack: List[List] = []  # [stage, start] of the running stages
 
     @contextmanager
     def __call__(self, stage: str):
-        t0 = time.perf_counter()
+        now = time.perf_counter()
+        if self._stack:  # pause the enclosing stage
+            outer = self._stack[-1]
+            self.seconds[outer[0]] = self.seconds.get(outer[0], 0.0) + now - outer[1]
+        self._stack.append([stage, now])
         try:
             yield
         finally:
-            self.seconds[stage] = self.seconds.get(stage, 0.0) + time.perf_counter() - t0
+            end = time.perf_counter()
+            name, start = self._stack.pop()
+            self.seconds[name] = self.seconds.get(name, 0.0) + end - start
+            if self._stack:
+                self._stack[-1][1] = end  # resume the enclosing stage
 
 
 class FrameCache:
@@ -219,9 +230,17 @@ def _segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[Progr
             if len(window) >= 2:
                 ref = window[0]
                 targets = np.concatenate(list(window)[1:], axis=0)
-                with timer("motion"):
-                    d = motion_field.window_distances(k, window)
-                distance_sum += d
+                snapshot = tuple(window)
+
+                def distances(k=k, snapshot=snapshot):
+                    with timer("motion"):
+                        return motion_field.window_distances(k, snapshot)
+
+                if params.num_clusters is not None:  # the sequence-wide sum needs every frame
+                    d = distances()
+                    distance_sum += d
+                else:
+                    d = distances  # deferred: computed only if a cluster is re-split
                 ctx = frame_context(k, seq.keys[k], ref, targets, edges, d, params, length_unit,
                                     mean_edge, num_valid)
                 segment_step(ctx, state, params, timer)
@@ -336,11 +355,11 @@ def segment_step(ctx: FrameContext, state: ClusterState, params: Params, timer: 
 def frame_context(frame: int, key: str, reference: np.ndarray, targets: np.ndarray, edges: np.ndarray,
                   distances: np.ndarray, params: Params, length_unit: float, mean_edge: float,
                   num_valid_vertices: int) -> FrameContext:
-    """Build a FrameContext from one window's motion distances."""
-    weights = 1.0 / (distances + params.eps)
+    """Build a FrameContext from one window's motion distances (an array, or a callable
+    that computes them when a split first needs them)."""
     min_vertices = max(1, int(np.ceil(params.min_cluster_size * num_valid_vertices)))
-    return FrameContext(frame, key, reference, targets, edges, distances, weights, length_unit, mean_edge,
-                        min_vertices)
+    return FrameContext(frame, key, reference, targets, edges, distances, None, length_unit, mean_edge,
+                        min_vertices, params.eps)
 
 
 def _in_memory(seq: MeshSequence) -> bool:
@@ -407,7 +426,7 @@ def _force_cluster_count(state: ClusterState, edges: np.ndarray, V0: np.ndarray,
     events_before = len(state.events)
     weights = 1.0 / (mean_distance + params.eps)
     ctx = FrameContext(frame, key, V0, V0, edges, mean_distance, weights, length_unit, mean_edge,
-                       min(min_vertices, 3))
+                       min(min_vertices, 3), params.eps)
     failed = set()
     forced = params.replace(cut_contrast=0.0)
     while True:
