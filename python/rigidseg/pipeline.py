@@ -11,7 +11,7 @@ import tempfile
 import time
 from collections import deque
 from contextlib import contextmanager
-from typing import Callable, Dict, List, Optional, Union
+from typing import Callable, Dict, List, Optional
 
 import numpy as np
 

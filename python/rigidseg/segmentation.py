@@ -1,7 +1,6 @@
 """The result of a segmentation, and its files (labels.npz, motions.npz, summary.json)."""
 from __future__ import annotations
 
-import io as _io
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -9,7 +8,7 @@ from typing import Dict, List, NamedTuple, Optional, Union
 
 import numpy as np
 
-from .atomic import atomic_dir, atomic_file
+from .atomic import atomic_dir
 from .errors import InputError
 from .params import Params
 

@@ -24,7 +24,7 @@ from __future__ import annotations
 import dataclasses
 import pathlib
 import re
-from typing import List, Optional, Sequence, Tuple, Union
+from typing import List, Optional, Tuple, Union
 
 import numpy as np
 

@@ -73,7 +73,6 @@ def _frame_indices(seg_keys, truth, truth_path):
 
 def run(args) -> int:
     import json
-    from pathlib import Path
 
     import numpy as np
 
