@@ -9,18 +9,11 @@ from rigidseg import boundary as bd
 from rigidseg import evaluation as ev
 from rigidseg import skinning as sk
 from rigidseg.truth import clean_labels, mesh_edges
+from meshes import grid_strip
 
 
 def _strip(nx=30, ny=5):
-    xs, ys = np.meshgrid(np.linspace(0, 1, nx), np.linspace(0, 0.15, ny), indexing="ij")
-    v = np.stack([xs.ravel(), ys.ravel(), np.zeros(xs.size)], axis=1)
-    idx = np.arange(nx * ny).reshape(nx, ny)
-    f = []
-    for i in range(nx - 1):
-        for j in range(ny - 1):
-            a, b, c, d = idx[i, j], idx[i + 1, j], idx[i + 1, j + 1], idx[i, j + 1]
-            f += [(a, b, c), (a, c, d)]
-    return v, np.array(f)
+    return grid_strip(nx, ny, height=0.15)
 
 
 def _bend(angle, at):

@@ -6,19 +6,11 @@ import pytest
 from rigidseg import evaluation as ev
 from rigidseg import skinning as sk
 from rigidseg import truth as tr
+from meshes import grid_strip
 
 
 def _strip(nx=20, ny=4):
-    """A flat grid strip along x in [0, 1]: vertices (nx*ny, 3), triangles."""
-    xs, ys = np.meshgrid(np.linspace(0, 1, nx), np.linspace(0, 0.2, ny), indexing="ij")
-    v = np.stack([xs.ravel(), ys.ravel(), np.zeros(xs.size)], axis=1)
-    idx = np.arange(nx * ny).reshape(nx, ny)
-    f = []
-    for i in range(nx - 1):
-        for j in range(ny - 1):
-            a, b, c, d = idx[i, j], idx[i + 1, j], idx[i + 1, j + 1], idx[i, j + 1]
-            f += [(a, b, c), (a, c, d)]
-    return v, np.array(f)
+    return grid_strip(nx, ny, height=0.2)
 
 
 def _bend(angle):

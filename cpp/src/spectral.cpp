@@ -115,6 +115,17 @@ VectorXi kmeans_once(const Eigen::Ref<const Eigen::MatrixXd>& X, int k, std::mt1
   return labels;
 }
 
+// Each vertex's piece after merges recorded as owner[piece] = the piece it joined.
+VectorXi follow_owners(const VectorXi& pieces, const std::vector<Index>& owner) {
+  VectorXi out(pieces.size());
+  for (Index v = 0; v < pieces.size(); ++v) {
+    Index p = pieces[v];
+    while (owner[p] != p) p = owner[p];
+    out[v] = p;
+  }
+  return out;
+}
+
 // Merge pieces smaller than min_size into the adjacent piece whose motion is closest
 // (smallest mean edge distance across their shared edges), smallest piece first.
 VectorXi absorb_small_pieces(const VectorXi& pieces, Index num_pieces,
@@ -177,13 +188,7 @@ VectorXi absorb_small_pieces(const VectorXi& pieces, Index num_pieces,
     border[target].erase(smallest);
     border[smallest].clear();
   }
-  VectorXi out(pieces.size());
-  for (Index v = 0; v < pieces.size(); ++v) {
-    Index p = pieces[v];
-    while (owner[p] != p) p = owner[p];
-    out[v] = p;
-  }
-  return out;
+  return follow_owners(pieces, owner);
 }
 
 // Median of a copy (the input order is kept).
@@ -247,13 +252,7 @@ VectorXi join_low_contrast(const VectorXi& pieces, Index num_pieces,
     cut.swap(updated);
     ++*joins;
   }
-  VectorXi out(pieces.size());
-  for (Index v = 0; v < pieces.size(); ++v) {
-    Index p = pieces[v];
-    while (owner[p] != p) p = owner[p];
-    out[v] = p;
-  }
-  return out;
+  return follow_owners(pieces, owner);
 }
 
 // Renumber pieces 0.. by decreasing size (ties: smallest vertex first).
