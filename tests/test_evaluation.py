@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from rigidseg import evaluation as ev
+from meshes import grid_strip
 
 
 def _rotation(axis, angle):
@@ -143,15 +144,7 @@ def test_evaluate_report():
 def _write_character(folder):
     """A two-bone strip character in libigl's formats (rigid weights), 2 poses."""
     folder.mkdir()
-    nx, ny = 24, 4
-    xs, ys = np.meshgrid(np.linspace(0, 1, nx), np.linspace(0, 0.2, ny), indexing="ij")
-    v = np.stack([xs.ravel(), ys.ravel(), np.zeros(xs.size)], axis=1)
-    idx = np.arange(nx * ny).reshape(nx, ny)
-    faces = []
-    for i in range(nx - 1):
-        for j in range(ny - 1):
-            a, b, c, d = idx[i, j], idx[i + 1, j], idx[i + 1, j + 1], idx[i, j + 1]
-            faces += [(a, b, c), (a, c, d)]
+    v, faces = grid_strip(24, 4, height=0.2)
     name = folder.name
     with open(folder / f"{name}.obj", "w") as fh:
         fh.writelines(f"v {x} {y} {z}\n" for x, y, z in v)

@@ -6,8 +6,6 @@ next frame by identity. Unconstrained sequences go through vertex matching
 """
 from __future__ import annotations
 
-import os
-import tempfile
 import time
 from collections import deque
 from contextlib import contextmanager
@@ -22,6 +20,7 @@ from .errors import InputError
 from .io import MeshSequence, load_sequence
 from .params import Params
 from .segmentation import FrameMotion, Segmentation
+from .spill import TempSpill
 
 ProgressCallback = Callable[[int, int], None]
 
@@ -60,15 +59,14 @@ class Timer:
                 self._stack[-1][1] = end  # resume the enclosing stage
 
 
-class FrameCache:
+class FrameCache(TempSpill):
     """Frames spilled to a temporary file so a second pass needs no re-reading/parsing.
 
     Memory stays bounded by one frame; the file is deleted on close.
     """
 
     def __init__(self, num_vertices: int):
-        fd, self.path = tempfile.mkstemp(prefix="rigidseg-frames-", suffix=".bin")
-        self.fh = os.fdopen(fd, "w+b")
+        super().__init__("rigidseg-frames-")
         self.n = num_vertices
         self.count = 0
 
@@ -80,13 +78,6 @@ class FrameCache:
     def read(self, index: int) -> np.ndarray:
         self.fh.seek(index * self.n * 24)
         return np.frombuffer(self.fh.read(self.n * 24), dtype=np.float64).reshape(self.n, 3)
-
-    def close(self) -> None:
-        self.fh.close()
-        try:
-            os.unlink(self.path)
-        except FileNotFoundError:
-            pass
 
 
 def segment(
@@ -246,7 +237,7 @@ def _segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[Progr
                 segment_step(ctx, state, params, timer)
                 if not is_global:
                     with timer("cluster_motion"):
-                        motions_out.append(_frame_motion(ref, window[1], state.labels))
+                        motions_out.append(frame_motion(ref, window[1], state.labels))
             elif not is_global:
                 motions_out.append(FrameMotion(cluster_ids=dense_labels(state.labels)[0]))
             if not is_global:
@@ -369,9 +360,11 @@ def _in_memory(seq: MeshSequence) -> bool:
     return isinstance(base, ArraySequence)
 
 
-def _frame_motion(ref: np.ndarray, nxt: np.ndarray, labels: np.ndarray) -> FrameMotion:
+def frame_motion(ref: np.ndarray, nxt: np.ndarray, labels: np.ndarray) -> FrameMotion:
+    """Each cluster's rigid transform from ``ref`` to ``nxt`` (the next frame's positions
+    of the same vertices) and its residual error."""
     ids, dense = dense_labels(labels)
-    T, _, mean = _core.fit_cluster_motions(ref, nxt, dense, len(ids))
+    T, _, mean = _core.fit_cluster_motions(ref, np.ascontiguousarray(nxt), dense, len(ids))
     return FrameMotion(cluster_ids=ids, to_next=T[:, 0], residual=mean[:, 0])
 
 

@@ -66,7 +66,6 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import tempfile
 from concurrent.futures import Executor
 from pathlib import Path
 from typing import Callable, Dict, Iterator, List, Optional, Sequence, Tuple, Union
@@ -80,6 +79,8 @@ from .io import MeshSequence, check_mesh
 from .matching import MATCHES_FILE, MatchOptions, PairMatch, iter_matches, matches_from_displacements
 from .params import Params
 from .segmentation import FrameMotion, Segmentation
+from .pipeline import frame_motion
+from .spill import TempSpill
 
 __all__ = ["segment_unconstrained", "carry_labels", "chain_window", "transport_affine"]
 
@@ -272,12 +273,11 @@ class _PairSource:
             z.close()
 
 
-class _PairSpill:
+class _PairSpill(TempSpill):
     """Maps and registered positions of every pair, in a temporary file (global mode)."""
 
     def __init__(self):
-        fd, self.path = tempfile.mkstemp(prefix="rigidseg-pairs-", suffix=".bin")
-        self.fh = os.fdopen(fd, "w+b")
+        super().__init__("rigidseg-pairs-")
         self.index: Dict[int, Tuple[int, int, int]] = {}
         self.end = 0
 
@@ -299,12 +299,6 @@ class _PairSpill:
         bwd = np.frombuffer(buf, dtype=np.int64, count=n_next, offset=32 * n_k)
         return PairMatch(reg, fwd, bwd)
 
-    def close(self) -> None:
-        self.fh.close()
-        try:
-            os.unlink(self.path)
-        except FileNotFoundError:
-            pass
 
 
 # --------------------------------------------------------------------------- transfer
@@ -406,12 +400,6 @@ def carry_labels(state: ClusterState, scatter: np.ndarray, gather: np.ndarray, e
     state.labels = labels.astype(np.int64)
     return {"scattered": int(r["scattered"]), "gathered": int(r["gathered"]), "split": len(
         [l for ls in splits.values() for l in ls]), "absorbed": int(r["absorbed"]), "rejoined": rejoined}
-
-
-def _frame_motion(vertices: np.ndarray, registered: np.ndarray, labels: np.ndarray) -> FrameMotion:
-    ids, dense = dense_labels(labels)
-    T, _, mean = _core.fit_cluster_motions(vertices, np.ascontiguousarray(registered), dense, len(ids))
-    return FrameMotion(cluster_ids=ids, to_next=T[:, 0], residual=mean[:, 0])
 
 
 def transport_affine(points: np.ndarray, vertices: np.ndarray, displacements: np.ndarray,
@@ -554,7 +542,7 @@ def segment_unconstrained(seq: MeshSequence, params: Params, progress=None, *, m
                 segment_step(ctx, state, params, timer)
                 if not is_global:
                     with timer("cluster_motion"):
-                        motions_out.append(_frame_motion(fr.vertices, pairs[k].registered, state.labels))
+                        motions_out.append(frame_motion(fr.vertices, pairs[k].registered, state.labels))
             elif not is_global:
                 motions_out.append(FrameMotion(cluster_ids=dense_labels(state.labels)[0]))
             if not is_global:
@@ -617,7 +605,7 @@ def _map_back(seq: MeshSequence, store: _FrameStore, spill: _PairSpill, state: C
                      _min_vertices(params, np.where(fr.on_edge, 0, -1)), k, seq.keys[k],
                      motion=(fr.vertices, m.registered))
         labels[k] = state.labels.astype(np.int32)
-        motions[k] = _frame_motion(fr.vertices, m.registered, state.labels)
+        motions[k] = frame_motion(fr.vertices, m.registered, state.labels)
         for j in [j for j in store.frames if j != k]:
             del store.frames[j]  # only the frame in use stays in memory
     return labels, motions  # type: ignore[return-value]

@@ -69,7 +69,6 @@ def params_from_args(args) -> Params:
 
 
 def run(args) -> int:
-    from ..atomic import atomic_dir  # noqa: F401  (refuse an existing --out before working)
     from ..errors import InputError
     from ..io import load_sequence
     from ..pipeline import segment
