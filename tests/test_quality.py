@@ -65,3 +65,27 @@ def test_cylinder_rigid_time_varying_recovered(shared_data):
     seg = rigidseg.segment(anim.vertices, faces=anim.faces, mode="time-varying")
     fae = ev.frame_assignment_errors(np.stack(seg.labels).astype(np.int64), gt.tv_labels)
     assert fae.mean() <= 0.02
+
+
+@pytest.mark.parametrize("name, poses", [("wolf", "poses-1"), ("cheburashka", "poses-2")])
+def test_rigid_characters_global_recovered(shared_data, name, poses):
+    # issue 3: rigid weights, global FAE <= 2% (measured 0.0% on wolf, 0.8% on
+    # cheburashka; without the whole-sequence split, 2.8% and 12.6%)
+    anim, gt = _skinned(shared_data, name, poses, rigid=True)
+    seg = rigidseg.segment(anim.vertices, faces=anim.faces, mode="global")
+    labels = seg.labels[0].astype(np.int64)
+    assert ev.frame_assignment_error(labels, gt.global_labels) <= 0.02
+    # the cluster count within 20% of the optimal one
+    k, k_opt = np.unique(labels).size, np.unique(gt.global_labels).size
+    assert abs(k - k_opt) <= max(1, 0.2 * k_opt)
+
+
+def test_cylinder_smooth_time_varying_near_oracle(shared_data):
+    # issue 3: mean FAE <= oracle mean + 5 points, worst frame <= oracle worst + 10
+    # (measured 4.3% / 6.4% against 0.3% / 3.1%; frame 0 was 43% with one split pass)
+    anim, gt = _skinned(shared_data, "cylinder", "poses-1", rigid=False)
+    seg = rigidseg.segment(anim.vertices, faces=anim.faces, mode="time-varying")
+    fae = ev.frame_assignment_errors(np.stack(seg.labels).astype(np.int64), gt.tv_labels)
+    oracle = ev.frame_assignment_errors(gt.oracle_tv, gt.tv_labels)
+    assert fae.mean() <= oracle.mean() + 0.05
+    assert fae.max() <= oracle.max() + 0.10

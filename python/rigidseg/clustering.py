@@ -15,6 +15,9 @@ from . import _core
 from .params import Params
 
 
+FIRST_FRAME_PASSES = 3
+
+
 @dataclass
 class FrameContext:
     """What one frame's segmentation step needs.
@@ -237,10 +240,17 @@ def refine(ctx: FrameContext, state: ClusterState, params: Params) -> None:
 
     With ``params.split_passes > 1`` the pieces a split creates are examined again in
     the same frame (up to that many passes), so a cluster holding several articulations
-    is cut until every piece is rigid or left whole by the eigengap.
+    is cut until every piece is rigid or left whole by the eigengap. The first frame of
+    a time-varying segmentation always gets at least ``FIRST_FRAME_PASSES``.
     """
+    passes = max(1, params.split_passes)
+    if ctx.frame == 0 and params.mode == "time-varying":
+        # Frame 0's labels are reported, and no earlier frame began its splits: pieces
+        # are examined again until stable (a single pass left the cylinder's first
+        # frame at 2 of 4 parts, FAE 43%).
+        passes = max(passes, FIRST_FRAME_PASSES)
     todo = None
-    for _ in range(max(1, params.split_passes)):
+    for _ in range(passes):
         todo = _refine_pass(ctx, state, params, todo)
         if not todo:
             break

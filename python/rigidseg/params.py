@@ -96,7 +96,11 @@ class Params:
         ``graphcut`` with a smoothness term and split-merge moves at a fixed count,
         ``naive`` without them, ``none`` (the paper) not at all.
     sequence_refine_frames : int
-        Most frames the whole-sequence refinement reads (bounds its memory).
+        Most frames the whole-sequence stage reads (bounds its memory).
+    sequence_split_gain : float
+        Global mode: after the frame loop, a cluster is cut in two (2-motion k-means over
+        the sequence) when the cut divides its rigid residual by at least this factor
+        (``rigidseg.sequence``); 0 disables it (the paper's behaviour).
     kmeans_restarts : int
         Seeded k-means++ restarts per split.
     seed : int
@@ -128,6 +132,7 @@ class Params:
     boundary: str = "motion"
     sequence_refine: str = "graphcut"
     sequence_refine_frames: int = 64
+    sequence_split_gain: float = 5.0
     kmeans_restarts: int = 4
     seed: int = 0
     frames: Optional[str] = None
@@ -156,6 +161,9 @@ class Params:
         _positive("merge_threshold", self.merge_threshold, allow_zero=True)
         _positive("rigid_tolerance", self.rigid_tolerance, allow_zero=True)
         _positive("cut_contrast", self.cut_contrast, allow_zero=True)
+        _positive("sequence_split_gain", self.sequence_split_gain, allow_zero=True)
+        if 0 < self.sequence_split_gain <= 1:
+            raise InputError(f"sequence_split_gain must be 0 (off) or above 1, got {self.sequence_split_gain!r}")
         _positive("recheck_growth", self.recheck_growth, allow_zero=True)
         if not (isinstance(self.min_cluster_size, (int, float)) and 0 <= self.min_cluster_size < 0.5):
             raise InputError(

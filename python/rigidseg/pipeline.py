@@ -249,7 +249,7 @@ def _segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[Progr
         global_ids = global_T = None
         if is_global:
             read = (lambda i: seq.read(i)[0]) if cache is None else cache.read
-            refine_on = params.sequence_refine != "none"
+            refine_on = params.sequence_refine != "none" or params.sequence_split_gain > 0
             if params.num_clusters is not None:
                 # K first (merge/split), then the whole-sequence refinement of the new
                 # boundaries, which may absorb a piece of a forced split: K once more.
@@ -258,7 +258,7 @@ def _segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[Progr
                                          min_vertices, length_unit, mean_edge, N - 1, seq.keys[-1])
             if refine_on:
                 with timer("sequence_refine"):
-                    _refine_over_sequence(state, read, N, F0, edges, params)
+                    _refine_over_sequence(state, read, N, F0, edges, params, min_vertices)
             if params.num_clusters is not None and refine_on:
                 with timer("num_clusters"):
                     _force_cluster_count(state, edges, V0, distance_sum / max(N - 1, 1), params,
@@ -389,20 +389,53 @@ def _global_motions(read, N: int, labels: np.ndarray):
 
 
 def _refine_over_sequence(state: ClusterState, read, N: int, faces: np.ndarray, edges: np.ndarray,
-                          params: Params) -> None:
-    """Global mode: boundary refinement against the clusters' motions over the whole
-    sequence (``rigidseg.boundary``), on at most ``sequence_refine_frames`` frames."""
+                          params: Params, min_vertices: int) -> None:
+    """Global mode's whole-sequence stage (``rigidseg.sequence``), on at most
+    ``sequence_refine_frames`` evenly spaced frames: small clusters absorbed, clusters
+    split where a cut divides their rigid cost by ``sequence_split_gain``, then the
+    boundary refinement against the clusters' motions (``rigidseg.boundary``)."""
     from .boundary import refine_labels
+    from .sequence import absorb_small, split_by_gain
 
     count = min(N, params.sequence_refine_frames)
     picks = np.unique(np.round(np.linspace(0, N - 1, count)).astype(int))
     frames = np.stack([np.array(read(int(i))) for i in picks])
-    refined = refine_labels(frames, faces, state.labels, method=params.sequence_refine, reference=0,
-                            edges=edges, swaps=10 if params.sequence_refine == "graphcut" else 0)
-    moved = int((refined != state.labels).sum())
-    if moved:
-        state.labels = refined.astype(np.int64)
-        state.events.append({"frame": N - 1, "key": "", "type": "refine", "moved": moved})
+    valid = state.labels >= 0
+    # the stage works on the labelled vertices (those on a face) only
+    sub = frames[:, valid]
+    remap = np.full(valid.size, -1, dtype=np.int64)
+    remap[valid] = np.arange(int(valid.sum()))
+    inner = edges[valid[edges[:, 0]] & valid[edges[:, 1]]]
+    sub_edges = remap[inner]
+    labels = state.labels[valid].copy()
+
+    def log(event: dict) -> None:
+        state.events.append({"frame": N - 1, "key": "", **event})
+
+    def new_id() -> int:
+        state.next_id += 1
+        return state.next_id - 1
+
+    def refine(labels: np.ndarray, swaps: int) -> np.ndarray:
+        if params.sequence_refine == "none":
+            return labels
+        refined = refine_labels(sub, faces, labels, method=params.sequence_refine, reference=0,
+                                edges=sub_edges, swaps=swaps if params.sequence_refine == "graphcut" else 0)
+        moved = int((refined != labels).sum())
+        if moved:
+            log({"type": "refine", "moved": moved})
+        return refined
+
+    # Refine first: the split test needs clean boundaries (a ragged boundary leaves
+    # vertices of the neighbour inside, and no cut of the cluster is then near rigid).
+    labels = absorb_small(sub, refine(labels, swaps=10), sub_edges, min_vertices, log)
+    if params.sequence_split_gain > 0:
+        split = split_by_gain(sub, labels, sub_edges, min_vertices, params.sequence_split_gain,
+                              new_id, log)
+        if not np.array_equal(split, labels):
+            labels = absorb_small(sub, refine(split, swaps=0), sub_edges, min_vertices, log)
+    state.labels = state.labels.copy()
+    state.labels[valid] = labels
 
 
 def _force_cluster_count(state: ClusterState, edges: np.ndarray, V0: np.ndarray, mean_distance: np.ndarray,

@@ -30,6 +30,8 @@ FLAGS = [
     ("--eps", "eps", float, "edge weight 1/(d + eps)"),
     ("--rigid-tolerance", "rigid_tolerance", float, "skip splitting clusters this rigid (mean edge lengths)"),
     ("--cut-contrast", "cut_contrast", float, "keep a split only across a motion discontinuity this strong (0: paper)"),
+    ("--sequence-refine", "sequence_refine", str, "global mode: graphcut | naive | none (paper) whole-sequence boundary refinement"),
+    ("--sequence-split-gain", "sequence_split_gain", float, "global mode: cut a cluster whose rigid residual a cut divides by this (0: paper)"),
     ("--boundary", "boundary", str, "motion | none (the paper: no boundary reassignment)"),
     ("--frames", "frames", str, "START:STOP:STEP selection of frames"),
     ("--seed", "seed", int, "k-means++ seed"),

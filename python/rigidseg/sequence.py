@@ -1,0 +1,148 @@
+"""Whole-sequence stage of global mode: absorb, split, refine (issue 3).
+
+The paper's global mode only ever splits, window by window, with the one-ring motion
+distances of that window. Two failures follow on articulated data, both measured on the
+skinned characters (``bench/bench_quality.py``):
+
+* a part that moves against its neighbour in only a few windows, or only slightly, is
+  never split off (the eigengap of that window is too small), so two bones end up in one
+  cluster;
+* boundary moves and connectivity repairs leave pieces smaller than the minimum cluster
+  size.
+
+This stage looks at the clusters over the whole sequence (on evenly spaced frames) with
+the data cost of :mod:`rigidseg.boundary`: the squared distance between each vertex's
+trajectory and its cluster's best rigid motion from frame 0.
+
+1. **Absorb**: a cluster with fewer than ``min_vertices`` vertices joins the adjacent
+   cluster whose motion explains it best.
+2. **Split**: each cluster is cut in two by 2-motion k-means (connected pieces), and the
+   cut is kept when it divides the cluster's cost by at least ``gain``. The test is a
+   ratio, so it needs no length scale. A cluster that straddles a joint has two nearly
+   rigid halves, and the ratio is large: over 10^9 on rigid skinning and 14-15 on smooth
+   skin. Cutting a part that is merely soft leaves two soft halves, and the ratio stays
+   near 1.5-2.7 on every shared character. The default gain of 5 sits between the two.
+3. The boundary refinement of :mod:`rigidseg.boundary`, then absorption once more.
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Dict, List, Optional, Tuple
+
+import numpy as np
+
+from .boundary import _cluster_cost, _split_two, cluster_motions, motion_costs
+
+__all__ = ["absorb_small", "split_by_gain"]
+
+
+def _dense(labels: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+    ids, dense = np.unique(labels, return_inverse=True)
+    return ids, dense.ravel().astype(np.int64)
+
+
+def _own_costs(frames: np.ndarray, dense: np.ndarray, k: int) -> Tuple[np.ndarray, np.ndarray]:
+    r, t = cluster_motions(frames, dense)
+    cost = motion_costs(frames, r, t)
+    own = np.bincount(dense, weights=cost[np.arange(dense.size), dense], minlength=k)
+    return cost, own
+
+
+def absorb_small(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, min_vertices: int,
+                 log: Optional[Callable[[dict], None]] = None) -> np.ndarray:
+    """Join every cluster under ``min_vertices`` vertices to its best adjacent cluster.
+
+    Parameters
+    ----------
+    frames : numpy.ndarray ``(F, n, 3)``; frame 0 is the reference.
+    labels : numpy.ndarray ``(n,)`` cluster ids (any values; every vertex labelled).
+    edges : numpy.ndarray ``(E, 2)`` mesh edges.
+    min_vertices : int
+    log : callable, optional
+        Called with ``{"type": "merge", "cluster": kept, "with": gone, "reason": "small"}``.
+
+    Returns
+    -------
+    numpy.ndarray ``(n,)`` labels with the same id values (the absorbing cluster's id kept).
+    A small cluster with no neighbour (its own mesh component) stays.
+    """
+    labels = np.asarray(labels, dtype=np.int64).copy()
+    stuck = set()
+    while True:
+        ids, dense = _dense(labels)
+        size = np.bincount(dense, minlength=ids.size)
+        small = [c for c in np.argsort(size, kind="stable")
+                 if size[c] < min_vertices and int(ids[c]) not in stuck]
+        if not small or ids.size < 2:
+            return labels
+        c = int(small[0])
+        a, b = dense[edges[:, 0]], dense[edges[:, 1]]
+        near = np.unique(np.concatenate([b[a == c], a[b == c]]))
+        near = near[near != c]
+        if near.size == 0:
+            stuck.add(int(ids[c]))
+            continue
+        cost, _ = _own_costs(frames, dense, ids.size)
+        members = dense == c
+        best = int(near[np.argmin(cost[members][:, near].sum(axis=0))])
+        labels[members] = ids[best]
+        if log:
+            log({"type": "merge", "cluster": int(ids[best]), "with": int(ids[c]), "reason": "small"})
+
+
+def split_by_gain(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, min_vertices: int,
+                  gain: float, new_id: Callable[[], int],
+                  log: Optional[Callable[[dict], None]] = None) -> np.ndarray:
+    """Split clusters in two while a cut divides a cluster's rigid cost by ``gain``.
+
+    Parameters
+    ----------
+    frames : numpy.ndarray ``(F, n, 3)``; frame 0 is the reference.
+    labels : numpy.ndarray ``(n,)`` cluster ids.
+    edges : numpy.ndarray ``(E, 2)``.
+    min_vertices : int
+        Both pieces of a cut must have at least this many vertices.
+    gain : float
+        Required ratio of the cluster's cost to the summed cost of its two pieces (> 1).
+    new_id : callable
+        Returns a fresh cluster id for the smaller piece (the larger keeps the id).
+    log : callable, optional
+        Called with ``{"type": "split", "cluster": id, "into": [id, new], "gain": ratio}``.
+
+    Returns
+    -------
+    numpy.ndarray ``(n,)`` labels; every piece connected (pieces come from
+    :func:`rigidseg.boundary._split_two`, which keeps them connected).
+    """
+    labels = np.asarray(labels, dtype=np.int64).copy()
+    rejected: Dict[int, int] = {}  # cluster id -> membership hash at which no cut passed
+    while True:
+        ids, dense = _dense(labels)
+        _, own = _own_costs(frames, dense, ids.size)
+        accepted = False
+        for c in np.argsort(-own, kind="stable"):
+            cid = int(ids[c])
+            members = np.nonzero(dense == c)[0]
+            key = hash(members.tobytes())
+            if members.size < 2 * min_vertices or own[c] <= 0 or rejected.get(cid) == key:
+                continue
+            part = _split_two(frames, members, edges, 0)
+            if part is not None and min(int(part.sum()), int((~part).sum())) >= min_vertices:
+                first = np.zeros(dense.size, dtype=bool)
+                first[members[part]] = True
+                second = np.zeros(dense.size, dtype=bool)
+                second[members[~part]] = True
+                after = _cluster_cost(frames, first, 0) + _cluster_cost(frames, second, 0)
+                ratio = own[c] / after if after > 0 else np.inf
+                if ratio >= gain:
+                    smaller = first if first.sum() <= second.sum() else second
+                    fresh = int(new_id())
+                    labels[smaller] = fresh
+                    if log:
+                        log({"type": "split", "cluster": cid, "into": [cid, fresh],
+                             "gain": float(min(ratio, 1e12)), "reason": "sequence"})
+                    accepted = True
+                    break
+            rejected[cid] = key
+        if not accepted:
+            return labels

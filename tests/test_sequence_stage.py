@@ -1,0 +1,89 @@
+"""Whole-sequence stage of global mode (rigidseg.sequence): split by gain, absorb small."""
+
+import numpy as np
+import pytest
+
+import rigidseg
+from rigidseg import sequence as sq
+from rigidseg.evaluation import frame_assignment_error
+from rigidseg.synthetic import articulated_figure
+from rigidseg.truth import mesh_edges
+
+
+@pytest.fixture(scope="module")
+def figure():
+    return articulated_figure(num_vertices=2500, num_frames=16, seed=5)
+
+
+def _min_size(figure):
+    return int(np.ceil(0.01 * figure.parts.size))   # the pipeline's default, 1%
+
+
+def _ids():
+    state = {"next": 100}
+
+    def new_id():
+        state["next"] += 1
+        return state["next"] - 1
+    return new_id
+
+
+def _adjacent_parts(figure):
+    edges = mesh_edges(figure.faces)
+    a, b = figure.parts[edges[:, 0]], figure.parts[edges[:, 1]]
+    cross = a != b
+    return edges, tuple(int(x) for x in sorted((a[cross][0], b[cross][0])))
+
+
+def test_split_recovers_two_rigid_parts_merged(figure):
+    edges, (pa, pb) = _adjacent_parts(figure)
+    labels = np.where(figure.parts == pb, pa, figure.parts)          # two bones in one cluster
+    events = []
+    out = sq.split_by_gain(figure.vertices, labels, edges, _min_size(figure), 5.0, _ids(), events.append)
+    assert frame_assignment_error(out, figure.parts) == 0.0
+    assert [e["type"] for e in events] == ["split"] and events[0]["cluster"] == pa
+    # the new id is fresh and went to the smaller piece
+    fresh = events[0]["into"][1]
+    assert fresh >= 100 and (out == fresh).sum() == min((figure.parts == pa).sum(), (figure.parts == pb).sum())
+
+
+def test_split_leaves_true_parts_alone(figure):
+    edges, _ = _adjacent_parts(figure)
+    soft = articulated_figure(num_vertices=2500, num_frames=16, seed=5, blend=0.05)
+    out = sq.split_by_gain(soft.vertices, soft.parts, edges, _min_size(figure), 5.0, _ids())
+    # soft skin: no cut into pieces of the minimum size gains 5x (slivers of the blend
+    # zone under that size would: the minimum size is what keeps them out)
+    np.testing.assert_array_equal(out, soft.parts)
+
+
+def test_split_gain_is_a_threshold(figure):
+    edges, (pa, pb) = _adjacent_parts(figure)
+    soft = articulated_figure(num_vertices=2500, num_frames=16, seed=5, blend=0.05)
+    labels = np.where(soft.parts == pb, pa, soft.parts)
+    # an unreachable gain keeps the merged cluster; the default finds the joint
+    np.testing.assert_array_equal(sq.split_by_gain(soft.vertices, labels, edges, _min_size(figure), 1e12, _ids()), labels)
+    assert frame_assignment_error(sq.split_by_gain(soft.vertices, labels, edges, _min_size(figure), 5.0, _ids()),
+                                  soft.parts) < 0.05
+
+
+def test_absorb_small_joins_the_best_neighbour(figure):
+    edges, (pa, pb) = _adjacent_parts(figure)
+    labels = figure.parts.copy()
+    inside = np.nonzero(figure.parts == pb)[0]
+    # a few vertices of part pb (adjacent to pa) given their own cluster
+    ring = np.unique(edges[np.isin(edges[:, 0], inside[:1])].ravel())
+    ring = ring[figure.parts[ring] == pb]
+    labels[ring] = 77
+    events = []
+    out = sq.absorb_small(figure.vertices, labels, edges, len(ring) + 1, events.append)
+    np.testing.assert_array_equal(out, figure.parts)            # back to the part they move with
+    assert events and events[0]["with"] == 77 and events[0]["reason"] == "small"
+
+
+def test_pipeline_split_gain_selectable(figure):
+    p = rigidseg.Params(mode="global")
+    assert p.sequence_split_gain == 5.0
+    with pytest.raises(rigidseg.InputError, match="sequence_split_gain"):
+        rigidseg.Params(mode="global", sequence_split_gain=0.5).validate()
+    off = rigidseg.segment(figure.vertices, faces=figure.faces, params=p.replace(sequence_split_gain=0.0))
+    assert not [e for e in off.events if e.get("reason") == "sequence"]
