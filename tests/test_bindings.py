@@ -2,6 +2,7 @@
 import numpy as np
 import pytest
 
+import rigidseg
 from rigidseg import _core
 
 
@@ -92,3 +93,33 @@ def test_outputs_are_owned_numpy_arrays():
     assert edges.dtype == np.int64 and edges.shape == (5, 2)
     del topo
     assert edges.sum() > 0  # still valid after the topology is gone
+
+
+def test_fit_rings_widen_the_fits_and_average_out_noise():
+    from rigidseg.synthetic import two_boxes
+
+    V, F, _ = two_boxes(num_frames=3)
+    one = _core.MeshTopology(F, V.shape[1])
+    three = _core.MeshTopology(F, V.shape[1], 3)
+    assert one.fit_rings == 1 and three.fit_rings == 3
+    assert np.all(three.degrees > one.degrees)
+    assert np.array_equal(one.edges, three.edges)          # the graph itself is unchanged
+    # a rigid motion plus noise: the wider fits disagree less across edges
+    rng = np.random.default_rng(0)
+    scale = np.linalg.norm(V[0][one.edges[:, 0]] - V[0][one.edges[:, 1]], axis=1).mean()
+    noisy = V[0] + 0.5 + rng.normal(scale=0.1 * scale, size=V[0].shape)
+    d1 = _core.window_edge_distances(one, V[0], noisy, one.edges, "log", 1.0, True)
+    d3 = _core.window_edge_distances(three, V[0], noisy, three.edges, "log", 1.0, True)
+    assert np.median(d3) < 0.5 * np.median(d1)
+    with pytest.raises(ValueError):
+        _core.MeshTopology(F, V.shape[1], 0)
+
+
+def test_fit_rings_auto_depends_on_the_sequence_kind():
+    p = rigidseg.Params()
+    assert p.fit_rings == 0
+    assert p.resolved_fit_rings(unconstrained=False) == 1
+    assert p.resolved_fit_rings(unconstrained=True) == 3
+    assert p.replace(fit_rings=2).resolved_fit_rings(unconstrained=True) == 2
+    with pytest.raises(rigidseg.InputError, match="fit_rings"):
+        p.replace(fit_rings=-1).validate()

@@ -13,9 +13,11 @@ namespace {
 struct MeshTopology {
   Index num_vertices;
   RowMatrixX2i edges;
-  Adjacency rings;
-  MeshTopology(const Eigen::Ref<const RowMatrixX3i>& faces, Index n)
-      : num_vertices(n), edges(mesh_edges(faces, n)), rings(vertex_adjacency(edges, n)) {}
+  int fit_rings;
+  Adjacency rings;  // the neighbourhoods the per-vertex fits use (fit_rings rings)
+  MeshTopology(const Eigen::Ref<const RowMatrixX3i>& faces, Index n, int fit_rings)
+      : num_vertices(n), edges(mesh_edges(faces, n)), fit_rings(fit_rings),
+        rings(ring_neighbourhoods(vertex_adjacency(edges, n), fit_rings)) {}
 };
 }  // namespace
 
@@ -26,9 +28,10 @@ const Adjacency& topology_rings(const py::object& topology) {
 
 void bind_mesh(py::module_& m) {
   py::class_<MeshTopology>(m, "MeshTopology",
-                           "Edges and one-rings of a triangle mesh (built once, reused per frame).")
-      .def(py::init<const Eigen::Ref<const RowMatrixX3i>&, Index>(), py::arg("faces"),
-           py::arg("num_vertices"), py::call_guard<py::gil_scoped_release>())
+                           "Edges and per-vertex fit neighbourhoods (one-rings, or fit_rings rings) of a triangle mesh (built once, reused per frame).")
+      .def(py::init<const Eigen::Ref<const RowMatrixX3i>&, Index, int>(), py::arg("faces"),
+           py::arg("num_vertices"), py::arg("fit_rings") = 1, py::call_guard<py::gil_scoped_release>())
+      .def_readonly("fit_rings", &MeshTopology::fit_rings, "rings in each per-vertex fit's neighbourhood")
       .def_readonly("num_vertices", &MeshTopology::num_vertices)
       .def_readonly("edges", &MeshTopology::edges, "(E, 2) int64, i < j")
       .def_property_readonly("degrees", [](const MeshTopology& t) {

@@ -154,6 +154,10 @@ void bind_register(py::module_& m) {
   m.def("transport_points", &transport_points, py::arg("points"), py::arg("vertices"),
         py::arg("displacements"), py::arg("k") = 4, py::call_guard<py::gil_scoped_release>(),
         "Move points by the displacement field of the vertices (inverse squared distance over k nearest).");
+  m.def("transport_affine", &transport_affine, py::arg("points"), py::arg("vertices"),
+        py::arg("displacements"), py::arg("k") = 8, py::arg("ridge") = 1e-2,
+        py::call_guard<py::gil_scoped_release>(),
+        "Move points by a local affine fit of the vertices' displacement field (see transfer.hpp).");
 }
 
 }  // namespace rigidseg::bindings

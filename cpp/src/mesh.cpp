@@ -85,6 +85,45 @@ Adjacency vertex_adjacency(const Eigen::Ref<const RowMatrixX2i>& edges, Index nu
   return adj;
 }
 
+Adjacency ring_neighbourhoods(const Adjacency& one_ring, int rings) {
+  if (rings < 1) throw std::invalid_argument("ring_neighbourhoods: rings must be >= 1, got " + std::to_string(rings));
+  if (rings == 1) return one_ring;
+  const Index n = one_ring.num_vertices();
+  std::vector<std::vector<Index>> lists(static_cast<size_t>(n));
+#pragma omp parallel
+  {
+    std::vector<int> depth(static_cast<size_t>(n), -1);  // per thread, reset after each vertex
+    std::vector<Index> seen;
+#pragma omp for schedule(dynamic, 256)
+    for (Index v = 0; v < n; ++v) {
+      seen.clear();
+      seen.push_back(v);
+      depth[v] = 0;
+      for (size_t head = 0; head < seen.size(); ++head) {
+        const Index u = seen[head];
+        if (depth[u] == rings) continue;
+        for (Index k = one_ring.offsets[u]; k < one_ring.offsets[u + 1]; ++k) {
+          const Index w = one_ring.neighbors[k];
+          if (depth[w] < 0) {
+            depth[w] = depth[u] + 1;
+            seen.push_back(w);
+          }
+        }
+      }
+      for (const Index u : seen) depth[u] = -1;
+      std::vector<Index>& out = lists[static_cast<size_t>(v)];
+      out.assign(seen.begin() + 1, seen.end());
+      std::sort(out.begin(), out.end());
+    }
+  }
+  Adjacency adj;
+  adj.offsets.assign(static_cast<size_t>(n) + 1, 0);
+  for (Index v = 0; v < n; ++v) adj.offsets[v + 1] = adj.offsets[v] + static_cast<Index>(lists[v].size());
+  adj.neighbors.reserve(static_cast<size_t>(adj.offsets.back()));
+  for (auto& l : lists) adj.neighbors.insert(adj.neighbors.end(), l.begin(), l.end());
+  return adj;
+}
+
 VectorXi connected_pieces(const Eigen::Ref<const VectorXi>& labels,
                           const Eigen::Ref<const RowMatrixX2i>& edges) {
   const Index n = labels.size();

@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include <Eigen/Cholesky>
 #include "rigidseg/knn.hpp"
 #include "rigidseg/mesh.hpp"
 
@@ -212,6 +213,61 @@ RowMatrixX3d transport_points(const Eigen::Ref<const RowMatrixX3d>& points,
       wsum += w;
     }
     out.row(p) = points.row(p) + acc / wsum;
+  }
+  return out;
+}
+
+RowMatrixX3d transport_affine(const Eigen::Ref<const RowMatrixX3d>& points,
+                              const Eigen::Ref<const RowMatrixX3d>& vertices,
+                              const Eigen::Ref<const RowMatrixX3d>& displacements, int k, double ridge) {
+  if (displacements.rows() != vertices.rows())
+    throw std::invalid_argument("transport_affine: displacements has " + std::to_string(displacements.rows()) +
+                                " rows, vertices " + std::to_string(vertices.rows()));
+  if (vertices.rows() < 1) throw std::invalid_argument("transport_affine: no vertices");
+  if (!(ridge >= 0.0)) throw std::invalid_argument("transport_affine: ridge must be >= 0");
+  k = std::max(1, std::min<int>(k, static_cast<int>(vertices.rows())));
+  const KdTree tree(vertices);
+  RowMatrixXi idx;
+  RowMatrixXd d_sq;
+  tree.k_nearest(points, k, idx, d_sq);
+  RowMatrixX3d out(points.rows(), 3);
+  if (points.rows() == 0) return out;
+  // one spacing for the whole field (median distance to the k-th neighbour)
+  std::vector<double> far(static_cast<size_t>(points.rows()));
+  for (Index p = 0; p < points.rows(); ++p) far[static_cast<size_t>(p)] = d_sq(p, k - 1);
+  auto mid = far.begin() + static_cast<std::ptrdiff_t>(far.size() / 2);
+  std::nth_element(far.begin(), mid, far.end());
+  double h_sq = *mid;
+  if (far.size() % 2 == 0) h_sq = 0.5 * (h_sq + *std::max_element(far.begin(), mid));
+  h_sq = std::max(h_sq, 1e-300);
+#pragma omp parallel for schedule(static)
+  for (Index p = 0; p < points.rows(); ++p) {
+    const Eigen::RowVector3d q = points.row(p);
+    if (d_sq(p, 0) <= 1e-18 * h_sq) {  // on a vertex: that vertex's displacement
+      out.row(p) = q + displacements.row(idx(p, 0));
+      continue;
+    }
+    double wsum = 0.0;
+    Eigen::RowVector3d xm = Eigen::RowVector3d::Zero(), dm = Eigen::RowVector3d::Zero();
+    for (int j = 0; j < k; ++j) {
+      const double w = 1.0 / (d_sq(p, j) + h_sq);
+      wsum += w;
+      xm += w * (vertices.row(idx(p, j)) - q);
+      dm += w * displacements.row(idx(p, j));
+    }
+    xm /= wsum;
+    dm /= wsum;
+    Eigen::Matrix3d C = Eigen::Matrix3d::Zero(), B = Eigen::Matrix3d::Zero();
+    for (int j = 0; j < k; ++j) {
+      const double w = 1.0 / (d_sq(p, j) + h_sq) / wsum;
+      const Eigen::RowVector3d x = vertices.row(idx(p, j)) - q - xm;
+      const Eigen::RowVector3d d = displacements.row(idx(p, j)) - dm;
+      C.noalias() += w * x.transpose() * x;
+      B.noalias() += w * x.transpose() * d;
+    }
+    C.diagonal().array() += ridge * C.trace() / 3.0 + 1e-300;
+    const Eigen::Matrix3d A = C.ldlt().solve(B);
+    out.row(p) = q + dm - xm * A;
   }
   return out;
 }

@@ -27,3 +27,20 @@ TEST_CASE("connected pieces split a label that is not connected", "[mesh]") {
   CHECK(p[0] != p[3]);
   CHECK(p.maxCoeff() == 2);
 }
+
+TEST_CASE("ring neighbourhoods of a path reach k edges away", "[mesh]") {
+  // path 0-1-2-3-4-5
+  RowMatrixX2i e(5, 2);
+  e << 0, 1, 1, 2, 2, 3, 3, 4, 4, 5;
+  const Adjacency one = vertex_adjacency(e, 6);
+  const Adjacency two = ring_neighbourhoods(one, 2);
+  REQUIRE(two.num_vertices() == 6);
+  const std::vector<Index> of2(two.neighbors.begin() + two.offsets[2], two.neighbors.begin() + two.offsets[3]);
+  CHECK(of2 == std::vector<Index>{0, 1, 3, 4});  // sorted, itself excluded
+  const std::vector<Index> of0(two.neighbors.begin() + two.offsets[0], two.neighbors.begin() + two.offsets[1]);
+  CHECK(of0 == std::vector<Index>{1, 2});
+  const Adjacency all = ring_neighbourhoods(one, 10);
+  for (Index v = 0; v < 6; ++v) CHECK(all.offsets[v + 1] - all.offsets[v] == 5);
+  CHECK(ring_neighbourhoods(one, 1).neighbors == one.neighbors);
+  CHECK_THROWS_AS(ring_neighbourhoods(one, 0), std::invalid_argument);
+}

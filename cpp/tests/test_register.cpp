@@ -201,3 +201,27 @@ TEST_CASE("transport_points reproduces the displacement at vertices and a rigid 
   const RowMatrixX3d mq = transport_points(q, v, d, 4);
   CHECK((mq - (q.rowwise() + t)).cwiseAbs().maxCoeff() < 1e-9);
 }
+
+TEST_CASE("transport_affine reproduces an affine field and takes vertex displacements", "[transfer]") {
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  const Index n = 400;
+  RowMatrixX3d v(n, 3), p(n, 3), d(n, 3);
+  Eigen::Matrix3d a;
+  a << 0.1, -0.3, 0.05, 0.2, 0.02, -0.1, 0.0, 0.15, 0.07;
+  const Eigen::RowVector3d shift(0.5, -1.0, 2.0);
+  for (Index i = 0; i < n; ++i) {
+    v.row(i) << u(rng), u(rng), u(rng);
+    p.row(i) = v.row(i) + 0.05 * Eigen::RowVector3d(u(rng), u(rng), u(rng));
+  }
+  for (Index i = 0; i < n; ++i) d.row(i) = v.row(i) * a.transpose() + shift;
+  p.row(0) = v.row(3);  // a point on a vertex
+  const RowMatrixX3d moved = transport_affine(p, v, d, 8, 0.0);
+  for (Index i = 0; i < n; ++i) {
+    const Eigen::RowVector3d expect = p.row(i) + p.row(i) * a.transpose() + shift;
+    CHECK((moved.row(i) - expect).norm() < 1e-9);
+  }
+  CHECK((moved.row(0) - (v.row(3) + d.row(3))).norm() < 1e-12);
+  CHECK_THROWS_AS(transport_affine(p, v, d.topRows(3)), std::invalid_argument);
+  CHECK_THROWS_AS(transport_affine(p, v, d, 8, -1.0), std::invalid_argument);
+}

@@ -17,6 +17,7 @@ MOTIONS = ("cumulative", "incremental")
 LENGTH_UNITS = ("auto", "bbox", "edge")
 EIGENGAP_MODES = ("relative", "absolute")
 BOUNDARY_MODES = ("motion", "none")
+UNCONSTRAINED_FIT_RINGS = 3  # rings per vertex fit on registered (noisy) input; see fit_rings
 
 
 @dataclass
@@ -97,6 +98,11 @@ class Params:
         ``naive`` without them, ``none`` (the paper) not at all.
     sequence_refine_frames : int
         Most frames the whole-sequence stage reads (bounds its memory).
+    fit_rings : int
+        Rings of neighbours in each per-vertex rigid fit: 1 is the paper's one-ring; 0
+        (auto) means 1 for dynamic meshes and 3 for unconstrained sequences, whose
+        registered positions carry noise of about 0.1 mean edge lengths that a one-ring
+        fit turns into large rotations.
     sequence_split_gain : float
         Global mode: after the frame loop, a cluster is cut in two (2-motion k-means over
         the sequence) when the cut divides its rigid residual by at least this factor
@@ -133,6 +139,7 @@ class Params:
     sequence_refine: str = "graphcut"
     sequence_refine_frames: int = 64
     sequence_split_gain: float = 5.0
+    fit_rings: int = 0
     kmeans_restarts: int = 4
     seed: int = 0
     frames: Optional[str] = None
@@ -153,6 +160,7 @@ class Params:
         _int("sequence_refine_frames", self.sequence_refine_frames, 2)
         _int("seed", self.seed, 0)
         _int("split_passes", self.split_passes, 1)
+        _int("fit_rings", self.fit_rings, 0)
         if not (isinstance(self.boundary_factor, (int, float)) and not isinstance(self.boundary_factor, bool)
                 and 0 < self.boundary_factor <= 1):
             raise InputError(f"boundary_factor must be a number in (0, 1], got {self.boundary_factor!r}")
@@ -180,6 +188,12 @@ class Params:
         if self.frames is not None:
             parse_frames(self.frames)
         return self
+
+    def resolved_fit_rings(self, unconstrained: bool) -> int:
+        """``fit_rings`` with auto (0) resolved for the kind of sequence."""
+        if self.fit_rings:
+            return int(self.fit_rings)
+        return UNCONSTRAINED_FIT_RINGS if unconstrained else 1
 
     def to_dict(self) -> dict:
         """Plain dict, as stored in summary.json."""

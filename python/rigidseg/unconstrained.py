@@ -102,9 +102,10 @@ class _FrameStore:
     """Frames read on demand and kept until dropped (memory: the window plus the
     registrations running ahead). ``read``/``__len__`` let :func:`iter_matches` share it."""
 
-    def __init__(self, seq: MeshSequence, timer):
+    def __init__(self, seq: MeshSequence, timer, fit_rings: int = 1):
         self.seq = seq
         self.timer = timer
+        self.fit_rings = fit_rings
         self.frames: Dict[int, _Frame] = {}
 
     def __len__(self) -> int:
@@ -128,7 +129,7 @@ class _FrameStore:
         fr = self.get(i)
         if fr.topology is None:
             with self.timer("topology"):
-                fr.topology = _core.MeshTopology(fr.faces, len(fr.vertices))
+                fr.topology = _core.MeshTopology(fr.faces, len(fr.vertices), self.fit_rings)
                 fr.edges = np.asarray(fr.topology.edges)
                 fr.on_edge = np.zeros(len(fr.vertices), dtype=bool)
                 fr.on_edge[fr.edges.ravel()] = True
@@ -414,28 +415,12 @@ def transport_affine(points: np.ndarray, vertices: np.ndarray, displacements: np
     (up to the ridge, ~1e-3 of an edge) at points on the surface, which inverse-distance
     interpolation (``_core.transport_points``) is not: there the error grows with the
     rotation times the neighbour spacing and makes the one-ring fits of the window noisy.
+    The kernel is ``_core.transport_affine`` (C++, OpenMP, the GIL released).
     """
     points = np.ascontiguousarray(points, dtype=np.float64)
     vertices = np.ascontiguousarray(vertices, dtype=np.float64)
-    k = min(k, len(vertices))
-    idx, d2 = _core.KdTree(vertices).k_nearest(points, k)
-    X = vertices[idx] - points[:, None]
-    D = np.asarray(displacements, dtype=np.float64)[idx]
-    h2 = max(float(np.median(d2[:, -1])), 1e-300)
-    w = 1.0 / (d2 + h2)
-    w /= w.sum(axis=1, keepdims=True)
-    xm = (w[:, None, :] @ X)[:, 0]
-    dm = (w[:, None, :] @ D)[:, 0]
-    Xc, Dc = X - xm[:, None], D - dm[:, None]
-    WXt = (Xc * w[:, :, None]).transpose(0, 2, 1)
-    C = WXt @ Xc
-    B = WXt @ Dc
-    C += (ridge * np.trace(C, axis1=1, axis2=2) / 3 + 1e-300)[:, None, None] * np.eye(3)
-    A = np.linalg.solve(C, B)
-    moved = points + dm - (xm[:, None, :] @ A)[:, 0]
-    on_vertex = d2[:, 0] <= 1e-18 * h2  # a point sitting on a vertex takes its displacement
-    moved[on_vertex] = points[on_vertex] + D[on_vertex, 0]
-    return moved
+    displacements = np.ascontiguousarray(displacements, dtype=np.float64)
+    return np.asarray(_core.transport_affine(points, vertices, displacements, int(k), float(ridge)))
 
 
 def chain_window(frames_vertices, matches, k: int, window: int) -> np.ndarray:
@@ -499,7 +484,7 @@ def segment_unconstrained(seq: MeshSequence, params: Params, progress=None, *, m
     timer = Timer()
     N, w = len(seq), params.window
     is_global = params.mode == "global"
-    store = _FrameStore(seq, timer)
+    store = _FrameStore(seq, timer, params.resolved_fit_rings(unconstrained=True))
 
     first = store.topology(0)
     V0 = first.vertices

@@ -26,6 +26,13 @@ RowMatrixX2i mesh_edges(const Eigen::Ref<const RowMatrixX3i>& faces, Index num_v
 /// @throws std::invalid_argument if an index is out of range
 Adjacency vertex_adjacency(const Eigen::Ref<const RowMatrixX2i>& edges, Index num_vertices);
 
+/// The k-ring neighbourhoods of a one-ring adjacency: the neighbours of @c v become every
+/// vertex reached from @c v by a path of 1 .. @p rings edges (v itself excluded), sorted.
+/// rings = 1 returns a copy. The per-vertex rigid fits of noisy input (registered
+/// unconstrained sequences) use it: the fit's noise falls with the neighbourhood size.
+/// @throws std::invalid_argument unless rings >= 1
+Adjacency ring_neighbourhoods(const Adjacency& one_ring, int rings);
+
 /// Split a labelling into connected pieces: two vertices share a piece iff they share a
 /// label and are joined by a path of edges inside that label. Vertices whose label is
 /// negative are ignored (piece -1).

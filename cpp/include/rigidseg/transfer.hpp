@@ -79,4 +79,22 @@ RowMatrixX3d transport_points(const Eigen::Ref<const RowMatrixX3d>& points,
                               const Eigen::Ref<const RowMatrixX3d>& vertices,
                               const Eigen::Ref<const RowMatrixX3d>& displacements, int k = 4);
 
+/// Move points along a displacement field sampled at vertices, with linear precision:
+/// each point takes the displacement of a weighted least-squares affine fit over its
+/// @p k nearest vertices (weights 1 / (d^2 + h^2), h^2 the median over all points of
+/// the squared distance to the k-th neighbour), with a ridge of @p ridge * trace / 3 on
+/// the linear part for the directions the neighbours do not span (the surface normal).
+/// A rigid or affine field is reproduced at points on the surface, which
+/// transport_points() is not; a point sitting on a vertex takes that vertex's
+/// displacement. This is how the window positions of an unconstrained sequence are
+/// chained (rigidseg.unconstrained.chain_window).
+/// @param points        @c size = [#P, 3]
+/// @param vertices      @c size = [#V, 3]
+/// @param displacements @c size = [#V, 3]
+/// @throws std::invalid_argument unless the sizes agree and ridge >= 0
+RowMatrixX3d transport_affine(const Eigen::Ref<const RowMatrixX3d>& points,
+                              const Eigen::Ref<const RowMatrixX3d>& vertices,
+                              const Eigen::Ref<const RowMatrixX3d>& displacements, int k = 8,
+                              double ridge = 1e-2);
+
 }  // namespace rigidseg
