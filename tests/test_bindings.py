@@ -115,11 +115,8 @@ def test_fit_rings_widen_the_fits_and_average_out_noise():
         _core.MeshTopology(F, V.shape[1], 0)
 
 
-def test_fit_rings_auto_depends_on_the_sequence_kind():
+def test_fit_rings_is_a_validated_parameter():
     p = rigidseg.Params()
-    assert p.fit_rings == 0
-    assert p.resolved_fit_rings(unconstrained=False) == 1
-    assert p.resolved_fit_rings(unconstrained=True) == 3
-    assert p.replace(fit_rings=2).resolved_fit_rings(unconstrained=True) == 2
+    assert p.fit_rings == 1                                  # the paper's one-ring
     with pytest.raises(rigidseg.InputError, match="fit_rings"):
-        p.replace(fit_rings=-1).validate()
+        p.replace(fit_rings=0)

@@ -148,6 +148,20 @@ def test_figure_with_true_correspondences_reaches_fae_under_10_percent(figure_se
         assert np.array_equal(m.cluster_ids, np.unique(seg.labels[k][seg.labels[k] >= 0]))
         assert (m.to_next is None) == (k == len(seg) - 1)
     assert np.median(seg.motions[0].residual) < 0.05
+    if mode == "global":
+        # transforms from frame 0, chained over the frame-to-frame motions, move each
+        # cluster of frame 0 to where its vertices truly are in the last frame
+        fig, last = s["fig"], len(s["seq"]) - 1
+        assert seg.global_transforms.shape == (len(seg.global_cluster_ids), len(seg), 4, 4)
+        v0 = s["frames"][0].vertices
+        true_last = remesh.true_positions(s["frames"][0], fig.vertices[last], fig.faces)
+        edge = np.linalg.norm(fig.vertices[0][fig.faces[:, 0]] - fig.vertices[0][fig.faces[:, 1]], axis=1).mean()
+        for c, T in zip(seg.global_cluster_ids, seg.global_transforms):
+            members = seg.labels[0] == c
+            if not np.isfinite(T[last]).all() or members.sum() < 20:
+                continue
+            moved = v0[members] @ T[last, :3, :3].T + T[last, :3, 3]
+            assert np.median(np.linalg.norm(moved - true_last[members], axis=1)) < 0.5 * edge
 
 
 @pytest.fixture(scope="module")

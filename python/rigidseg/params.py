@@ -17,7 +17,6 @@ MOTIONS = ("cumulative", "incremental")
 LENGTH_UNITS = ("auto", "bbox", "edge")
 EIGENGAP_MODES = ("relative", "absolute")
 BOUNDARY_MODES = ("motion", "none")
-UNCONSTRAINED_FIT_RINGS = 3  # rings per vertex fit on registered (noisy) input; see fit_rings
 
 
 @dataclass
@@ -99,10 +98,11 @@ class Params:
     sequence_refine_frames : int
         Most frames the whole-sequence stage reads (bounds its memory).
     fit_rings : int
-        Rings of neighbours in each per-vertex rigid fit: 1 is the paper's one-ring; 0
-        (auto) means 1 for dynamic meshes and 3 for unconstrained sequences, whose
-        registered positions carry noise of about 0.1 mean edge lengths that a one-ring
-        fit turns into large rotations.
+        Rings of neighbours in each per-vertex rigid fit (1: the paper's one-ring).
+        Wider fits average out registration noise on unconstrained sequences (the
+        re-meshed cylinder's time-varying FAE falls from 37% to 25% at 3 rings) but blur
+        the motion across joints that are a few rings wide (the 1500-vertex figure with
+        exact correspondences goes from under 10% to 66%), so the default stays 1.
     sequence_split_gain : float
         Global mode: after the frame loop, a cluster is cut in two (2-motion k-means over
         the sequence) when the cut divides its rigid residual by at least this factor
@@ -139,7 +139,7 @@ class Params:
     sequence_refine: str = "graphcut"
     sequence_refine_frames: int = 64
     sequence_split_gain: float = 5.0
-    fit_rings: int = 0
+    fit_rings: int = 1
     kmeans_restarts: int = 4
     seed: int = 0
     frames: Optional[str] = None
@@ -160,7 +160,7 @@ class Params:
         _int("sequence_refine_frames", self.sequence_refine_frames, 2)
         _int("seed", self.seed, 0)
         _int("split_passes", self.split_passes, 1)
-        _int("fit_rings", self.fit_rings, 0)
+        _int("fit_rings", self.fit_rings, 1)
         if not (isinstance(self.boundary_factor, (int, float)) and not isinstance(self.boundary_factor, bool)
                 and 0 < self.boundary_factor <= 1):
             raise InputError(f"boundary_factor must be a number in (0, 1], got {self.boundary_factor!r}")
@@ -188,12 +188,6 @@ class Params:
         if self.frames is not None:
             parse_frames(self.frames)
         return self
-
-    def resolved_fit_rings(self, unconstrained: bool) -> int:
-        """``fit_rings`` with auto (0) resolved for the kind of sequence."""
-        if self.fit_rings:
-            return int(self.fit_rings)
-        return UNCONSTRAINED_FIT_RINGS if unconstrained else 1
 
     def to_dict(self) -> dict:
         """Plain dict, as stored in summary.json."""

@@ -180,7 +180,7 @@ def _segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[Progr
         V0, F0 = next(frames)
     n = V0.shape[0]
     with timer("topology"):
-        topology = _core.MeshTopology(F0, n, params.resolved_fit_rings(unconstrained=False))
+        topology = _core.MeshTopology(F0, n, params.fit_rings)
         edges = np.asarray(topology.edges)
     if len(edges) == 0:
         raise InputError(f"{seq.describe(0)}: the mesh has no edges")

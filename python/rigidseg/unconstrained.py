@@ -82,7 +82,8 @@ from .segmentation import FrameMotion, Segmentation
 from .pipeline import frame_motion
 from .spill import TempSpill
 
-__all__ = ["segment_unconstrained", "carry_labels", "chain_window", "transport_affine"]
+__all__ = ["segment_unconstrained", "carry_labels", "chain_window", "transport_affine",
+           "chain_global_transforms"]
 
 MatchesLike = Union[str, Path, Sequence[PairMatch], None]
 DisplacementsLike = Union[str, Path, Sequence[np.ndarray], None]
@@ -484,7 +485,7 @@ def segment_unconstrained(seq: MeshSequence, params: Params, progress=None, *, m
     timer = Timer()
     N, w = len(seq), params.window
     is_global = params.mode == "global"
-    store = _FrameStore(seq, timer, params.resolved_fit_rings(unconstrained=True))
+    store = _FrameStore(seq, timer, params.fit_rings)
 
     first = store.topology(0)
     V0 = first.vertices
@@ -547,9 +548,11 @@ def segment_unconstrained(seq: MeshSequence, params: Params, progress=None, *, m
             if progress:
                 progress(k + 1, N)
 
+        global_ids = global_T = None
         if is_global:
             with timer("map_back"):
                 labels_out, motions_out = _map_back(seq, store, spill, state, params, N, timer)
+            global_ids, global_T = chain_global_transforms(motions_out)
     finally:
         source.close()
         if spill is not None:
@@ -559,8 +562,32 @@ def segment_unconstrained(seq: MeshSequence, params: Params, progress=None, *, m
         keys=list(seq.keys), labels=labels_out,
         num_clusters=[int(len(np.unique(l[l >= 0]))) for l in labels_out],
         motions=motions_out, events=state.events, params=params, mode=params.mode, sequence="unconstrained",
-        source=seq.source, timings=timer.seconds, version=__version__,
+        source=seq.source, global_cluster_ids=global_ids, global_transforms=global_T,
+        timings=timer.seconds, version=__version__,
     )
+
+
+def chain_global_transforms(motions: List[FrameMotion]) -> Tuple[np.ndarray, np.ndarray]:
+    """Each cluster's rigid transform from frame 0 to every frame, by chaining the
+    frame-to-frame motions (global mode of an unconstrained sequence, where no vertex
+    exists in every frame): ``T[c, f + 1] = to_next_f[c] @ T[c, f]``.
+
+    Returns the cluster ids of frame 0 and ``(C, frames, 4, 4)`` transforms. A cluster
+    that is missing from a later frame (the map back split it where it landed on two
+    mesh components) has NaN transforms from that frame on.
+    """
+    ids = np.asarray(motions[0].cluster_ids, dtype=np.int64)
+    out = np.full((len(ids), len(motions), 4, 4), np.nan)
+    out[:, 0] = np.eye(4)
+    for f in range(len(motions) - 1):
+        m = motions[f]
+        row = {int(c): i for i, c in enumerate(m.cluster_ids)}
+        for ci, c in enumerate(ids):
+            i = row.get(int(c))
+            if i is None or m.to_next is None:
+                continue  # stays NaN from here on
+            out[ci, f + 1] = m.to_next[i] @ out[ci, f]
+    return ids, out
 
 
 def _fetch_pairs(source: _PairSource, pairs: Dict[int, PairMatch], start: int, stop: int, timer) -> None:
