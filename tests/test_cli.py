@@ -110,6 +110,11 @@ def test_differing_connectivity_and_window(tmp_path):
     one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--window", "9"), "window 9", "3 frames")
     one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--min-cluster-size", "2"), "min_cluster_size")
     one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--num-clusters", "3"), "global mode")
+    one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--sequence-split-gain", "0.5"),
+                   "sequence_split_gain", "0.5")
+    one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--fit-rings", "0"), "fit_rings")
+    one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--sequence-refine", "magic"),
+                   "sequence_refine")
 
 
 def test_non_triangle_faces_that_cannot_be_triangulated(tmp_path):

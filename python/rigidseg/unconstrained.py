@@ -41,7 +41,10 @@ least 2 frames, and the labels go forward as in time-varying mode; the last fram
 segmentation (the finest) is then mapped back to every frame in reverse order with
 :func:`carry_labels` (backward map first, then the forward map). Maps and registered
 positions needed by that pass are spilled to a temporary file, so memory stays bounded by
-the window (plus the registrations running ahead).
+the window (plus the registrations running ahead). No vertex exists in every frame, so
+each cluster's transform from frame 0 to frame f (``Segmentation.global_transforms``) is
+the product of its frame-to-frame motions (:func:`chain_global_transforms`); it drifts
+with the registration error of every pair it chains.
 
 Matching comes from one of:
 
