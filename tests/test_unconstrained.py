@@ -347,3 +347,21 @@ def test_cli_auto_matches_and_displacements_round_trip(small_folder, tmp_path):
 
     r = run_cli("segment", small_folder, "--out", tmp_path / "x", "--matches", tmp_path / "nowhere")
     assert r.returncode != 0 and "no such file" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_saved_truth_follows_the_vertices_the_reader_sees(figure_sequence, tmp_path):
+    """OpenMesh duplicates non-manifold vertices on reading; truth.npz must still give
+    one source point (and label) per vertex that `rigidseg segment` will label."""
+    s = figure_sequence
+    fig = s["fig"]
+    remesh.save_remeshed(tmp_path, s["frames"], fig.faces, original_labels=fig.parts)
+    truth = remesh.load_truth(tmp_path)
+    grown = 0
+    for k, fr in enumerate(s["frames"]):
+        v, _ = rigidseg.read_mesh(tmp_path / f"frame_{k:04d}.ply")
+        grown += len(v) > len(fr.vertices)
+        assert truth[f"face_{k}"].shape == (len(v),) and truth[f"labels_{k}"].shape == (len(v),)
+        # every vertex, duplicates included, sits on its recorded source point
+        src = np.einsum("vi,vij->vj", truth[f"bary_{k}"], fig.vertices[k][fig.faces[truth[f"face_{k}"]]])
+        assert np.abs(src - v).max() < 1e-6
+    assert grown > 0  # the fixture has frames that read back with duplicates

@@ -377,8 +377,9 @@ def save_remeshed(directory, frames: Sequence[RemeshedFrame], original_faces: np
     arrays = {"original_faces": np.asarray(original_faces, dtype=np.int64)}
     n = len(frames)
     for k, fr in enumerate(frames):
-        write_colored_ply(os.path.join(directory, f"frame_{k:04d}.ply"), fr.vertices, fr.faces,
-                          np.zeros(len(fr.vertices), dtype=np.int32))
+        path = os.path.join(directory, f"frame_{k:04d}.ply")
+        write_colored_ply(path, fr.vertices, fr.faces, np.zeros(len(fr.vertices), dtype=np.int32))
+        fr = as_read_back(fr, path)
         arrays[f"face_{k}"] = fr.face
         arrays[f"bary_{k}"] = fr.bary
         if original_frames is not None and k + 1 < n:
@@ -389,6 +390,33 @@ def save_remeshed(directory, frames: Sequence[RemeshedFrame], original_faces: np
             arrays[f"labels_{k}"] = carry_labels(fr, lab, original_faces).astype(np.int32)
     with atomic_file(os.path.join(directory, "truth.npz")) as fh:
         np.savez_compressed(fh, **arrays)
+
+
+def as_read_back(frame: RemeshedFrame, path) -> RemeshedFrame:
+    """The frame as a reader will see the file ``path`` written from it.
+
+    OpenMesh duplicates non-manifold vertices on reading (appended after the file's own
+    vertices, at the same coordinates), which a random re-triangulation can produce. The
+    truth must follow the vertices a segmentation of the file labels, so each appended
+    duplicate takes the source point of the vertex it duplicates.
+    """
+    from .io import read_mesh
+
+    vertices, faces = read_mesh(path)
+    n = len(frame.vertices)
+    if len(vertices) == n:
+        return frame
+    from . import _core
+
+    extra = np.ascontiguousarray(vertices[n:], dtype=np.float64)
+    idx, d2 = _core.KdTree(np.ascontiguousarray(frame.vertices, dtype=np.float64)).k_nearest(extra, 1)
+    origin = np.asarray(idx)[:, 0]
+    if len(vertices) < n or not np.all(np.asarray(d2)[:, 0] <= 1e-12 * (1.0 + np.abs(extra).max() ** 2)):
+        raise InputError(f"{path}: reads back with {len(vertices)} vertices that are not the "
+                         f"{n} written plus duplicates")
+    keep = np.concatenate([np.arange(n), origin])
+    return RemeshedFrame(np.asarray(vertices, dtype=np.float64), np.asarray(faces, dtype=np.int64),
+                         frame.face[keep], frame.bary[keep])
 
 
 def load_truth(directory) -> dict:
