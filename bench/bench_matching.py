@@ -37,13 +37,15 @@ def main():
     ap.add_argument("--pairs", default="0,10,20,30,40")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--out", default="bench_matching.json")
+    ap.add_argument("--options", default="{}", help="JSON MatchOptions overrides for the rigidseg row")
     a = ap.parse_args()
+    options = json.loads(a.options)
     files = sorted(os.listdir(os.path.join(a.data, "horse-gallop")))
     files = [os.path.join(a.data, "horse-gallop", f) for f in files if f.endswith(".obj")]
     methods = {"do-nothing": lambda A, B: A.vertices.copy(),
                "rigid-icp": lambda A, B: match_pair(A.vertices, A.faces, B.vertices, B.faces,
                                                     MatchOptions(patch_radii=(0.0,), iterations_per_level=20, threads=1)).registered,
-               "rigidseg": lambda A, B: match_pair(A.vertices, A.faces, B.vertices, B.faces, MatchOptions(threads=1)).registered}
+               "rigidseg": lambda A, B: match_pair(A.vertices, A.faces, B.vertices, B.faces, MatchOptions(**{"threads": 1, **options})).registered}
     try:
         import pycpd  # noqa: F401
         methods["pycpd-3000"] = lambda A, B: cpd(A.vertices, B.vertices)
@@ -72,7 +74,7 @@ def main():
         rows[name] = {"median": float(np.median(d)), "p90": float(np.percentile(d, 90)),
                       "seconds_per_pair": float(np.median(secs[name]))}
     info = {"machine": platform.platform(), "cpu_count": os.cpu_count(), "python": platform.python_version(),
-            "pairs": a.pairs, "repeats": a.repeats, "omp_num_threads": os.environ.get("OMP_NUM_THREADS")}
+            "pairs": a.pairs, "repeats": a.repeats, "options": options, "omp_num_threads": os.environ.get("OMP_NUM_THREADS")}
     with open(a.out, "w") as fh:
         json.dump({"info": info, "results": rows}, fh, indent=2)
     print(json.dumps(info))

@@ -365,3 +365,16 @@ def test_saved_truth_follows_the_vertices_the_reader_sees(figure_sequence, tmp_p
         src = np.einsum("vi,vij->vj", truth[f"bary_{k}"], fig.vertices[k][fig.faces[truth[f"face_{k}"]]])
         assert np.abs(src - v).max() < 1e-6
     assert grown > 0  # the fixture has frames that read back with duplicates
+
+
+def test_cli_match_options_change_the_registration(small_folder, tmp_path):
+    a, b = tmp_path / "a", tmp_path / "b"
+    assert run_cli("match", small_folder, "--out", a, "--frames", "0:3").returncode == 0
+    r = run_cli("match", small_folder, "--out", b, "--frames", "0:3", "--point-to-point-weight", "0.5")
+    assert r.returncode == 0, r.stderr
+    seq = rigidseg.load_sequence(str(small_folder), frames="0:3")
+    pa, pb = matching.load_matches(a, seq), matching.load_matches(b, seq)
+    assert not np.allclose(pa[0].registered, pb[0].registered)      # the option reached the C++ solver
+    bad = run_cli("match", small_folder, "--out", tmp_path / "c", "--point-to-point-weight", "-1")
+    assert bad.returncode == 2 and "point_to_point_weight" in bad.stderr and "Traceback" not in bad.stderr
+    assert len(bad.stderr.strip().splitlines()) == 1 and not (tmp_path / "c").exists()

@@ -89,6 +89,7 @@ def segment(
     matches=None,
     displacements=None,
     executor=None,
+    match_options=None,
     **overrides,
 ) -> Segmentation:
     """Segment a mesh sequence into rigidly moving parts.
@@ -115,6 +116,9 @@ def segment(
     executor : concurrent.futures.Executor, optional
         Runs the registrations of an unconstrained sequence (default: a local thread
         pool), e.g. a Dask ``client.get_executor()``.
+    match_options : rigidseg.matching.MatchOptions, optional
+        Options of the registration of an unconstrained sequence (default:
+        ``MatchOptions()``).
     **overrides
         Any :class:`Params` field, e.g. ``window=7``.
 
@@ -140,7 +144,8 @@ def segment(
         raise InputError(f"{seq.source}: a sequence needs at least 2 frames, it has {len(seq)}")
     if params.window > len(seq):
         raise InputError(f"window {params.window} is larger than the sequence ({len(seq)} frames)")
-    matching = {"matches": matches, "displacements": displacements, "executor": executor}
+    matching = {"matches": matches, "displacements": displacements, "executor": executor,
+                "match_options": match_options}
     if matches is not None or displacements is not None:
         if params.sequence == "dynamic":
             raise InputError("matches and displacements are for unconstrained sequences "

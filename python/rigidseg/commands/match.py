@@ -20,6 +20,9 @@ def add_parser(sub) -> None:
     p.add_argument("--workers", type=int, default=0, help="pairs registered at once (default: CPU count)")
     p.add_argument("--rigidity-weight", type=float, default=None, help="rigidity term weight (default 0.3)")
     p.add_argument("--iterations", type=int, default=None, help="ICP iterations per level (default 4)")
+    p.add_argument("--point-to-point-weight", type=float, default=None,
+                   help="point-to-point share of the data term (default 0.1; 0.5 keeps more of the "
+                        "motion at articulations for segmentation, at a larger matching error)")
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
     p.set_defaults(run=run)
 
@@ -37,6 +40,9 @@ def run(args) -> int:
         opts.rigidity_weight = args.rigidity_weight
     if args.iterations is not None:
         opts.iterations_per_level = args.iterations
+    if args.point_to_point_weight is not None:
+        opts.point_to_point_weight = args.point_to_point_weight
+    opts.validate()
     workers = args.workers or (os.cpu_count() or 1)
     with ThreadPoolExecutor(workers) as ex:
         matches = list(iter_matches(seq, opts, executor=ex, ahead=workers))
