@@ -82,10 +82,20 @@ def test_rigid_characters_global_recovered(shared_data, name, poses):
 
 def test_cylinder_smooth_time_varying_near_oracle(shared_data):
     # issue 3: mean FAE <= oracle mean + 5 points, worst frame <= oracle worst + 10
-    # (measured 4.3% / 6.4% against 0.3% / 3.1%; frame 0 was 43% with one split pass)
+    # (measured 1.9% / 1.9% against 0.3% / 3.1%; the paper's streaming loop: 4.3% / 6.4%)
     anim, gt = _skinned(shared_data, "cylinder", "poses-1", rigid=False)
     seg = rigidseg.segment(anim.vertices, faces=anim.faces, mode="time-varying")
     fae = ev.frame_assignment_errors(np.stack(seg.labels).astype(np.int64), gt.tv_labels)
     oracle = ev.frame_assignment_errors(gt.oracle_tv, gt.tv_labels)
     assert fae.mean() <= oracle.mean() + 0.05
     assert fae.max() <= oracle.max() + 0.10
+
+
+@pytest.mark.parametrize("name, poses", [("wolf", "poses-1"), ("cheburashka", "poses-2")])
+def test_rigid_characters_time_varying_mean_within_2_percent(shared_data, name, poses):
+    # issue 3: rigid weights, time-varying mean FAE <= 2% (measured 1.4% on wolf, 1.9% on
+    # cheburashka with time_varying_method="global-merge"; 2.9% and 3.1% streaming)
+    anim, gt = _skinned(shared_data, name, poses, rigid=True)
+    seg = rigidseg.segment(anim.vertices, faces=anim.faces, mode="time-varying")
+    fae = ev.frame_assignment_errors(np.stack(seg.labels).astype(np.int64), gt.tv_labels)
+    assert fae.mean() <= 0.02

@@ -87,3 +87,65 @@ def test_pipeline_split_gain_selectable(figure):
         rigidseg.Params(mode="global", sequence_split_gain=0.5).validate()
     off = rigidseg.segment(figure.vertices, faces=figure.faces, params=p.replace(sequence_split_gain=0.0))
     assert not [e for e in off.events if e.get("reason") == "sequence"]
+
+
+def _window(frames, k, w=5):
+    ref = frames[k]
+    return ref, np.concatenate(list(frames[k + 1:k + w]), axis=0)
+
+
+def test_merge_static_merges_parts_moving_together(figure):
+    edges = mesh_edges(figure.faces)
+    mean_edge = float(np.linalg.norm(figure.vertices[0][edges[:, 0]] - figure.vertices[0][edges[:, 1]], axis=1).mean())
+    # the whole figure moved rigidly over the window: every part moves with every other
+    from scipy.spatial.transform import Rotation
+    ref = figure.vertices[0]
+    moved = [ref @ Rotation.from_rotvec([0, 0.1 * j, 0.05 * j]).as_matrix().T + [0.2 * j, 0, 0] for j in range(1, 5)]
+    labels, merges = sq.merge_static(ref, np.concatenate(moved), figure.parts, edges, 1.25, 0.1, mean_edge)
+    assert np.unique(labels).size == 1 and len(merges) == np.unique(figure.parts).size - 1
+    # the figure's own articulated motion: no two parts move together
+    ref, targets = _window(figure.vertices, 0)
+    labels, merges = sq.merge_static(ref, targets, figure.parts, edges, 1.25, 0.1, mean_edge)
+    np.testing.assert_array_equal(labels, figure.parts)
+    assert merges == []
+
+
+def test_merge_static_keeps_the_larger_id_and_only_touching_pairs(figure):
+    edges = mesh_edges(figure.faces)
+    ref = figure.vertices[0]
+    targets = np.concatenate([ref + [0.1 * j, 0, 0] for j in range(1, 4)])   # a pure translation
+    mean_edge = 0.05
+    labels, merges = sq.merge_static(ref, targets, figure.parts, edges, 1.25, 0.1, mean_edge)
+    sizes = np.bincount(figure.parts)
+    for keep, gone in merges:
+        assert gone != keep
+    assert int(labels[0]) == int(np.argmax(sizes)) or np.unique(labels).size == 1
+    assert int(np.unique(labels)[0]) in set(figure.parts.tolist())
+
+
+def test_time_varying_global_merge_and_stream_are_selectable(figure):
+    p = rigidseg.Params()
+    assert p.time_varying_method == "global-merge"
+    with pytest.raises(rigidseg.InputError, match="time_varying_method"):
+        p.replace(time_varying_method="magic")
+    with pytest.raises(rigidseg.InputError, match="window_merge_ratio"):
+        p.replace(window_merge_ratio=0.5)
+    merged = rigidseg.segment(figure.vertices, faces=figure.faces)
+    stream = rigidseg.segment(figure.vertices, faces=figure.faces, time_varying_method="stream")
+    # against the per-window joint sets of the figure's bones (where the figure slows
+    # down at the end, both methods merge two parts that barely move: 6.8% there)
+    from rigidseg.truth import frame_windows, optimal_labels
+    from rigidseg.evaluation import frame_assignment_errors
+    truth = np.stack([optimal_labels(figure.bone_transforms, figure.parts, figure.faces, w)
+                      for w in frame_windows(len(figure.vertices), 5)])
+    for seg in (merged, stream):
+        fae = frame_assignment_errors(np.stack(seg.labels).astype(np.int64), truth)
+        assert fae.mean() < 0.03 and fae.max() < 0.1, np.round(fae, 3)
+    # the paper's loop logs its merge tests' distances; global-merge logs window merges
+    assert all("distance" in e for e in stream.events if e["type"] == "merge")
+    assert all(e.get("reason") in ("static", "small") for e in merged.events if e["type"] == "merge")
+    # global-merge labels are unions of the global clusters: never finer than them
+    glob = rigidseg.segment(figure.vertices, faces=figure.faces, mode="global").labels[0]
+    for labels in merged.labels:
+        for c in np.unique(glob):
+            assert np.unique(labels[glob == c]).size == 1

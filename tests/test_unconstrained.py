@@ -190,7 +190,8 @@ def test_figure_registered_reaches_fae_under_10_percent(figure_sequence, registe
 def test_dynamic_mesh_as_unconstrained_with_exact_displacements_matches_dynamic():
     fig = articulated_figure(num_vertices=1200, num_frames=10, seed=5)
     V, F = fig.vertices, fig.faces
-    dyn = rigidseg.segment(V, faces=F, mode="time-varying")
+    # the unconstrained loop is the paper's streaming one (time_varying_method="stream")
+    dyn = rigidseg.segment(V, faces=F, mode="time-varying", time_varying_method="stream")
     unc = rigidseg.segment(V, faces=F, mode="time-varying", displacements=list(V[1:] - V[:-1]))
     assert unc.sequence == "unconstrained"
     for a, b in zip(dyn.labels, unc.labels):

@@ -97,6 +97,18 @@ class Params:
         ``naive`` without them, ``none`` (the paper) not at all.
     sequence_refine_frames : int
         Most frames the whole-sequence stage reads (bounds its memory).
+    time_varying_method : {"global-merge", "stream"}
+        Time-varying mode: ``global-merge`` segments the whole sequence as in global mode,
+        then gives each frame the unions of those clusters that do not move against each
+        other over its window (``rigidseg.sequence.merge_static``); ``stream`` is the
+        paper's frame-by-frame merge-then-refine (one pass over the frames, labels
+        available as they come). Unconstrained sequences always stream.
+    window_merge_ratio : float
+        ``global-merge``: two adjacent clusters merge in a window when one rigid motion
+        costs at most this factor times their two motions (squared residual over the
+        window), ...
+    window_merge_tolerance : float
+        ... or at most this many mean edge lengths more (rms per vertex and frame).
     fit_rings : int
         Rings of neighbours in each per-vertex rigid fit (1: the paper's one-ring).
         Wider fits average out registration noise on unconstrained sequences (the
@@ -140,6 +152,9 @@ class Params:
     sequence_refine_frames: int = 64
     sequence_split_gain: float = 5.0
     fit_rings: int = 1
+    time_varying_method: str = "global-merge"
+    window_merge_ratio: float = 1.25
+    window_merge_tolerance: float = 0.1
     kmeans_restarts: int = 4
     seed: int = 0
     frames: Optional[str] = None
@@ -161,6 +176,11 @@ class Params:
         _int("seed", self.seed, 0)
         _int("split_passes", self.split_passes, 1)
         _int("fit_rings", self.fit_rings, 1)
+        _choice("time_varying_method", self.time_varying_method, ("global-merge", "stream"))
+        _positive("window_merge_tolerance", self.window_merge_tolerance, allow_zero=True)
+        if not (isinstance(self.window_merge_ratio, (int, float)) and not isinstance(self.window_merge_ratio, bool)
+                and self.window_merge_ratio >= 1):
+            raise InputError(f"window_merge_ratio must be a number >= 1, got {self.window_merge_ratio!r}")
         if not (isinstance(self.boundary_factor, (int, float)) and not isinstance(self.boundary_factor, bool)
                 and 0 < self.boundary_factor <= 1):
             raise InputError(f"boundary_factor must be a number in (0, 1], got {self.boundary_factor!r}")

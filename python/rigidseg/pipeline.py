@@ -9,7 +9,7 @@ from __future__ import annotations
 import time
 from collections import deque
 from contextlib import contextmanager
-from typing import Callable, Dict, List, Optional
+from typing import Callable, Dict, List, Optional, Tuple
 
 import numpy as np
 
@@ -198,7 +198,11 @@ def _segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[Progr
     state = ClusterState.from_components(edges, n)
     num_valid = int((state.labels >= 0).sum())
     min_vertices = max(1, int(np.ceil(params.min_cluster_size * num_valid)))
-    is_global = params.mode == "global"
+    # time-varying by merging the global clusters per window: the frame loop runs as in
+    # global mode, then each frame's labels are its window's merges (_merge_per_window)
+    merge_tv = params.mode == "time-varying" and params.time_varying_method == "global-merge"
+    is_global = params.mode == "global" or merge_tv
+    loop = params.replace(mode="global") if merge_tv else params  # what the frame loop runs
     cache = FrameCache(n) if is_global and not _in_memory(seq) else None
 
     def take(i: int) -> np.ndarray:
@@ -237,9 +241,9 @@ def _segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[Progr
                     distance_sum += d
                 else:
                     d = distances  # deferred: computed only if a cluster is re-split
-                ctx = frame_context(k, seq.keys[k], ref, targets, edges, d, params, length_unit,
+                ctx = frame_context(k, seq.keys[k], ref, targets, edges, d, loop, length_unit,
                                     mean_edge, num_valid)
-                segment_step(ctx, state, params, timer)
+                segment_step(ctx, state, loop, timer)
                 if not is_global:
                     with timer("cluster_motion"):
                         motions_out.append(frame_motion(ref, window[1], state.labels))
@@ -263,14 +267,19 @@ def _segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[Progr
                                          min_vertices, length_unit, mean_edge, N - 1, seq.keys[-1])
             if refine_on:
                 with timer("sequence_refine"):
-                    _refine_over_sequence(state, read, N, F0, edges, params, min_vertices)
+                    _refine_over_sequence(state, read, N, F0, edges, loop, min_vertices)
             if params.num_clusters is not None and refine_on:
                 with timer("num_clusters"):
                     _force_cluster_count(state, edges, V0, distance_sum / max(N - 1, 1), params,
                                          min_vertices, length_unit, mean_edge, N - 1, seq.keys[-1])
-            with timer("global_motion"):
-                global_ids, global_T, motions_out = _global_motions(read, N, state.labels)
-            labels_out = [state.labels.astype(np.int32)] * N
+            if merge_tv:
+                with timer("window_merge"):
+                    labels_out, motions_out = _merge_per_window(state, read, N, edges, params, mean_edge,
+                                                                seq.keys)
+            else:
+                with timer("global_motion"):
+                    global_ids, global_T, motions_out = _global_motions(read, N, state.labels)
+                labels_out = [state.labels.astype(np.int32)] * N
     finally:
         frames.close()  # stop the read-ahead thread (OpenMesh reads must not overlap the fallback's)
         if cache is not None:
@@ -391,6 +400,50 @@ def _global_motions(read, N: int, labels: np.ndarray):
         prev = Vf
     motions.append(FrameMotion(cluster_ids=ids))
     return ids, T0, motions
+
+
+def _merge_per_window(state: ClusterState, read, N: int, edges: np.ndarray, params: Params,
+                      mean_edge: float, keys) -> Tuple[List[np.ndarray], List[FrameMotion]]:
+    """Time-varying labels from the global clusters: in each frame's window (k .. k+w-1)
+    the clusters that do not move against each other merge (``rigidseg.sequence.
+    merge_static``); the last frame keeps the previous frame's labels. Events record
+    where the grouping changes: a merge when two clusters start moving together, a split
+    when they stop."""
+    from .sequence import merge_static
+
+    w = params.window
+    base = state.labels.copy()
+    labels_out: List[np.ndarray] = []
+    motions_out: List[FrameMotion] = []
+    previous: Dict[int, int] = {}
+    window: deque = deque()
+    nxt = 0
+    for k in range(N):
+        while nxt < min(k + w, N):
+            window.append(np.array(read(nxt)))
+            nxt += 1
+        if len(window) >= 2:
+            ref = window[0]
+            targets = np.concatenate(list(window)[1:], axis=0)
+            labels, merges = merge_static(ref, targets, base, edges, params.window_merge_ratio,
+                                          params.window_merge_tolerance, mean_edge)
+            owner = {int(c): int(labels[np.flatnonzero(base == c)[0]]) for c in np.unique(base[base >= 0])}
+            for gone, keep in owner.items():
+                if gone != keep and previous.get(gone, gone) != keep:
+                    state.events.append({"frame": k, "key": keys[k], "type": "merge", "cluster": keep,
+                                         "with": gone, "reason": "static"})
+                if k > 0 and gone == keep and previous.get(gone, gone) != gone:
+                    state.events.append({"frame": k, "key": keys[k], "type": "split",
+                                         "cluster": previous[gone], "into": [previous[gone], gone],
+                                         "reason": "moving"})
+            previous = owner
+            motions_out.append(frame_motion(ref, window[1], labels))
+        else:  # last frame: no later frame in its window
+            labels = labels_out[-1].astype(np.int64)
+            motions_out.append(FrameMotion(cluster_ids=dense_labels(labels)[0]))
+        labels_out.append(labels.astype(np.int32))
+        window.popleft()
+    return labels_out, motions_out
 
 
 def _refine_over_sequence(state: ClusterState, read, N: int, faces: np.ndarray, edges: np.ndarray,

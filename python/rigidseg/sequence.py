@@ -146,3 +146,66 @@ def split_by_gain(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, min
             rejected[cid] = key
         if not accepted:
             return labels
+
+
+def merge_static(reference: np.ndarray, targets: np.ndarray, labels: np.ndarray, edges: np.ndarray,
+                 ratio: float, tolerance: float, mean_edge: float) -> Tuple[np.ndarray, List[Tuple[int, int]]]:
+    """Merge adjacent clusters that do not move against each other over one window.
+
+    The time-varying segmentation of ``method = "global-merge"``: the global clusters are
+    the finest parts over the sequence, and a frame's optimal parts are the joint sets of
+    its window, i.e. unions of parts whose relative motion stays constant there. Two
+    adjacent clusters merge when one rigid motion explains their union almost as well as
+    their own two motions: the union's cost (squared residual summed over the window's
+    frames and vertices) is at most ``ratio`` times the sum of their costs, or exceeds
+    it by at most ``tolerance`` mean edge lengths rms per vertex and frame (which also
+    merges exactly rigid parts, whose costs are zero). The pair adding the least cost per
+    vertex merges first, then costs are re-fitted, until no pair qualifies.
+
+    Parameters
+    ----------
+    reference : numpy.ndarray ``(n, 3)`` the window's first frame.
+    targets : numpy.ndarray ``(m * n, 3)`` its other frames, frame-major.
+    labels : numpy.ndarray ``(n,)`` cluster ids (-1: no face).
+    edges : numpy.ndarray ``(E, 2)``.
+    ratio : float (>= 1)
+    tolerance : float (mean edge lengths)
+    mean_edge : float
+
+    Returns
+    -------
+    labels : numpy.ndarray ``(n,)``; a merge keeps the larger cluster's id.
+    merges : list of (kept, gone) id pairs, in order.
+    """
+    from . import _core
+    from .clustering import cluster_adjacency, dense_labels
+
+    labels = np.asarray(labels, dtype=np.int64).copy()
+    frames = max(1, targets.shape[0] // max(1, reference.shape[0]))
+    floor = frames * (tolerance * mean_edge) ** 2
+    merges: List[Tuple[int, int]] = []
+    while True:
+        ids, dense = dense_labels(labels)
+        if len(ids) < 2:
+            return labels, merges
+        pairs, centers, _, _ = cluster_adjacency(dense, edges, reference, len(ids))
+        if len(pairs) == 0:
+            return labels, merges
+        _, rms, _ = _core.fit_cluster_motions(reference, targets, dense, len(ids))
+        size = np.bincount(dense[dense >= 0], minlength=len(ids)).astype(np.float64)
+        own = size * (np.asarray(rms) ** 2).sum(axis=1)
+        union_msq = _core.cluster_pair_distances(reference, targets, dense, len(ids), pairs, centers,
+                                                 distance="residual", length_unit=1.0, local_frame=True)
+        n_union = size[pairs[:, 0]] + size[pairs[:, 1]]
+        union = n_union * np.asarray(union_msq)
+        parts = own[pairs[:, 0]] + own[pairs[:, 1]]
+        extra = union - parts
+        ok = (union <= ratio * parts) | (extra <= n_union * floor)
+        if not ok.any():
+            return labels, merges
+        cand = np.flatnonzero(ok)
+        p = int(cand[np.argmin(extra[cand] / n_union[cand])])  # first minimum: deterministic
+        a, b = int(ids[pairs[p, 0]]), int(ids[pairs[p, 1]])
+        keep, gone = (a, b) if size[pairs[p, 0]] >= size[pairs[p, 1]] else (b, a)
+        labels[labels == gone] = keep
+        merges.append((keep, gone))
