@@ -56,14 +56,17 @@ def summary(fae):
 
 
 MATCH_OPTIONS = {}  # --match-options: MatchOptions overrides for the unconstrained runs
+PARAMS = {}  # --params: Params overrides for the unconstrained runs
 
 
 def run(seq, **kw):
     import rigidseg
     from rigidseg.matching import MatchOptions
 
-    if MATCH_OPTIONS and "faces" not in kw:  # unconstrained runs only
-        kw["match_options"] = MatchOptions(**MATCH_OPTIONS)
+    if "faces" not in kw:  # unconstrained runs only
+        if MATCH_OPTIONS:
+            kw["match_options"] = MatchOptions(**MATCH_OPTIONS)
+        kw.update(PARAMS)
     t0 = time.perf_counter()
     seg = rigidseg.segment(seq, **kw)
     return seg, time.perf_counter() - t0
@@ -170,6 +173,7 @@ def main(argv=None) -> int:
     ap.add_argument("--speed-vertices", type=int, default=15000)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--json", default=str(HERE / "results" / "unconstrained.json"))
+    ap.add_argument("--params", default="{}", help="JSON Params overrides for the unconstrained runs")
     ap.add_argument("--match-options", default="{}",
                     help='JSON MatchOptions overrides, e.g. \'{"point_to_point_weight": 0.5}\'')
     args = ap.parse_args(argv)
@@ -178,6 +182,7 @@ def main(argv=None) -> int:
     from rigidseg.atomic import atomic_file
 
     MATCH_OPTIONS.update(json.loads(args.match_options))
+    PARAMS.update(json.loads(args.params))
     data = pathlib.Path(args.data)
     if not data.is_dir():
         print(f"bench_unconstrained: data folder {data} not found (set RIGIDSEG_DATA)", file=sys.stderr)
@@ -194,7 +199,7 @@ def main(argv=None) -> int:
         print(f"\nspeed: {speed['frames']} frames x {speed['vertices']} vertices, time-varying, whole pipeline: "
               f"{speed['frames_per_second']:.2f} frames/s (median of {args.repeats}: {speed['median_seconds']:.1f} s); "
               f"stages of the last run {speed['stages_last_run']}")
-    out = {"machine": machine_info(), "match_options": MATCH_OPTIONS, "horse_frames": args.horse_frames, "rows": rows, "speed": speed}
+    out = {"machine": machine_info(), "match_options": MATCH_OPTIONS, "params": PARAMS, "horse_frames": args.horse_frames, "rows": rows, "speed": speed}
     path = pathlib.Path(args.json)
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_file(path, "w") as fh:

@@ -379,3 +379,19 @@ def test_cli_match_options_change_the_registration(small_folder, tmp_path):
     bad = run_cli("match", small_folder, "--out", tmp_path / "c", "--point-to-point-weight", "-1")
     assert bad.returncode == 2 and "point_to_point_weight" in bad.stderr and "Traceback" not in bad.stderr
     assert len(bad.stderr.strip().splitlines()) == 1 and not (tmp_path / "c").exists()
+
+
+def test_unconstrained_eigengap_threshold_governs_the_unconstrained_splits(figure_sequence):
+    s = figure_sequence
+    p = rigidseg.Params(mode="global")
+    assert p.unconstrained_eigengap_threshold == 2.0 and p.eigengap_threshold == 3.0
+    never = rigidseg.segment(s["seq"], params=p.replace(unconstrained_eigengap_threshold=1e9),
+                             displacements=s["disp"])
+    assert max(never.num_clusters) == 1                       # no split passes an impossible gap
+    assert never.params.unconstrained_eigengap_threshold == 1e9 and never.params.eigengap_threshold == 3.0
+    fig = s["fig"]
+    dyn = rigidseg.segment(fig.vertices, faces=fig.faces,
+                           params=p.replace(unconstrained_eigengap_threshold=1e9))
+    assert dyn.num_clusters[0] >= 8                           # dynamic meshes use eigengap_threshold
+    with pytest.raises(rigidseg.InputError, match="unconstrained_eigengap_threshold"):
+        p.replace(unconstrained_eigengap_threshold=-1.0)

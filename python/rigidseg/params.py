@@ -97,6 +97,11 @@ class Params:
         ``naive`` without them, ``none`` (the paper) not at all.
     sequence_refine_frames : int
         Most frames the whole-sequence stage reads (bounds its memory).
+    unconstrained_eigengap_threshold : float
+        ``eigengap_threshold`` of unconstrained sequences. Registration noise compresses
+        the spectrum: on re-meshed horse-gallop frames the eigengap score is 2.1-2.9 with
+        the registration, 4.2-4.4 with exact correspondences, so at 3.0 the horse stays
+        one cluster; at 2.0 it gets 18-19 (2.5 is not enough).
     time_varying_method : {"global-merge", "stream"}
         Time-varying mode: ``global-merge`` segments the whole sequence as in global mode,
         then gives each frame the unions of those clusters that do not move against each
@@ -152,6 +157,7 @@ class Params:
     sequence_refine_frames: int = 64
     sequence_split_gain: float = 5.0
     fit_rings: int = 1
+    unconstrained_eigengap_threshold: float = 2.0
     time_varying_method: str = "global-merge"
     window_merge_ratio: float = 1.25
     window_merge_tolerance: float = 0.1
@@ -178,6 +184,7 @@ class Params:
         _int("fit_rings", self.fit_rings, 1)
         _choice("time_varying_method", self.time_varying_method, ("global-merge", "stream"))
         _positive("window_merge_tolerance", self.window_merge_tolerance, allow_zero=True)
+        _positive("unconstrained_eigengap_threshold", self.unconstrained_eigengap_threshold, allow_zero=True)
         if not (isinstance(self.window_merge_ratio, (int, float)) and not isinstance(self.window_merge_ratio, bool)
                 and self.window_merge_ratio >= 1):
             raise InputError(f"window_merge_ratio must be a number >= 1, got {self.window_merge_ratio!r}")

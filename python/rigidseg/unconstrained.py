@@ -488,6 +488,8 @@ def segment_unconstrained(seq: MeshSequence, params: Params, progress=None, *, m
     timer = Timer()
     N, w = len(seq), params.window
     is_global = params.mode == "global"
+    # registration noise compresses the spectrum: the splits use their own threshold
+    loop = params.replace(eigengap_threshold=params.unconstrained_eigengap_threshold)
     store = _FrameStore(seq, timer, params.fit_rings)
 
     first = store.topology(0)
@@ -526,9 +528,9 @@ def segment_unconstrained(seq: MeshSequence, params: Params, progress=None, *, m
                     d = _core.window_edge_distances(fr.topology, fr.vertices, targets, fr.edges,
                                                     params.distance, length_unit, True)
                 num_valid = int((state.labels >= 0).sum())
-                ctx = frame_context(k, seq.keys[k], fr.vertices, targets, fr.edges, d, params, length_unit,
+                ctx = frame_context(k, seq.keys[k], fr.vertices, targets, fr.edges, d, loop, length_unit,
                                     mean_edge, num_valid)
-                segment_step(ctx, state, params, timer)
+                segment_step(ctx, state, loop, timer)
                 if not is_global:
                     with timer("cluster_motion"):
                         motions_out.append(frame_motion(fr.vertices, pairs[k].registered, state.labels))

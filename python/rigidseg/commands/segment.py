@@ -22,6 +22,8 @@ FLAGS = [
     ("--merge-threshold", "merge_threshold", float, "T_merge (time-varying mode)"),
     ("--eigengap-threshold", "eigengap_threshold", float, "leave a cluster whole under this eigengap score"),
     ("--eigengap-mode", "eigengap_mode", str, "relative | absolute"),
+    ("--unconstrained-eigengap-threshold", "unconstrained_eigengap_threshold", float,
+     "eigengap threshold of unconstrained sequences (default 2.0: registration noise compresses the spectrum)"),
     ("--max-clusters", "max_clusters", int, "most parts one spectral split may create"),
     ("--num-clusters", "num_clusters", int, "global mode: end with exactly K clusters"),
     ("--distance", "distance", str, "log | frobenius | residual"),
