@@ -170,8 +170,8 @@ def registered_global(figure_sequence):
 
 
 def test_figure_registered_is_connected_and_finds_the_parts(figure_sequence, registered_global):
-    """With the registration (default parameters). Measured on this fixture: about 10 clusters
-    and FAE about 0.3-0.4 (the registration error, ~0.1 mean edge lengths per pair, is
+    """With the registration (default parameters). Measured on this fixture: 13 clusters
+    and FAE about 0.25 (the registration error, ~0.1 mean edge lengths per pair, is
     of the order of the articulations' motion at the scale of a one-ring)."""
     s, seg = figure_sequence, registered_global
     for labels, (v, f) in zip(seg.labels, s["seq"]):
@@ -180,8 +180,9 @@ def test_figure_registered_is_connected_and_finds_the_parts(figure_sequence, reg
     assert max(fae) < 0.6 and min(seg.num_clusters) >= 4, (np.round(fae, 3), seg.num_clusters)
 
 
-@pytest.mark.xfail(strict=False, reason="registration noise: FAE ~0.3-0.4 on the 1500-vertex figure "
-                                        "(issue 4 target: under 10%)")
+@pytest.mark.xfail(strict=False, reason="registration noise: FAE ~0.25 on the 1500-vertex figure at the "
+                                        "unconstrained eigengap threshold 2.0 (13 clusters for 10 parts; "
+                                        "0.18 at 3.0) (issue 4 target: under 10%)")
 def test_figure_registered_reaches_fae_under_10_percent(figure_sequence, registered_global):
     fae = [frame_assignment_error(l, t) for l, t in zip(registered_global.labels, figure_sequence["truth"])]
     assert max(fae) < 0.10
