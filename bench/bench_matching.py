@@ -8,11 +8,11 @@ true point on frame k+1, in mean edge lengths of the re-meshed frame k+1.
 import argparse
 import json
 import os
-import platform
 import time
 
 import numpy as np
 
+from bench_common import machine_info, write_json
 from rigidseg import _core, remesh
 from rigidseg.matching import MatchOptions, match_pair
 from rigidseg.skinning import read_obj
@@ -73,10 +73,9 @@ def main():
         d = np.concatenate(errs[name])
         rows[name] = {"median": float(np.median(d)), "p90": float(np.percentile(d, 90)),
                       "seconds_per_pair": float(np.median(secs[name]))}
-    info = {"machine": platform.platform(), "cpu_count": os.cpu_count(), "python": platform.python_version(),
-            "pairs": a.pairs, "repeats": a.repeats, "options": options, "omp_num_threads": os.environ.get("OMP_NUM_THREADS")}
-    with open(a.out, "w") as fh:
-        json.dump({"info": info, "results": rows}, fh, indent=2)
+    info = {"machine": machine_info(), "pairs": a.pairs, "repeats": a.repeats, "options": options,
+            "omp_num_threads": os.environ.get("OMP_NUM_THREADS")}
+    write_json(a.out, {"info": info, "results": rows})
     print(json.dumps(info))
     print(f"{'method':<12} {'median':>8} {'p90':>8} {'s/pair':>8}   (mean edge lengths of frame k+1)")
     for name, r in rows.items():

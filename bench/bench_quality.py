@@ -25,50 +25,20 @@ import argparse
 import json
 import os
 import pathlib
-import platform
 import sys
 import time
 
 import numpy as np
 
 HERE = pathlib.Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+from bench_common import machine_info, write_json  # noqa: E402
 
 # (character, pose folder): the sequences whose oracle numbers the issue quotes
 SKINNED = [("cylinder", "poses-1"), ("cheburashka", "poses-2"), ("wolf", "poses-1")]
 
 # rigidseg.boundary options of the 'rigidseg+refine' rows
 DEFAULT_REFINE = {"method": "graphcut", "smoothness": 0.05, "iterations": 30, "band": 2, "swaps": 10}
-
-
-def machine_info() -> dict:
-    info = {
-        "python": sys.version.split()[0],
-        "platform": platform.platform(),
-        "cpus": os.cpu_count(),
-        "numpy": np.__version__,
-    }
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    info["cpu"] = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    try:
-        import psutil
-
-        info["memory_gb"] = round(psutil.virtual_memory().total / 2**30, 1)
-        info["load_average"] = [round(x, 2) for x in os.getloadavg()]
-    except ImportError:
-        pass
-    try:
-        import rigidseg
-
-        info["rigidseg"] = rigidseg.__version__
-    except Exception:  # noqa: BLE001 - informational only
-        pass
-    return info
 
 
 def read_horse(folder: pathlib.Path):
@@ -245,7 +215,6 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
 
     import rigidseg
-    from rigidseg.atomic import atomic_file
     from rigidseg.skinning import make_animation, read_character
     from rigidseg.truth import ground_truth
 
@@ -278,10 +247,7 @@ def main(argv=None) -> int:
     print()
     print(format_rows(rows))
     out = {"machine": machine_info(), "params": params.to_dict(), "refine": refine, "rows": rows}
-    path = pathlib.Path(args.json)
-    with atomic_file(path, "w") as fh:
-        json.dump(out, fh, indent=1)
-    print(f"\nmachine: {out['machine']}\nwritten {path}")
+    print(f"\nmachine: {out['machine']}\nwritten {write_json(args.json, out)}")
     return 0
 
 

@@ -32,7 +32,8 @@ import numpy as np
 
 HERE = pathlib.Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
-from bench_quality import dem_bones_labels, machine_info, read_horse  # noqa: E402
+from bench_common import machine_info, write_json  # noqa: E402
+from bench_quality import dem_bones_labels, read_horse  # noqa: E402
 
 
 def timed(fn, repeats):
@@ -205,10 +206,7 @@ def main(argv=None) -> int:
     print("\nratios:")
     for k, v in result["ratios"].items():
         print(f"  {k}: {v}")
-    out = pathlib.Path(args.json)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(result, indent=1))
-    print(f"\nwritten {out}")
+    print(f"\nwritten {write_json(args.json, result)}")
     return 0
 
 

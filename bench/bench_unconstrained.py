@@ -178,8 +178,7 @@ def main(argv=None) -> int:
                     help='JSON MatchOptions overrides, e.g. \'{"point_to_point_weight": 0.5}\'')
     args = ap.parse_args(argv)
 
-    from bench_quality import machine_info
-    from rigidseg.atomic import atomic_file
+    from bench_common import machine_info, write_json
 
     MATCH_OPTIONS.update(json.loads(args.match_options))
     PARAMS.update(json.loads(args.params))
@@ -200,11 +199,7 @@ def main(argv=None) -> int:
               f"{speed['frames_per_second']:.2f} frames/s (median of {args.repeats}: {speed['median_seconds']:.1f} s); "
               f"stages of the last run {speed['stages_last_run']}")
     out = {"machine": machine_info(), "match_options": MATCH_OPTIONS, "params": PARAMS, "horse_frames": args.horse_frames, "rows": rows, "speed": speed}
-    path = pathlib.Path(args.json)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_file(path, "w") as fh:
-        json.dump(out, fh, indent=1)
-    print(f"\nmachine: {out['machine']}\nwritten {path}")
+    print(f"\nmachine: {out['machine']}\nwritten {write_json(args.json, out)}")
     return 0
 
 

@@ -14,7 +14,7 @@ from rigidseg.clustering import ClusterState
 from rigidseg.errors import InputError
 from rigidseg.evaluation import frame_assignment_error
 from rigidseg.synthetic import articulated_figure
-from rigidseg.unconstrained import carry_labels, chain_window
+from rigidseg.unconstrained import carry_labels
 
 
 def run_cli(*args):
@@ -70,11 +70,10 @@ def test_chain_on_a_dynamic_mesh_matched_to_itself_is_exact():
     frames = [v * (1 + 0.1 * k) + [0.05 * k ** 2, 0, 0] for k in range(5)]  # non-rigid
     pairs = [matching.PairMatch(frames[k + 1], np.arange(len(v)), np.arange(len(v)), frames[k])
              for k in range(4)]
-    for chain in (matching.window_positions, chain_window):
-        out = chain(frames, pairs, 0, 5)
-        assert out.shape == (4, len(v), 3)
-        for j in range(4):
-            np.testing.assert_allclose(out[j], frames[j + 1], atol=1e-9)
+    out = matching.window_positions(frames, pairs, 0, 5)
+    assert out.shape == (4, len(v), 3)
+    for j in range(4):
+        np.testing.assert_allclose(out[j], frames[j + 1], atol=1e-9)
 
 
 def test_chain_reproduces_a_rigid_motion_across_retriangulated_frames():
@@ -90,7 +89,7 @@ def test_chain_reproduces_a_rigid_motion_across_retriangulated_frames():
     for k in range(4):
         true_next = remesh.true_positions(frames[k], v, f) @ moves[k + 1][0].T + moves[k + 1][1]
         pairs.append(matching.PairMatch(true_next, *_maps(true_next, placed[k + 1]), placed[k]))
-    out = chain_window(placed, pairs, 0, 5)
+    out = matching.window_positions(placed, pairs, 0, 5)
     edge = remesh.mean_edge_length(placed[0], frames[0].faces)
     for j in range(4):
         truth = remesh.true_positions(frames[0], v, f) @ moves[j + 1][0].T + moves[j + 1][1]

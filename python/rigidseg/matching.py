@@ -17,10 +17,12 @@ Time window (chaining). The per-vertex rigid fits of frame k need the positions 
 frame k's vertices in frames k+1 .. k+w-1. They come from chaining the registrations
 (:func:`window_positions`): ``P_1 = registered_k`` and
 ``P_{j+1} = transport(P_j, F_{k+j}, registered_{k+j} - F_{k+j})``, where ``transport``
-moves each point by the displacement field of registration k+j, interpolated at the point
-from its 4 nearest vertices of F_{k+j} (inverse squared distance weights; C++
-``transport_points``). On a dynamic mesh matched to itself the chain reproduces the
-true trajectories exactly; ``tests/test_unconstrained.py`` checks both this and a rigid
+(:func:`transport_affine`) moves each point by the displacement field of registration
+k+j, interpolated at the point by a local affine fit over its 8 nearest vertices of
+F_{k+j}, which reproduces a rigid field exactly (inverse-distance interpolation, C++
+``transport_points``, does not: the one-ring fits of a rigid part then see rotations of
+a few hundredths of a radian that are not there, enough to hide the articulations). On
+a dynamic mesh matched to itself the chain reproduces the true trajectories exactly; ``tests/test_unconstrained.py`` checks both this and a rigid
 motion chained over several frames.
 
 Matches on disk: ``DIR/matches.npz`` holds, for each pair k, ``registered_k``
@@ -58,6 +60,7 @@ __all__ = [
     "match_sequence",
     "iter_matches",
     "window_positions",
+    "transport_affine",
     "matches_from_displacements",
     "save_matches",
     "load_matches",
@@ -238,6 +241,25 @@ def match_sequence(frames, options: Optional[MatchOptions] = None,
     return list(iter_matches(frames, options, executor, ahead=1 << 30))
 
 
+def transport_affine(points: np.ndarray, vertices: np.ndarray, displacements: np.ndarray,
+                     k: int = 8, ridge: float = 1e-2) -> np.ndarray:
+    """Move points by a displacement field sampled at vertices, with linear precision.
+
+    Each point takes the displacement of a local affine fit (weighted least squares over
+    its ``k`` nearest vertices, weights ``1 / (d^2 + h^2)`` with ``h`` the typical spacing
+    of those neighbours, a small ridge ``ridge * trace / 3`` on the linear part for
+    directions the neighbours do not span, e.g. the surface normal); a point sitting on a
+    vertex takes exactly that vertex's displacement. A rigid or affine field is reproduced
+    (up to the ridge, ~1e-3 of an edge) at points on the surface, which inverse-distance
+    interpolation (``_core.transport_points``) is not: there the error grows with the
+    rotation times the neighbour spacing and makes the one-ring fits of the window noisy.
+    The kernel is ``_core.transport_affine`` (C++, OpenMP, the GIL released).
+    """
+    from . import _core
+
+    return np.asarray(_core.transport_affine(points, vertices, displacements, int(k), float(ridge)))
+
+
 def window_positions(frames_vertices: Sequence[np.ndarray], matches: Sequence[PairMatch],
                      k: int, window: int) -> np.ndarray:
     """Positions of frame k's vertices in frames k+1 .. k+window-1, by chaining.
@@ -254,18 +276,15 @@ def window_positions(frames_vertices: Sequence[np.ndarray], matches: Sequence[Pa
     -------
     (m, V_k, 3) float64 with m = min(window, len(matches) - k + 1) - 1
     """
-    from . import _core
-
     m = min(window - 1, len(matches) - k)
     if m < 1:
         raise InputError(f"window_positions: frame {k} has no next frame (pairs: {len(matches)})")
-    out = np.empty((m,) + np.shape(matches[k].registered))
-    p = np.ascontiguousarray(matches[k].registered, dtype=np.float64)
+    p = np.asarray(matches[k].registered, dtype=np.float64)
+    out = np.empty((m,) + p.shape)
     out[0] = p
     for j in range(1, m):
-        v = np.ascontiguousarray(frames_vertices[k + j], dtype=np.float64)
-        disp = np.ascontiguousarray(matches[k + j].registered - v)
-        p = _core.transport_points(p, v, disp, min(4, len(v)))
+        v = np.asarray(frames_vertices[k + j], dtype=np.float64)
+        p = transport_affine(p, v, matches[k + j].registered - v)
         out[j] = p
     return out
 

@@ -413,6 +413,7 @@ def _merge_per_window(state: ClusterState, read, N: int, edges: np.ndarray, para
 
     w = params.window
     base = state.labels.copy()
+    global_ids = dense_labels(base)[0]
     labels_out: List[np.ndarray] = []
     motions_out: List[FrameMotion] = []
     previous: Dict[int, int] = {}
@@ -427,7 +428,11 @@ def _merge_per_window(state: ClusterState, read, N: int, edges: np.ndarray, para
             targets = np.concatenate(list(window)[1:], axis=0)
             labels, merges = merge_static(ref, targets, base, edges, params.window_merge_ratio,
                                           params.window_merge_tolerance, mean_edge)
-            owner = {int(c): int(labels[np.flatnonzero(base == c)[0]]) for c in np.unique(base[base >= 0])}
+            owner = {int(c): int(c) for c in global_ids}  # global cluster -> this frame's cluster
+            for keep, gone in merges:
+                for c, o in owner.items():
+                    if o == gone:
+                        owner[c] = keep
             for gone, keep in owner.items():
                 if gone != keep and previous.get(gone, gone) != keep:
                     state.events.append({"frame": k, "key": keys[k], "type": "merge", "cluster": keep,

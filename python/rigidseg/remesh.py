@@ -408,12 +408,15 @@ def as_read_back(frame: RemeshedFrame, path) -> RemeshedFrame:
         return frame
     from . import _core
 
+    not_duplicates = InputError(f"{path}: reads back with {len(vertices)} vertices that are not the "
+                                f"{n} written plus duplicates")
+    if len(vertices) < n:
+        raise not_duplicates
     extra = np.ascontiguousarray(vertices[n:], dtype=np.float64)
     idx, d2 = _core.KdTree(np.ascontiguousarray(frame.vertices, dtype=np.float64)).k_nearest(extra, 1)
     origin = np.asarray(idx)[:, 0]
-    if len(vertices) < n or not np.all(np.asarray(d2)[:, 0] <= 1e-12 * (1.0 + np.abs(extra).max() ** 2)):
-        raise InputError(f"{path}: reads back with {len(vertices)} vertices that are not the "
-                         f"{n} written plus duplicates")
+    if not np.all(np.asarray(d2)[:, 0] <= 1e-12 * (1.0 + np.abs(extra).max() ** 2)):
+        raise not_duplicates
     keep = np.concatenate([np.arange(n), origin])
     return RemeshedFrame(np.asarray(vertices, dtype=np.float64), np.asarray(faces, dtype=np.int64),
                          frame.face[keep], frame.bary[keep])

@@ -32,13 +32,9 @@ from typing import Callable, Dict, List, Optional, Tuple
 import numpy as np
 
 from .boundary import _cluster_cost, _split_two, cluster_motions, motion_costs
+from .clustering import cluster_adjacency, dense_labels
 
-__all__ = ["absorb_small", "split_by_gain"]
-
-
-def _dense(labels: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
-    ids, dense = np.unique(labels, return_inverse=True)
-    return ids, dense.ravel().astype(np.int64)
+__all__ = ["absorb_small", "split_by_gain", "merge_static"]
 
 
 def _own_costs(frames: np.ndarray, dense: np.ndarray, k: int) -> Tuple[np.ndarray, np.ndarray]:
@@ -69,7 +65,7 @@ def absorb_small(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, min_
     labels = np.asarray(labels, dtype=np.int64).copy()
     stuck = set()
     while True:
-        ids, dense = _dense(labels)
+        ids, dense = dense_labels(labels)
         size = np.bincount(dense, minlength=ids.size)
         small = [c for c in np.argsort(size, kind="stable")
                  if size[c] < min_vertices and int(ids[c]) not in stuck]
@@ -117,7 +113,7 @@ def split_by_gain(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, min
     labels = np.asarray(labels, dtype=np.int64).copy()
     rejected: Dict[int, int] = {}  # cluster id -> membership hash at which no cut passed
     while True:
-        ids, dense = _dense(labels)
+        ids, dense = dense_labels(labels)
         _, own = _own_costs(frames, dense, ids.size)
         accepted = False
         for c in np.argsort(-own, kind="stable"):
@@ -178,7 +174,6 @@ def merge_static(reference: np.ndarray, targets: np.ndarray, labels: np.ndarray,
     merges : list of (kept, gone) id pairs, in order.
     """
     from . import _core
-    from .clustering import cluster_adjacency, dense_labels
 
     labels = np.asarray(labels, dtype=np.int64).copy()
     frames = max(1, targets.shape[0] // max(1, reference.shape[0]))
@@ -191,13 +186,17 @@ def merge_static(reference: np.ndarray, targets: np.ndarray, labels: np.ndarray,
         pairs, centers, _, _ = cluster_adjacency(dense, edges, reference, len(ids))
         if len(pairs) == 0:
             return labels, merges
-        _, rms, _ = _core.fit_cluster_motions(reference, targets, dense, len(ids))
+        # One fit gives both costs: the residual of a cluster paired with itself is its
+        # own (moments are additive, so the "union" doubles them and fits the same motion).
+        own_pairs = np.repeat(np.arange(len(ids), dtype=np.int64)[:, None], 2, axis=1)
+        msq = np.asarray(_core.cluster_pair_distances(
+            reference, targets, dense, len(ids), np.concatenate([own_pairs, pairs]),
+            np.concatenate([np.zeros((len(ids), 3)), centers]), distance="residual", length_unit=1.0,
+            local_frame=True))
         size = np.bincount(dense[dense >= 0], minlength=len(ids)).astype(np.float64)
-        own = size * (np.asarray(rms) ** 2).sum(axis=1)
-        union_msq = _core.cluster_pair_distances(reference, targets, dense, len(ids), pairs, centers,
-                                                 distance="residual", length_unit=1.0, local_frame=True)
+        own = size * msq[:len(ids)]
         n_union = size[pairs[:, 0]] + size[pairs[:, 1]]
-        union = n_union * np.asarray(union_msq)
+        union = n_union * msq[len(ids):]
         parts = own[pairs[:, 0]] + own[pairs[:, 1]]
         extra = union - parts
         ok = (union <= ratio * parts) | (extra <= n_union * floor)

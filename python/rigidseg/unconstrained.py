@@ -4,11 +4,9 @@ Every frame k has its own vertices and connectivity. Per frame:
 
 1. its own :class:`_core.MeshTopology` (edges, one-rings);
 2. the positions of frame k's vertices in frames k+1 .. k+w-1, by chaining the
-   registrations of the pairs k -> k+1, ..., k+w-2 -> k+w-1 (:func:`chain_window`: the
-   chaining of :func:`rigidseg.matching.window_positions` with a displacement
-   interpolation that reproduces rigid motions exactly, :func:`transport_affine`;
-   with inverse-distance interpolation the one-ring fits of a rigid part see rotations
-   of a few hundredths of a radian that are not there, enough to hide the articulations);
+   registrations of the pairs k -> k+1, ..., k+w-2 -> k+w-1
+   (:func:`rigidseg.matching.window_positions`, whose displacement interpolation
+   reproduces rigid motions exactly);
 3. motion distances on frame k's edges, then the same segmentation step as dynamic meshes
    (:func:`rigidseg.pipeline.segment_step`: merge in time-varying mode, refine, boundary);
 4. each cluster's rigid motion towards frame k+1 (from the registered positions F'_k);
@@ -79,14 +77,14 @@ from . import _core
 from .clustering import ClusterState, dense_labels
 from .errors import InputError
 from .io import MeshSequence, check_mesh
-from .matching import MATCHES_FILE, MatchOptions, PairMatch, iter_matches, matches_from_displacements
+from .matching import (MATCHES_FILE, MatchOptions, PairMatch, iter_matches, matches_from_displacements,
+                       window_positions)
 from .params import Params
 from .segmentation import FrameMotion, Segmentation
 from .pipeline import frame_motion
 from .spill import TempSpill
 
-__all__ = ["segment_unconstrained", "carry_labels", "chain_window", "transport_affine",
-           "chain_global_transforms"]
+__all__ = ["segment_unconstrained", "carry_labels", "chain_global_transforms"]
 
 MatchesLike = Union[str, Path, Sequence[PairMatch], None]
 DisplacementsLike = Union[str, Path, Sequence[np.ndarray], None]
@@ -407,46 +405,6 @@ def carry_labels(state: ClusterState, scatter: np.ndarray, gather: np.ndarray, e
         [l for ls in splits.values() for l in ls]), "absorbed": int(r["absorbed"]), "rejoined": rejoined}
 
 
-def transport_affine(points: np.ndarray, vertices: np.ndarray, displacements: np.ndarray,
-                     k: int = 8, ridge: float = 1e-2) -> np.ndarray:
-    """Move points by a displacement field sampled at vertices, with linear precision.
-
-    Each point takes the displacement of a local affine fit (weighted least squares over
-    its ``k`` nearest vertices, weights ``1 / (d^2 + h^2)`` with ``h`` the typical spacing
-    of those neighbours, a small ridge ``ridge * trace / 3`` on the linear part for
-    directions the neighbours do not span, e.g. the surface normal); a point sitting on a
-    vertex takes exactly that vertex's displacement. A rigid or affine field is reproduced
-    (up to the ridge, ~1e-3 of an edge) at points on the surface, which inverse-distance
-    interpolation (``_core.transport_points``) is not: there the error grows with the
-    rotation times the neighbour spacing and makes the one-ring fits of the window noisy.
-    The kernel is ``_core.transport_affine`` (C++, OpenMP, the GIL released).
-    """
-    points = np.ascontiguousarray(points, dtype=np.float64)
-    vertices = np.ascontiguousarray(vertices, dtype=np.float64)
-    displacements = np.ascontiguousarray(displacements, dtype=np.float64)
-    return np.asarray(_core.transport_affine(points, vertices, displacements, int(k), float(ridge)))
-
-
-def chain_window(frames_vertices, matches, k: int, window: int) -> np.ndarray:
-    """Positions of frame k's vertices in frames k+1 .. k+window-1 by chaining the matches.
-
-    Like :func:`rigidseg.matching.window_positions` (``P_1 = registered_k``,
-    ``P_{j+1} = P_j`` moved by the displacement field of pair k+j), with the field
-    interpolated by :func:`transport_affine`. Returns (m, V_k, 3).
-    """
-    m = min(window - 1, len(matches) - k)
-    if m < 1:
-        raise InputError(f"chain_window: frame {k} has no next frame (pairs: {len(matches)})")
-    p = np.ascontiguousarray(matches[k].registered, dtype=np.float64)
-    out = np.empty((m,) + p.shape)
-    out[0] = p
-    for j in range(1, m):
-        v = np.ascontiguousarray(frames_vertices[k + j], dtype=np.float64)
-        p = transport_affine(p, v, matches[k + j].registered - v)
-        out[j] = p
-    return out
-
-
 def _min_vertices(params: Params, labels: np.ndarray) -> int:
     return max(1, int(np.ceil(params.min_cluster_size * int((labels >= 0).sum()))))
 
@@ -521,8 +479,8 @@ def segment_unconstrained(seq: MeshSequence, params: Params, progress=None, *, m
             fr = store.topology(k)
             if last > k:
                 with timer("chain"):
-                    targets = chain_window(_Lookup(N, lambda i: store.get(i).vertices),
-                                           _Lookup(N - 1, pairs.__getitem__), k, w)
+                    targets = window_positions(_Lookup(N, lambda i: store.get(i).vertices),
+                                               _Lookup(N - 1, pairs.__getitem__), k, w)
                     targets = np.ascontiguousarray(targets.reshape(-1, 3))
                 with timer("motion"):
                     d = _core.window_edge_distances(fr.topology, fr.vertices, targets, fr.edges,
