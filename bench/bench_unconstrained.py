@@ -7,13 +7,15 @@ Datasets (every frame re-triangulated on its own by ``rigidseg.remesh.retriangul
 * horse-gallop (no ground truth): the unconstrained labels are compared with the dynamic
   result mapped through the re-meshing truth (each new vertex takes the dynamic label of
   its source point), "FAE vs dynamic";
-* a skinned animation (``rigidseg.skinning``, default cylinder/poses-1) with its optimal
-  segmentation (``rigidseg.truth``): FAE of the dynamic run and of the unconstrained run,
-  both against the truth carried through the re-meshing.
+* skinned animations (``rigidseg.skinning``, default cylinder/poses-1 and wolf/poses-1)
+  with their optimal segmentation (``rigidseg.truth``): FAE of the dynamic run and of the
+  unconstrained run, both against the truth carried through the re-meshing.
 
-Both modes, default parameters. Speed: whole time-varying pipeline (registration in the
-executor + segmentation) on a 15k-vertex unconstrained sequence (horse frames
-re-triangulated at 15k vertices), frames per second, median of ``--repeats``.
+Both modes, default parameters, each unconstrained method of ``--methods`` (``track``, the
+default, and ``transfer``, the paper's loop) on the same registrations (computed once per
+dataset). Speed: whole time-varying pipeline (registration in the executor +
+segmentation) on a 15k-vertex unconstrained sequence (horse frames re-triangulated at 15k
+vertices), frames per second, median of ``--repeats``, per method.
 
     python bench/bench_unconstrained.py --data ../shared/data
     python bench/bench_unconstrained.py --horse-frames 0:12 --speed-frames 8 --repeats 1
@@ -57,6 +59,17 @@ def summary(fae):
 
 MATCH_OPTIONS = {}  # --match-options: MatchOptions overrides for the unconstrained runs
 PARAMS = {}  # --params: Params overrides for the unconstrained runs
+METHODS = ["track", "transfer"]  # --methods
+
+
+def match_once(unc, log, name):
+    """The registrations of a dataset, shared by its unconstrained runs."""
+    from rigidseg.matching import MatchOptions, match_sequence
+
+    t0 = time.perf_counter()
+    ms = match_sequence(unc, MatchOptions(**MATCH_OPTIONS))
+    log(f"{name}: {len(ms)} pairs registered in {time.perf_counter() - t0:.1f} s")
+    return ms
 
 
 def run(seq, **kw):
@@ -64,9 +77,9 @@ def run(seq, **kw):
     from rigidseg.matching import MatchOptions
 
     if "faces" not in kw:  # unconstrained runs only
-        if MATCH_OPTIONS:
+        if MATCH_OPTIONS and "matches" not in kw:
             kw["match_options"] = MatchOptions(**MATCH_OPTIONS)
-        kw.update(PARAMS)
+        kw = {**kw, **PARAMS}
     t0 = time.perf_counter()
     seg = rigidseg.segment(seq, **kw)
     return seg, time.perf_counter() - t0
@@ -83,20 +96,23 @@ def bench_horse(data, frames_sel, log):
     frs = remeshed(V, F, seed=1)
     log(f"horse-gallop: {len(frs)} frames re-meshed in {time.perf_counter() - t0:.1f} s")
     unc = [(fr.vertices, fr.faces) for fr in frs]
+    ms = match_once(unc, log, "horse-gallop")
     rows = []
     for mode in ("global", "time-varying"):
         dyn, t_dyn = run(V, faces=F, mode=mode)
         ref = [remesh.carry_labels(fr, dyn.labels[k], F) for k, fr in enumerate(frs)]
-        seg, t_unc = run(unc, mode=mode)
-        fae = fae_frames(seg.labels, ref)
-        rows.append({"dataset": "horse-gallop", "mode": mode, "frames": len(frs),
-                     "vertices": int(np.mean([len(v) for v, _ in unc])),
-                     "dynamic": {"clusters": float(np.mean(dyn.num_clusters)), "seconds": t_dyn,
-                                 "fae_worst": None, "fae_mean": None},
-                     "unconstrained": {"clusters": float(np.mean(seg.num_clusters)), "seconds": t_unc,
-                                       **summary(fae)},
-                     "note": "unconstrained FAE against the dynamic result (no ground truth)"})
-        log(format_rows(rows[-1:], header=False))
+        for method in METHODS:
+            seg, t_unc = run(unc, mode=mode, matches=ms, unconstrained_method=method)
+            fae = fae_frames(seg.labels, ref)
+            rows.append({"dataset": "horse-gallop", "mode": mode, "method": method, "frames": len(frs),
+                         "vertices": int(np.mean([len(v) for v, _ in unc])),
+                         "dynamic": {"clusters": float(np.mean(dyn.num_clusters)), "seconds": t_dyn,
+                                     "fae_worst": None, "fae_mean": None},
+                         "unconstrained": {"clusters": float(np.mean(seg.num_clusters)), "seconds": t_unc,
+                                           **summary(fae)},
+                         "note": "unconstrained FAE against the dynamic result (no ground truth); "
+                                 "seconds exclude the registration"})
+            log(format_rows(rows[-1:], header=False))
     return rows
 
 
@@ -110,20 +126,23 @@ def bench_skinned(data, name, log):
     gt = ground_truth(anim.vertices, anim.transforms, anim.faces, anim.smooth_weights, anim.bones, oracle=False)
     frs = remeshed(anim.vertices, anim.faces, seed=2)
     unc = [(fr.vertices, fr.faces) for fr in frs]
+    ms = match_once(unc, log, name)
     rows = []
     for mode in ("global", "time-varying"):
         truth = [gt.global_labels] * len(frs) if mode == "global" else list(gt.tv_labels)
         dyn, t_dyn = run(anim.vertices, faces=anim.faces, mode=mode)
-        seg, t_unc = run(unc, mode=mode)
         carried = [remesh.carry_labels(fr, truth[k], anim.faces) for k, fr in enumerate(frs)]
-        rows.append({"dataset": name, "mode": mode, "frames": len(frs),
-                     "vertices": int(np.mean([len(v) for v, _ in unc])),
-                     "dynamic": {"clusters": float(np.mean(dyn.num_clusters)), "seconds": t_dyn,
-                                 **summary(fae_frames(dyn.labels, truth))},
-                     "unconstrained": {"clusters": float(np.mean(seg.num_clusters)), "seconds": t_unc,
-                                       **summary(fae_frames(seg.labels, carried))},
-                     "note": "both against the optimal segmentation (carried through the re-meshing)"})
-        log(format_rows(rows[-1:], header=False))
+        for method in METHODS:
+            seg, t_unc = run(unc, mode=mode, matches=ms, unconstrained_method=method)
+            rows.append({"dataset": name, "mode": mode, "method": method, "frames": len(frs),
+                         "vertices": int(np.mean([len(v) for v, _ in unc])),
+                         "dynamic": {"clusters": float(np.mean(dyn.num_clusters)), "seconds": t_dyn,
+                                     **summary(fae_frames(dyn.labels, truth))},
+                         "unconstrained": {"clusters": float(np.mean(seg.num_clusters)), "seconds": t_unc,
+                                           **summary(fae_frames(seg.labels, carried))},
+                         "note": "both against the optimal segmentation (carried through the re-meshing); "
+                                 "seconds exclude the registration"})
+            log(format_rows(rows[-1:], header=False))
     return rows
 
 
@@ -137,15 +156,18 @@ def bench_speed(data, n_frames, size, repeats, log):
     frs = remeshed(V, F, seed=3, size=int(size / 1.025))  # factors 0.8-1.25: mean ~size
     log(f"speed: {len(frs)} frames of ~{size} vertices re-meshed in {time.perf_counter() - t0:.1f} s")
     unc = [(fr.vertices, fr.faces) for fr in frs]
-    secs, stages = [], []
-    for _ in range(repeats):
-        seg, t = run(unc, mode="time-varying")
-        secs.append(t)
-        stages.append(seg.timings)
-    med = float(np.median(secs))
-    return {"frames": len(frs), "vertices": int(np.mean([len(v) for v, _ in unc])), "seconds": secs,
-            "median_seconds": med, "frames_per_second": len(frs) / med,
-            "stages_last_run": {k: round(v, 3) for k, v in stages[-1].items()}}
+    out = {}
+    for method in METHODS:
+        secs, stages = [], []
+        for _ in range(repeats):
+            seg, t = run(unc, mode="time-varying", unconstrained_method=method)
+            secs.append(t)
+            stages.append(seg.timings)
+        med = float(np.median(secs))
+        out[method] = {"frames": len(frs), "vertices": int(np.mean([len(v) for v, _ in unc])), "seconds": secs,
+                       "median_seconds": med, "frames_per_second": len(frs) / med,
+                       "stages_last_run": {k: round(v, 3) for k, v in stages[-1].items()}}
+    return out
 
 
 def _pct(x):
@@ -153,12 +175,12 @@ def _pct(x):
 
 
 def format_rows(rows, header=True) -> str:
-    head = (f"{'dataset':<22} {'mode':<12} {'frames':>6} {'verts':>6} | {'dyn FAE w/m':>12} {'clus':>5} {'s':>6} | "
+    head = (f"{'dataset':<22} {'mode':<12} {'method':<8} {'frames':>6} {'verts':>6} | {'dyn FAE w/m':>12} {'clus':>5} {'s':>6} | "
             f"{'unc FAE w/m':>12} {'clus':>5} {'s':>6}")
     lines = [head, "-" * len(head)] if header else []
     for r in rows:
         d, u = r["dynamic"], r["unconstrained"]
-        lines.append(f"{r['dataset']:<22} {r['mode']:<12} {r['frames']:>6} {r['vertices']:>6} | "
+        lines.append(f"{r['dataset']:<22} {r['mode']:<12} {r.get('method', '-'):<8} {r['frames']:>6} {r['vertices']:>6} | "
                      f"{_pct(d['fae_worst']) + '/' + _pct(d['fae_mean']):>12} {d['clusters']:>5.1f} {d['seconds']:>6.1f} | "
                      f"{_pct(u['fae_worst']) + '/' + _pct(u['fae_mean']):>12} {u['clusters']:>5.1f} {u['seconds']:>6.1f}")
     return "\n".join(lines)
@@ -168,7 +190,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data", default=os.environ.get("RIGIDSEG_DATA", str(HERE.parent.parent / "shared" / "data")))
     ap.add_argument("--horse-frames", default="0:24", help="START:STOP:STEP of horse-gallop for the quality rows, or 'off'")
-    ap.add_argument("--skinned", default="cylinder/poses-1", help="CHARACTER/POSES, or 'off'")
+    ap.add_argument("--skinned", default="cylinder/poses-1,wolf/poses-1",
+                    help="comma-separated CHARACTER/POSES, or 'off'")
+    ap.add_argument("--methods", default="track,transfer", help="unconstrained methods to run, comma-separated")
     ap.add_argument("--speed-frames", type=int, default=12, help="frames of the 15k-vertex speed run (0: skip)")
     ap.add_argument("--speed-vertices", type=int, default=15000)
     ap.add_argument("--repeats", type=int, default=3)
@@ -182,6 +206,10 @@ def main(argv=None) -> int:
 
     MATCH_OPTIONS.update(json.loads(args.match_options))
     PARAMS.update(json.loads(args.params))
+    METHODS[:] = [m for m in args.methods.split(",") if m]
+    if "unconstrained_method" in PARAMS:
+        print("bench_unconstrained: choose the methods with --methods, not --params", file=sys.stderr)
+        return 2
     data = pathlib.Path(args.data)
     if not data.is_dir():
         print(f"bench_unconstrained: data folder {data} not found (set RIGIDSEG_DATA)", file=sys.stderr)
@@ -190,14 +218,15 @@ def main(argv=None) -> int:
     print(format_rows([]), flush=True)
     rows = bench_horse(data, args.horse_frames, log) if args.horse_frames != "off" else []
     if args.skinned != "off":
-        rows += bench_skinned(data, args.skinned, log)
+        for name in args.skinned.split(","):
+            rows += bench_skinned(data, name, log)
     speed = bench_speed(data, args.speed_frames, args.speed_vertices, args.repeats, log) if args.speed_frames else None
     print()
     print(format_rows(rows))
-    if speed:
-        print(f"\nspeed: {speed['frames']} frames x {speed['vertices']} vertices, time-varying, whole pipeline: "
-              f"{speed['frames_per_second']:.2f} frames/s (median of {args.repeats}: {speed['median_seconds']:.1f} s); "
-              f"stages of the last run {speed['stages_last_run']}")
+    for method, sp in (speed or {}).items():
+        print(f"\nspeed ({method}): {sp['frames']} frames x {sp['vertices']} vertices, time-varying, whole pipeline: "
+              f"{sp['frames_per_second']:.2f} frames/s (median of {args.repeats}: {sp['median_seconds']:.1f} s); "
+              f"stages of the last run {sp['stages_last_run']}")
     out = {"machine": machine_info(), "match_options": MATCH_OPTIONS, "params": PARAMS, "horse_frames": args.horse_frames, "rows": rows, "speed": speed}
     print(f"\nmachine: {out['machine']}\nwritten {write_json(args.json, out)}")
     return 0

@@ -95,6 +95,20 @@ def test_refinement_recovers_rigid_parts(method):
     assert ev.rigid_reconstruction_error(verts, refined) == pytest.approx(0, abs=1e-6)
 
 
+def test_converged_fraction_stops_the_rounds_early():
+    """``converged``: a round that moves at most that fraction of the vertices is the
+    last one, so near 1 the refinement is a single round; 0 runs until nothing moves."""
+    verts, faces, part = _three_part_animation()
+    rest = verts[0]
+    noisy = part.copy()
+    noisy[(rest[:, 0] > 1 / 3 - 0.2) & (rest[:, 0] < 1 / 3)] = 1  # too far for one round
+    one = bd.refine_labels(verts, faces, noisy, iterations=1)
+    assert ev.frame_assignment_error(one, part) > 0
+    assert np.array_equal(bd.refine_labels(verts, faces, noisy, converged=0.99), one)
+    full = bd.refine_labels(verts, faces, noisy, converged=0.0)
+    assert ev.frame_assignment_error(full, part) < ev.frame_assignment_error(one, part)
+
+
 def test_refinement_keeps_clusters_connected_and_count():
     verts, faces, part = _three_part_animation()
     rng = np.random.default_rng(3)

@@ -131,11 +131,13 @@ def test_carry_labels_small_split_piece_rejoins_its_neighbour():
 
 # --------------------------------------------------------------------------- quality
 @pytest.mark.parametrize("mode", ["time-varying", "global"])
-def test_figure_with_true_correspondences_reaches_fae_under_10_percent(figure_sequence, mode):
+@pytest.mark.parametrize("method", ["track", "transfer"])
+def test_figure_with_true_correspondences_reaches_fae_under_10_percent(figure_sequence, mode, method):
     """The unconstrained figure with the correspondences carried through the re-meshing
-    (external motion, ``displacements=``): chaining, transfer and the global map-back."""
+    (external motion, ``displacements=``): tracking (or the paper's chaining, transfer
+    and global map-back)."""
     s = figure_sequence
-    seg = rigidseg.segment(s["seq"], mode=mode, displacements=s["disp"])
+    seg = rigidseg.segment(s["seq"], mode=mode, displacements=s["disp"], unconstrained_method=method)
     assert seg.sequence == "unconstrained" and len(seg) == len(s["seq"])
     fae = [frame_assignment_error(l, t) for l, t in zip(seg.labels, s["truth"])]
     assert max(fae) < 0.10, f"FAE per frame {np.round(fae, 3)}"
@@ -148,8 +150,9 @@ def test_figure_with_true_correspondences_reaches_fae_under_10_percent(figure_se
         assert (m.to_next is None) == (k == len(seg) - 1)
     assert np.median(seg.motions[0].residual) < 0.05
     if mode == "global":
-        # transforms from frame 0, chained over the frame-to-frame motions, move each
-        # cluster of frame 0 to where its vertices truly are in the last frame
+        # transforms from frame 0 move each part-sized cluster of frame 0 to where its
+        # vertices truly are in the last frame (blend slivers at the joints, about 1.5%
+        # of the vertices, follow no rigid motion and are left out)
         fig, last = s["fig"], len(s["seq"]) - 1
         assert seg.global_transforms.shape == (len(seg.global_cluster_ids), len(seg), 4, 4)
         v0 = s["frames"][0].vertices
@@ -157,7 +160,7 @@ def test_figure_with_true_correspondences_reaches_fae_under_10_percent(figure_se
         edge = np.linalg.norm(fig.vertices[0][fig.faces[:, 0]] - fig.vertices[0][fig.faces[:, 1]], axis=1).mean()
         for c, T in zip(seg.global_cluster_ids, seg.global_transforms):
             members = seg.labels[0] == c
-            if not np.isfinite(T[last]).all() or members.sum() < 20:
+            if not np.isfinite(T[last]).all() or members.sum() < 0.03 * len(v0):
                 continue
             moved = v0[members] @ T[last, :3, :3].T + T[last, :3, 3]
             assert np.median(np.linalg.norm(moved - true_last[members], axis=1)) < 0.5 * edge
@@ -169,9 +172,9 @@ def registered_global(figure_sequence):
 
 
 def test_figure_registered_is_connected_and_finds_the_parts(figure_sequence, registered_global):
-    """With the registration (default parameters). Measured on this fixture: 13 clusters
-    and FAE about 0.25 (the registration error, ~0.1 mean edge lengths per pair, is
-    of the order of the articulations' motion at the scale of a one-ring)."""
+    """With the registration (default parameters). Measured on this fixture: 11 clusters
+    and FAE 0.19 mean, 0.22 worst (``transfer``, the paper's loop: 13 clusters, 0.26 /
+    0.28); the registration smooths the motion across the joints."""
     s, seg = figure_sequence, registered_global
     for labels, (v, f) in zip(seg.labels, s["seq"]):
         assert_connected(labels, f)
@@ -179,20 +182,36 @@ def test_figure_registered_is_connected_and_finds_the_parts(figure_sequence, reg
     assert max(fae) < 0.6 and min(seg.num_clusters) >= 4, (np.round(fae, 3), seg.num_clusters)
 
 
-@pytest.mark.xfail(strict=False, reason="registration noise: FAE ~0.25 on the 1500-vertex figure at the "
-                                        "unconstrained eigengap threshold 2.0 (13 clusters for 10 parts; "
-                                        "0.18 at 3.0) (issue 4 target: under 10%)")
+@pytest.mark.xfail(strict=False, reason="registration smoothing: FAE 0.19 mean / 0.22 worst on the 1500-vertex "
+                                        "figure (11 clusters for 10 parts; the torso is cut) "
+                                        "(issue 4 target: under 10%)")
 def test_figure_registered_reaches_fae_under_10_percent(figure_sequence, registered_global):
     fae = [frame_assignment_error(l, t) for l, t in zip(registered_global.labels, figure_sequence["truth"])]
     assert max(fae) < 0.10
 
 
-def test_dynamic_mesh_as_unconstrained_with_exact_displacements_matches_dynamic():
+@pytest.mark.parametrize("mode", ["time-varying", "global"])
+def test_tracked_dynamic_mesh_with_exact_displacements_is_the_dynamic_result(mode):
+    """``track``: the tracked points of a dynamic mesh given its own displacements are its
+    vertices (the transport reproduces a vertex's displacement exactly), so the labels are
+    the dynamic pipeline's, to the vertex."""
     fig = articulated_figure(num_vertices=1200, num_frames=10, seed=5)
     V, F = fig.vertices, fig.faces
-    # the unconstrained loop is the paper's streaming one (time_varying_method="stream")
+    threshold = rigidseg.Params().unconstrained_eigengap_threshold
+    dyn = rigidseg.segment(V, faces=F, mode=mode, eigengap_threshold=threshold)
+    unc = rigidseg.segment(V, faces=F, mode=mode, displacements=list(V[1:] - V[:-1]))
+    assert unc.sequence == "unconstrained" and unc.params.unconstrained_method == "track"
+    for a, b in zip(dyn.labels, unc.labels):
+        assert np.array_equal(a, b)
+
+
+def test_transfer_dynamic_mesh_with_exact_displacements_matches_dynamic():
+    fig = articulated_figure(num_vertices=1200, num_frames=10, seed=5)
+    V, F = fig.vertices, fig.faces
+    # the transfer loop is the paper's streaming one (time_varying_method="stream")
     dyn = rigidseg.segment(V, faces=F, mode="time-varying", time_varying_method="stream")
-    unc = rigidseg.segment(V, faces=F, mode="time-varying", displacements=list(V[1:] - V[:-1]))
+    unc = rigidseg.segment(V, faces=F, mode="time-varying", displacements=list(V[1:] - V[:-1]),
+                           unconstrained_method="transfer", unconstrained_eigengap_threshold=3.0)
     assert unc.sequence == "unconstrained"
     for a, b in zip(dyn.labels, unc.labels):
         assert frame_assignment_error(b, a) < 0.02
@@ -253,11 +272,13 @@ def fusing_boxes(num_frames=9, fused=4):
     return frames, parts
 
 
+@pytest.mark.parametrize("fused", [4, 0])  # 0: the tracked frame itself is the fused one
+@pytest.mark.parametrize("method", ["track", "transfer"])
 @pytest.mark.parametrize("mode", ["time-varying", "global"])
-def test_parts_that_fuse_and_separate_keep_two_clusters(mode):
-    frames, parts = fusing_boxes()
-    seg = rigidseg.segment(frames, params=rigidseg.Params(mode=mode, sequence="unconstrained"))
-    fused = 4
+def test_parts_that_fuse_and_separate_keep_two_clusters(mode, method, fused):
+    frames, parts = fusing_boxes(fused=fused)
+    seg = rigidseg.segment(frames, params=rigidseg.Params(mode=mode, sequence="unconstrained",
+                                                          unconstrained_method=method))
     owner = {}
     for k, (labels, part) in enumerate(zip(seg.labels, parts)):
         assert_connected(labels, frames[k][1])

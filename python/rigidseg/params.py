@@ -97,17 +97,34 @@ class Params:
         ``naive`` without them, ``none`` (the paper) not at all.
     sequence_refine_frames : int
         Most frames the whole-sequence stage reads (bounds its memory).
+    sequence_refine_converged : float
+        The whole-sequence refinement stops when a round moves at most this fraction of
+        the vertices (0: only when none moves). Its last rounds move a few boundary
+        vertices back and forth; 0.001 changes the shared characters' global FAE by at
+        most 0.2 points and saves 10-25% of global mode's time.
+    unconstrained_refine_converged : float
+        ``sequence_refine_converged`` of unconstrained sequences (``track``), whose
+        registration noise keeps more vertices moving: 0.005 (FAE unchanged or lower on
+        the re-meshed wolf, horse and cylinder; the stage 2x faster on 15k vertices).
     unconstrained_eigengap_threshold : float
         ``eigengap_threshold`` of unconstrained sequences. Registration noise compresses
         the spectrum: on re-meshed horse-gallop frames the eigengap score is 2.1-2.9 with
         the registration, 4.2-4.4 with exact correspondences, so at 3.0 the horse stays
         one cluster; at 2.0 it gets 18-19 (2.5 is not enough).
+    unconstrained_method : {"track", "transfer"}
+        Unconstrained sequences: ``track`` follows frame 0's vertices through every
+        registration and segments those trajectories as a dynamic mesh (every stage of
+        the dynamic pipeline, both modes), then labels each frame from the tracked points
+        (``rigidseg.tracked``); ``transfer`` is the paper's frame-by-frame loop, each
+        frame refined on its own window and its labels carried to the next
+        (``rigidseg.unconstrained``).
     time_varying_method : {"global-merge", "stream"}
         Time-varying mode: ``global-merge`` segments the whole sequence as in global mode,
         then gives each frame the unions of those clusters that do not move against each
         other over its window (``rigidseg.sequence.merge_static``); ``stream`` is the
         paper's frame-by-frame merge-then-refine (one pass over the frames, labels
-        available as they come). Unconstrained sequences always stream.
+        available as they come). Unconstrained sequences with ``unconstrained_method =
+        "transfer"`` always stream.
     window_merge_ratio : float
         ``global-merge``: two adjacent clusters merge in a window when one rigid motion
         costs at most this factor times their two motions (squared residual over the
@@ -155,9 +172,12 @@ class Params:
     boundary: str = "motion"
     sequence_refine: str = "graphcut"
     sequence_refine_frames: int = 64
+    sequence_refine_converged: float = 0.001
+    unconstrained_refine_converged: float = 0.005
     sequence_split_gain: float = 5.0
     fit_rings: int = 1
     unconstrained_eigengap_threshold: float = 2.0
+    unconstrained_method: str = "track"
     time_varying_method: str = "global-merge"
     window_merge_ratio: float = 1.25
     window_merge_tolerance: float = 0.1
@@ -183,7 +203,12 @@ class Params:
         _int("split_passes", self.split_passes, 1)
         _int("fit_rings", self.fit_rings, 1)
         _choice("time_varying_method", self.time_varying_method, ("global-merge", "stream"))
+        _choice("unconstrained_method", self.unconstrained_method, ("track", "transfer"))
         _positive("window_merge_tolerance", self.window_merge_tolerance, allow_zero=True)
+        for name in ("sequence_refine_converged", "unconstrained_refine_converged"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not (isinstance(value, (int, float)) and 0 <= value < 1):
+                raise InputError(f"{name} must be a fraction in [0, 1), got {value!r}")
         _positive("unconstrained_eigengap_threshold", self.unconstrained_eigengap_threshold, allow_zero=True)
         if not (isinstance(self.window_merge_ratio, (int, float)) and not isinstance(self.window_merge_ratio, bool)
                 and self.window_merge_ratio >= 1):

@@ -483,7 +483,8 @@ def _refine_over_sequence(state: ClusterState, read, N: int, faces: np.ndarray, 
         if params.sequence_refine == "none":
             return labels
         refined = refine_labels(sub, faces, labels, method=params.sequence_refine, reference=0,
-                                edges=sub_edges, swaps=swaps if params.sequence_refine == "graphcut" else 0)
+                                edges=sub_edges, swaps=swaps if params.sequence_refine == "graphcut" else 0,
+                                converged=params.sequence_refine_converged)
         moved = int((refined != labels).sum())
         if moved:
             log({"type": "refine", "moved": moved})

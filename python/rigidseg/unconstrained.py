@@ -1,5 +1,7 @@
 """The frame loop for unconstrained mesh sequences (paper Sections 4-5, issue 4).
 
+This is ``unconstrained_method = "transfer"``, the paper's loop; the default, ``"track"``
+(:mod:`rigidseg.tracked`), reuses its pair source, frame store and :func:`carry_labels`.
 Every frame k has its own vertices and connectivity. Per frame:
 
 1. its own :class:`_core.MeshTopology` (edges, one-rings);
@@ -443,6 +445,11 @@ def segment_unconstrained(seq: MeshSequence, params: Params, progress=None, *, m
     from . import __version__
     from .pipeline import Timer, frame_context, resolve_length_unit, segment_step
 
+    if params.unconstrained_method == "track":
+        from .tracked import segment_tracked
+
+        return segment_tracked(seq, params, progress, matches=matches, displacements=displacements,
+                               executor=executor, match_options=match_options, ahead=ahead)
     timer = Timer()
     N, w = len(seq), params.window
     is_global = params.mode == "global"

@@ -1,0 +1,207 @@
+"""Unconstrained sequences segmented on tracked trajectories (``unconstrained_method = "track"``).
+
+The paper (Sections 4-5) segments an unconstrained sequence frame by frame: each frame's
+clusters are refined with the motion of its own window, then carried to the next frame
+through the nearest-vertex maps (:mod:`rigidseg.unconstrained`, ``"transfer"``). Every
+decision then sees only w-1 registrations, and a registration smooths the motion at
+articulations (its rigidity term), so the windows' motion distances are weak and noisy:
+on the re-meshed wolf the loop reaches 40% FAE in global mode where the same animation as
+a dynamic mesh gets 12%.
+
+This method instead follows frame 0's vertices through the whole sequence, by chaining
+every registration (:func:`rigidseg.matching.window_positions` with a window of the
+whole sequence: frame 0's vertices go to frame 1 by the registration of pair 0, then each
+tracked point moves with the registration of pair k interpolated at it,
+:func:`rigidseg.matching.transport_affine`). The tracked points form a dynamic mesh
+(frame 0's connectivity in every frame), which the dynamic pipeline segments with all its
+stages: the frame loop, the whole-sequence split and refinement (global mode), and the
+per-window merges (time-varying mode). Each frame's labels then come from the tracked
+points near its vertices, through the same transfer as the paper's
+(:func:`rigidseg.unconstrained.carry_labels`: the map tracked points -> nearest vertex of
+frame k first, then each unlabelled vertex of frame k from its nearest tracked point; a
+cluster that lands on two components of frame k is split there).
+
+Trade-offs, measured in ``bench/bench_unconstrained.py``: tracking errors add up along
+the chain (on re-meshed wolf the median error after 60 pairs is 0.8 mean edge lengths,
+the 90th percentile 1.9), so labels near boundaries degrade in late frames of long
+sequences; the tracked positions take ``frames x V_0 x 24`` bytes of memory (72 MB for
+200 frames of 15k vertices). Frame 0 defines the vertices that are tracked: a part
+missing from frame 0 gets labels only from the transfer (a ``new`` cluster where no
+tracked point lands).
+"""
+from __future__ import annotations
+
+from concurrent.futures import Executor
+from typing import Dict, List, Optional
+
+import numpy as np
+
+from . import _core
+from .clustering import ClusterState, dense_labels
+from .io import ArraySequence, MeshSequence
+from .matching import MatchOptions, transport_affine
+from .params import Params
+from .segmentation import FrameMotion, Segmentation
+from .spill import TempSpill
+
+__all__ = ["segment_tracked"]
+
+
+class _ArraySpill(TempSpill):
+    """Named arrays per frame in a temporary file (np.save records)."""
+
+    def __init__(self):
+        super().__init__("rigidseg-track-")
+        self.index: Dict[int, int] = {}
+        self.names: Dict[int, List[str]] = {}
+
+    def append(self, k: int, arrays: Dict[str, np.ndarray]) -> None:
+        self.fh.seek(0, 2)
+        self.index[k] = self.fh.tell()
+        self.names[k] = list(arrays)
+        for a in arrays.values():
+            np.save(self.fh, np.ascontiguousarray(a), allow_pickle=False)
+
+    def read(self, k: int) -> Dict[str, np.ndarray]:
+        self.fh.seek(self.index[k])
+        return {name: np.load(self.fh, allow_pickle=False) for name in self.names[k]}
+
+
+class _TrackedFrames(ArraySequence):
+    """Frame 0's vertices tracked through the sequence, computed as the dynamic loop reads
+    them (in its read-ahead thread), so that the registrations running ahead in the
+    executor overlap the segmentation. Each frame computed also spills the transfer's
+    inputs (the maps tracked points <-> frame k, its edges, its registered positions)."""
+
+    def __init__(self, seq: MeshSequence, store, source, spill: _ArraySpill, timer, progress):
+        import threading
+
+        from .unconstrained import _fetch_pairs
+
+        first = store.topology(0)
+        self.faces = first.faces
+        self.tracked = np.empty((len(seq),) + first.vertices.shape)
+        self.tracked[0] = first.vertices
+        self.done = 0  # frames whose tracked positions and records exist
+        self.keys, self.source = list(seq.keys), seq.source
+        self._seq, self._store, self._source, self._spill = seq, store, source, spill
+        self._timer, self._progress, self._fetch = timer, progress, _fetch_pairs
+        self._lock = threading.Lock()
+
+    def describe(self, index: int) -> str:
+        return self._seq.describe(index)
+
+    def _advance(self) -> None:
+        k, N, timer = self.done, len(self.keys), self._timer
+        fr = self._store.topology(k)
+        with timer("maps"):
+            scatter, _, gather, _ = _core.vertex_maps(np.ascontiguousarray(self.tracked[k]), fr.vertices)
+        record = {"scatter": scatter, "gather": gather, "edges": fr.edges, "on_edge": fr.on_edge,
+                  "vertices": fr.vertices}
+        if k < N - 1:
+            pairs: Dict[int, object] = {}
+            self._fetch(self._source, pairs, k, k + 1, timer)
+            m = pairs[k]
+            record["registered"] = m.registered
+            with timer("chain"):
+                self.tracked[k + 1] = m.registered if k == 0 else transport_affine(
+                    self.tracked[k], fr.vertices, m.registered - fr.vertices)
+        with timer("spill"):
+            self._spill.append(k, record)
+        self._store.drop_below(k + 1)
+        self.done = k + 1
+        if self._progress:
+            self._progress(k + 1, N)
+
+    def read(self, index: int):
+        with self._lock:
+            while self.done <= index:
+                self._advance()
+        return self.tracked[index], self.faces
+
+    def finish(self) -> None:
+        """Track (and spill) every frame the loop did not read."""
+        self.read(len(self.keys) - 1)
+
+
+def segment_tracked(seq: MeshSequence, params: Params, progress=None, *, matches=None, displacements=None,
+                    executor: Optional[Executor] = None, match_options: Optional[MatchOptions] = None,
+                    ahead: Optional[int] = None) -> Segmentation:
+    """Segment an unconstrained sequence on frame 0's tracked vertices (see the module).
+
+    Parameters are those of :func:`rigidseg.unconstrained.segment_unconstrained`.
+
+    Returns
+    -------
+    Segmentation
+        ``sequence="unconstrained"``; ``labels[k]`` has frame k's vertex count. In global
+        mode ``global_transforms`` chain each frame's cluster motions (fitted on the frame's
+        own vertices and their registered positions), as with the ``transfer`` method
+        (:func:`rigidseg.unconstrained.chain_global_transforms`). Fitting instead each
+        cluster from frame 0 to its tracked points carries the tracking drift: on the
+        re-meshed procedural figure with true displacements, parts land 0.02-0.9 mean
+        edge lengths from their true place in the last frame, against 0.01-0.2 chained.
+    """
+    import os
+
+    from . import __version__
+    from .errors import InputError
+    from .pipeline import Timer, _segment_dynamic, frame_motion
+    from .unconstrained import _FrameStore, _PairSource, _min_vertices, carry_labels, chain_global_transforms
+
+    timer = Timer()
+    N = len(seq)
+    store = _FrameStore(seq, timer, params.fit_rings)
+    if not np.ptp(store.topology(0).vertices, axis=0).any():
+        raise InputError(f"{seq.describe(0)}: the mesh is degenerate (all vertices coincide)")
+    workers = os.cpu_count() or 1
+    source = _PairSource(store, matches, displacements, executor, match_options,
+                         (ahead if ahead is not None else workers) + 1)
+    spill = _ArraySpill()
+    try:
+        tracked = _TrackedFrames(seq, store, source, spill, timer, progress)
+        # the dynamic pipeline on the tracked points; registration noise compresses the
+        # spectrum and keeps boundary vertices moving: the unconstrained threshold and
+        # convergence fraction
+        inner = params.replace(eigengap_threshold=params.unconstrained_eigengap_threshold, sequence="dynamic",
+                               sequence_refine_converged=params.unconstrained_refine_converged)
+        dyn = _segment_dynamic(tracked, inner, None)
+        tracked.finish()
+        source.close()
+        for name, sec in dyn.timings.items():
+            if name not in ("read",):  # the tracking itself is timed as maps/chain/match_wait
+                timer.seconds["tracked_" + name] = sec
+
+        next_id = 1 + max(int(np.max(l)) for l in dyn.labels)
+        events = list(dyn.events)
+        labels_out: List[np.ndarray] = []
+        motions_out: List[FrameMotion] = []
+        for k in range(N):
+            r = spill.read(k)
+            state = ClusterState(labels=np.asarray(dyn.labels[k], dtype=np.int64), next_id=next_id)
+            with timer("transfer"):
+                carry_labels(state, r["scatter"], r["gather"], r["edges"], r["on_edge"],
+                             _min_vertices(params, np.where(r["on_edge"], 0, -1)), k, seq.keys[k],
+                             motion=(r["vertices"], r["registered"]) if "registered" in r else None)
+            next_id = state.next_id
+            events.extend(state.events)
+            labels_out.append(state.labels.astype(np.int32))
+            with timer("cluster_motion"):
+                if "registered" in r:
+                    motions_out.append(frame_motion(r["vertices"], r["registered"], state.labels))
+                else:
+                    motions_out.append(FrameMotion(cluster_ids=dense_labels(state.labels)[0]))
+    finally:
+        source.close()
+        spill.close()
+
+    global_ids = global_T = None
+    if params.mode == "global":
+        global_ids, global_T = chain_global_transforms(motions_out)
+    return Segmentation(
+        keys=list(seq.keys), labels=labels_out,
+        num_clusters=[int(len(np.unique(l[l >= 0]))) for l in labels_out],
+        motions=motions_out, events=events, params=params, mode=params.mode, sequence="unconstrained",
+        source=seq.source, global_cluster_ids=global_ids, global_transforms=global_T,
+        timings=timer.seconds, version=__version__,
+    )
