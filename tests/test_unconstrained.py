@@ -315,6 +315,24 @@ def test_matches_in_memory_give_the_registration_labels(figure_sequence):
         assert np.array_equal(x, y)
 
 
+@pytest.mark.parametrize("mode", ["time-varying", "global"])
+def test_tracked_run_leaves_no_temporary_files(figure_sequence, tmp_path, monkeypatch, mode):
+    """The tracked positions and per-frame records live in temporary files: gone after a
+    run, and after a run that fails half-way (a wrong-shaped displacement at pair 3)."""
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    s = figure_sequence
+    seg = rigidseg.segment(s["seq"][:6], mode=mode, displacements=s["disp"][:5])
+    assert seg.params.unconstrained_method == "track" and len(seg) == 6
+    assert list(tmp_path.iterdir()) == []
+    bad = list(s["disp"][:5])
+    bad[3] = bad[3][:10]
+    with pytest.raises(InputError, match="disp_3 should have shape"):
+        rigidseg.segment(s["seq"][:6], mode=mode, displacements=bad)
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_bad_matching_input_is_a_one_line_error(figure_sequence):
     seq = figure_sequence["seq"][:4]
     disp = [v * 0 for v, _ in seq[:3]]

@@ -24,13 +24,14 @@ cluster that lands on two components of frame k is split there).
 Trade-offs, measured in ``bench/bench_unconstrained.py``: tracking errors add up along
 the chain (on re-meshed wolf the median error after 60 pairs is 0.8 mean edge lengths,
 the 90th percentile 1.9), so labels near boundaries degrade in late frames of long
-sequences; the tracked positions take ``frames x V_0 x 24`` bytes of memory (72 MB for
-200 frames of 15k vertices). Frame 0 defines the vertices that are tracked: a part
+sequences; the tracked positions take ``frames x V_0 x 24`` bytes (72 MB for 200 frames
+of 15k vertices), in a memory-mapped temporary file. Frame 0 defines the vertices that are tracked: a part
 missing from frame 0 gets labels only from the transfer (a ``new`` cluster where no
 tracked point lands).
 """
 from __future__ import annotations
 
+import os
 from concurrent.futures import Executor
 from typing import Dict, List, Optional
 
@@ -78,9 +79,15 @@ class _TrackedFrames(ArraySequence):
 
         from .unconstrained import _fetch_pairs
 
+        import tempfile
+
         first = store.topology(0)
         self.faces = first.faces
-        self.tracked = np.empty((len(seq),) + first.vertices.shape)
+        # the tracked positions live in a temporary file (memory-mapped): long captures
+        # need frames x V_0 x 24 bytes, which the page cache holds only as far as it can
+        fd, self._path = tempfile.mkstemp(prefix="rigidseg-tracked-", suffix=".f64")
+        os.close(fd)
+        self.tracked = np.memmap(self._path, dtype=np.float64, mode="w+", shape=(len(seq),) + first.vertices.shape)
         self.tracked[0] = first.vertices
         self.done = 0  # frames whose tracked positions and records exist
         self.keys, self.source = list(seq.keys), seq.source
@@ -123,6 +130,14 @@ class _TrackedFrames(ArraySequence):
         """Track (and spill) every frame the loop did not read."""
         self.read(len(self.keys) - 1)
 
+    def close(self) -> None:
+        """Delete the temporary file of the tracked positions."""
+        self.tracked = None
+        try:
+            os.unlink(self._path)
+        except FileNotFoundError:
+            pass
+
 
 def segment_tracked(seq: MeshSequence, params: Params, progress=None, *, matches=None, displacements=None,
                     executor: Optional[Executor] = None, match_options: Optional[MatchOptions] = None,
@@ -142,8 +157,6 @@ def segment_tracked(seq: MeshSequence, params: Params, progress=None, *, matches
         re-meshed procedural figure with true displacements, parts land 0.02-0.9 mean
         edge lengths from their true place in the last frame, against 0.01-0.2 chained.
     """
-    import os
-
     from . import __version__
     from .errors import InputError
     from .pipeline import Timer, _segment_dynamic, frame_motion
@@ -158,6 +171,7 @@ def segment_tracked(seq: MeshSequence, params: Params, progress=None, *, matches
     source = _PairSource(store, matches, displacements, executor, match_options,
                          (ahead if ahead is not None else workers) + 1)
     spill = _ArraySpill()
+    tracked = None
     try:
         tracked = _TrackedFrames(seq, store, source, spill, timer, progress)
         # the dynamic pipeline on the tracked points; registration noise compresses the
@@ -194,6 +208,8 @@ def segment_tracked(seq: MeshSequence, params: Params, progress=None, *, matches
     finally:
         source.close()
         spill.close()
+        if tracked is not None:
+            tracked.close()
 
     global_ids = global_T = None
     if params.mode == "global":
