@@ -59,6 +59,23 @@ def test_rigidly_moved_retriangulated_mesh_registers_within_a_fraction_of_an_edg
     assert np.percentile(err, 90) < 0.5
 
 
+def test_robust_rigidity_follows_an_articulation_closer():
+    """Two glued boxes turning against each other: the quadratic rigidity term smooths
+    the motion over the seam, the robust (Cauchy) one lets the patches on either side
+    part (measured median error 0.64 -> 0.35 mean edge lengths at frame 3)."""
+    from rigidseg.synthetic import two_boxes
+
+    V, F, _ = two_boxes()
+    edge = remesh.mean_edge_length(V[0], F)
+    err = {}
+    for rr in (0.0, 1.0):
+        m = matching.match_pair(V[0], F, V[3], F, matching.MatchOptions(robust_rigidity=rr))
+        err[rr] = np.median(np.linalg.norm(m.registered - V[3], axis=1)) / edge
+    assert err[1.0] < 0.8 * err[0.0], err
+    with pytest.raises(InputError, match="robust_rigidity"):
+        matching.MatchOptions(robust_rigidity=-1.0).validate()
+
+
 def test_maps_are_complete_valid_indices():
     vs, fs = ellipsoid(12, 24)
     vt, ft = ellipsoid(10, 20, phase=1.0)

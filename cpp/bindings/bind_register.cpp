@@ -53,6 +53,7 @@ void bind_register(py::module_& m) {
       .def_readwrite("iterations_per_level", &RegisterOptions::iterations_per_level)
       .def_readwrite("gauss_newton_steps", &RegisterOptions::gauss_newton_steps)
       .def_readwrite("rigidity_weight", &RegisterOptions::rigidity_weight)
+      .def_readwrite("robust_rigidity", &RegisterOptions::robust_rigidity)
       .def_readwrite("point_to_point_weight", &RegisterOptions::point_to_point_weight)
       .def_readwrite("target_to_source_weight", &RegisterOptions::target_to_source_weight)
       .def_readwrite("max_normal_angle_deg", &RegisterOptions::max_normal_angle_deg)

@@ -363,7 +363,8 @@ RegisterResult register_meshes(const Eigen::Ref<const RowMatrixX3d>& xs,
   if (opt.patch_radii.empty()) throw std::invalid_argument("RegisterOptions.patch_radii must not be empty");
   if (opt.iterations_per_level < 1 || opt.gauss_newton_steps < 1)
     throw std::invalid_argument("RegisterOptions: iterations_per_level and gauss_newton_steps must be >= 1");
-  if (opt.rigidity_weight < 0.0 || opt.point_to_point_weight < 0.0 || opt.target_to_source_weight < 0.0)
+  if (opt.rigidity_weight < 0.0 || opt.point_to_point_weight < 0.0 || opt.target_to_source_weight < 0.0 ||
+      !(opt.robust_rigidity >= 0.0))
     throw std::invalid_argument("RegisterOptions: weights must be >= 0");
   if (!(opt.max_normal_angle_deg > 0.0 && opt.max_normal_angle_deg <= 180.0))
     throw std::invalid_argument("RegisterOptions.max_normal_angle_deg must satisfy 0 < angle <= 180");
@@ -517,9 +518,33 @@ RegisterResult register_meshes(const Eigen::Ref<const RowMatrixX3d>& xs,
         }
         // 3. rigidity between neighbouring patches (exact via virtual points)
         const double wr = opt.rigidity_weight / L.rigidity_norm;
+        // Robust rigidity (iteratively reweighted): a pair whose patches disagree much
+        // more than the typical pair (rms over its vertices, against the median over all
+        // pairs) is weighted by the Cauchy factor 1 / (1 + (e / (c * median))^2), so that
+        // articulations are not smoothed over; c = robust_rigidity, 0 = quadratic.
+        std::vector<double> pair_w(L.pairs.size(), 1.0);
+        if (opt.robust_rigidity > 0.0 && L.pairs.size() > 1) {
+          std::vector<double> e2(L.pairs.size());
+          for (size_t k = 0; k < L.pairs.size(); ++k) {
+            const size_t a = static_cast<size_t>(L.pairs[k].first), b = static_cast<size_t>(L.pairs[k].second);
+            double sq = 0.0;
+            for (const Eigen::Vector4d& z : L.virt[k]) {
+              const Eigen::Vector3d zx = z.head<3>();
+              sq += ((s.R[a] * zx + s.t[a] * z[3]) - (s.R[b] * zx + s.t[b] * z[3])).squaredNorm();
+            }
+            e2[k] = sq / static_cast<double>(L.members[a].size() + L.members[b].size());
+          }
+          std::vector<double> sorted = e2;
+          std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
+          const double med = sorted[sorted.size() / 2];
+          const double scale2 = opt.robust_rigidity * opt.robust_rigidity * med;
+          if (scale2 > 0.0)
+            for (size_t k = 0; k < L.pairs.size(); ++k) pair_w[k] = 1.0 / (1.0 + e2[k] / scale2);
+        }
         std::vector<Matrix6d> Hoff(L.pairs.size());
         for (size_t k = 0; k < L.pairs.size(); ++k) {
           const size_t a = static_cast<size_t>(L.pairs[k].first), b = static_cast<size_t>(L.pairs[k].second);
+          const double wk = wr * pair_w[k];
           Matrix6d Haa = Matrix6d::Zero(), Hbb = Matrix6d::Zero(), Hab = Matrix6d::Zero();
           Vector6d ga = Vector6d::Zero(), gb = Vector6d::Zero();
           for (const Eigen::Vector4d& z : L.virt[k]) {
@@ -537,11 +562,11 @@ RegisterResult register_meshes(const Eigen::Ref<const RowMatrixX3d>& xs,
             ga.noalias() += Ja.transpose() * e0;
             gb.noalias() += Jb.transpose() * e0;
           }
-          A.H[a] += wr * Haa;
-          A.H[b] += wr * Hbb;
-          A.g[a] += wr * ga;
-          A.g[b] += wr * gb;
-          Hoff[k] = wr * Hab;
+          A.H[a] += wk * Haa;
+          A.H[b] += wk * Hbb;
+          A.g[a] += wk * ga;
+          A.g[b] += wk * gb;
+          Hoff[k] = wk * Hab;
         }
         // 4. assemble and solve H dx = -g
         double mean_diag = 0.0;

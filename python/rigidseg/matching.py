@@ -82,6 +82,9 @@ class MatchOptions:
         Coarse-to-fine patch radii as fractions of sqrt(surface area); 0 is a rigid level.
     iterations_per_level : int
     rigidity_weight : float
+    robust_rigidity : float
+        Cauchy scale of the robust rigidity term, in medians of the pairs' disagreement
+        (0: quadratic); see ``RegisterOptions::robust_rigidity``.
     point_to_point_weight : float
     target_to_source_weight : float
     max_normal_angle_deg : float
@@ -94,6 +97,7 @@ class MatchOptions:
     patch_radii: Tuple[float, ...] = (0.0, 0.2, 0.1, 0.05, 0.025)
     iterations_per_level: int = 4
     rigidity_weight: float = 0.3
+    robust_rigidity: float = 0.0
     point_to_point_weight: float = 0.1
     target_to_source_weight: float = 0.5
     max_normal_angle_deg: float = 60.0
@@ -107,7 +111,7 @@ class MatchOptions:
             raise InputError(f"patch_radii must be >= 0, got {tuple(self.patch_radii)}")
         if self.iterations_per_level < 1:
             raise InputError(f"iterations_per_level must be >= 1, got {self.iterations_per_level}")
-        for name in ("rigidity_weight", "point_to_point_weight", "target_to_source_weight"):
+        for name in ("rigidity_weight", "robust_rigidity", "point_to_point_weight", "target_to_source_weight"):
             if getattr(self, name) < 0:
                 raise InputError(f"{name} must be >= 0, got {getattr(self, name)}")
         if not 0 < self.max_normal_angle_deg <= 180:

@@ -48,6 +48,11 @@ struct RegisterOptions {
   int gauss_newton_steps = 1;
   /// Weight of the rigidity term relative to the data term (both normalized).
   double rigidity_weight = 0.3;
+  /// Robust rigidity: each neighbouring pair's rigidity weight is multiplied by
+  /// 1 / (1 + (e / (robust_rigidity * median e))^2), e the pair's rms disagreement at the
+  /// current estimate, re-weighted every Gauss-Newton step, so that patches on either
+  /// side of an articulation may move apart. 0 = the plain quadratic term.
+  double robust_rigidity = 0.0;
   /// Point-to-point share of the data term (the rest is point-to-plane).
   double point_to_point_weight = 0.1;
   /// Weight of the target-to-source pairs relative to the source-to-target pairs
