@@ -76,6 +76,25 @@ def test_robust_rigidity_follows_an_articulation_closer():
         matching.MatchOptions(robust_rigidity=-1.0).validate()
 
 
+def test_registration_starts_from_initial_positions():
+    """``initial`` (template tracking): a 115-degree turn that ICP from the rest pose
+    cannot find is registered from a start 0.3 edge lengths off the truth."""
+    vs, fs = ellipsoid()
+    vt, ft = ellipsoid(22, 44, phase=1.0)
+    r, t = rotation(2.0, [0.2, 1, 0.1]), np.array([0.3, -0.1, 0.2])
+    vt = vt @ r.T + t
+    truth = vs @ r.T + t
+    edge = remesh.mean_edge_length(vs, fs)
+    options = matching.MatchOptions().to_core()
+    cold = _core.register_meshes(vs, fs, vt, ft, options)["registered"]
+    warm = _core.register_meshes(vs, fs, vt, ft, options, truth + 0.3 * edge)["registered"]
+    assert np.median(np.linalg.norm(cold - truth, axis=1)) > 2 * edge  # the rest pose is too far
+    err = np.linalg.norm(warm - truth, axis=1) / edge
+    assert np.median(err) < 0.2 and np.percentile(err, 90) < 0.3
+    with pytest.raises(ValueError, match="initial positions"):
+        _core.register_meshes(vs, fs, vt, ft, options, truth[:10])
+
+
 def test_maps_are_complete_valid_indices():
     vs, fs = ellipsoid(12, 24)
     vt, ft = ellipsoid(10, 20, phase=1.0)

@@ -72,11 +72,14 @@ void bind_register(py::module_& m) {
       "register_meshes",
       [](const Eigen::Ref<const RowMatrixX3d>& sv, const Eigen::Ref<const RowMatrixX3i>& sf,
          const Eigen::Ref<const RowMatrixX3d>& tv, const Eigen::Ref<const RowMatrixX3i>& tf,
-         const RegisterOptions& options) {
+         const RegisterOptions& options, const py::object& initial) {
         RegisterResult r;
+        RowMatrixX3d start;
+        const bool has_start = !initial.is_none();
+        if (has_start) start = initial.cast<RowMatrixX3d>();
         {
           py::gil_scoped_release release;
-          r = register_meshes(sv, sf, tv, tf, options);
+          r = register_meshes(sv, sf, tv, tf, options, has_start ? &start : nullptr);
         }
         py::list levels;
         for (const auto& l : r.levels) {
@@ -99,8 +102,9 @@ void bind_register(py::module_& m) {
         return out;
       },
       py::arg("source_vertices"), py::arg("source_faces"), py::arg("target_vertices"),
-      py::arg("target_faces"), py::arg("options") = RegisterOptions(),
-      "Non-rigid patch registration of the source mesh onto the target (Cagniart et al. 2010); "
+      py::arg("target_faces"), py::arg("options") = RegisterOptions(), py::arg("initial") = py::none(),
+      "Non-rigid patch registration of the source mesh onto the target (Cagniart et al. 2010), "
+      "optionally from the source's current positions `initial` (Vs,3) (template tracking); "
       "returns a dict with 'registered' (Vs,3), 'patch_of_vertex', 'patch_transforms' (P,16), "
       "'levels', 'mean_edge_length', 'converged', 'message'.");
   m.def("vertex_normals", &vertex_normals, py::arg("vertices"), py::arg("faces"),

@@ -352,7 +352,7 @@ RegisterResult register_meshes(const Eigen::Ref<const RowMatrixX3d>& xs,
                                const Eigen::Ref<const RowMatrixX3i>& fs,
                                const Eigen::Ref<const RowMatrixX3d>& xt,
                                const Eigen::Ref<const RowMatrixX3i>& ft,
-                               const RegisterOptions& opt) {
+                               const RegisterOptions& opt, const RowMatrixX3d* initial) {
   if (xs.rows() < 1 || xt.rows() < 1)
     throw std::invalid_argument("register_meshes needs #Vs >= 1 and #Vt >= 1, got " +
                                 std::to_string(xs.rows()) + " and " + std::to_string(xt.rows()));
@@ -369,6 +369,9 @@ RegisterResult register_meshes(const Eigen::Ref<const RowMatrixX3d>& xs,
   if (!(opt.max_normal_angle_deg > 0.0 && opt.max_normal_angle_deg <= 180.0))
     throw std::invalid_argument("RegisterOptions.max_normal_angle_deg must satisfy 0 < angle <= 180");
   if (!(opt.max_distance_factor > 0.0)) throw std::invalid_argument("RegisterOptions.max_distance_factor must be > 0");
+  if (initial != nullptr && (initial->rows() != xs.rows() || !initial->allFinite()))
+    throw std::invalid_argument("register_meshes: initial positions must be finite, one row per source vertex (" +
+                                std::to_string(xs.rows()) + "), got " + std::to_string(initial->rows()));
 
 #ifdef _OPENMP
   const int saved_threads = omp_get_max_threads();
@@ -395,7 +398,8 @@ RegisterResult register_meshes(const Eigen::Ref<const RowMatrixX3d>& xs,
 
   RegisterResult result;
   result.mean_edge_length = stats.mean_edge;
-  RowMatrixX3d current = xs;  // blended positions after the previous level
+  // blended positions after the previous level (the first level fits its patches to them)
+  RowMatrixX3d current = initial != nullptr ? *initial : RowMatrixX3d(xs);
   const int num_levels = static_cast<int>(opt.patch_radii.size());
   Level L;
   PatchState s;

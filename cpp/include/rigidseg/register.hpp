@@ -107,12 +107,20 @@ struct RegisterResult {
 /// @param source_faces    @c size = [#Fs, 3]
 /// @param target_vertices @c size = [#Vt, 3]
 /// @param target_faces    @c size = [#Ft, 3]
+/// @param initial         optional start, @c size = [#Vs, 3]: the source's current
+///                        positions (template tracking: the source is the rest template,
+///                        @p initial its positions in the previous frame). The first level
+///                        fits its patches to them; the rigidity term keeps comparing
+///                        patches on the rest positions, so parts stay rigid with respect
+///                        to the template instead of accumulating shape drift. Null: the
+///                        source's own positions.
 /// @throws std::invalid_argument on empty meshes, out-of-range indices or bad options
 RegisterResult register_meshes(const Eigen::Ref<const RowMatrixX3d>& source_vertices,
                                const Eigen::Ref<const RowMatrixX3i>& source_faces,
                                const Eigen::Ref<const RowMatrixX3d>& target_vertices,
                                const Eigen::Ref<const RowMatrixX3i>& target_faces,
-                               const RegisterOptions& options = RegisterOptions());
+                               const RegisterOptions& options = RegisterOptions(),
+                               const RowMatrixX3d* initial = nullptr);
 
 /// Area-weighted vertex normals (unit; zero for vertices in no face).
 /// @return @c size = [#V, 3]
