@@ -418,6 +418,11 @@ def test_cli_match_options_change_the_registration(small_folder, tmp_path):
     bad = run_cli("match", small_folder, "--out", tmp_path / "c", "--point-to-point-weight", "-1")
     assert bad.returncode == 2 and "point_to_point_weight" in bad.stderr and "Traceback" not in bad.stderr
     assert len(bad.stderr.strip().splitlines()) == 1 and not (tmp_path / "c").exists()
+    c = tmp_path / "r"
+    assert run_cli("match", small_folder, "--out", c, "--frames", "0:3", "--robust-rigidity", "1").returncode == 0
+    assert not np.allclose(pa[0].registered, matching.load_matches(c, seq)[0].registered)
+    bad = run_cli("match", small_folder, "--out", tmp_path / "d", "--robust-rigidity", "-2")
+    assert bad.returncode == 2 and "robust_rigidity" in bad.stderr and len(bad.stderr.strip().splitlines()) == 1
 
 
 def test_unconstrained_eigengap_threshold_governs_the_unconstrained_splits(figure_sequence):

@@ -23,6 +23,10 @@ def add_parser(sub) -> None:
     p.add_argument("--point-to-point-weight", type=float, default=None,
                    help="point-to-point share of the data term (default 0.1; 0.5 keeps more of the "
                         "motion at articulations for segmentation, at a larger matching error)")
+    p.add_argument("--robust-rigidity", type=float, default=None,
+                   help="Cauchy scale of a robust rigidity term, in medians of the patch pairs' "
+                        "disagreement (default 0: quadratic; 1 follows articulations closer, see "
+                        "bench/README.md)")
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
     p.set_defaults(run=run)
 
@@ -42,6 +46,8 @@ def run(args) -> int:
         opts.iterations_per_level = args.iterations
     if args.point_to_point_weight is not None:
         opts.point_to_point_weight = args.point_to_point_weight
+    if args.robust_rigidity is not None:
+        opts.robust_rigidity = args.robust_rigidity
     opts.validate()
     workers = args.workers or (os.cpu_count() or 1)
     with ThreadPoolExecutor(workers) as ex:
