@@ -101,7 +101,7 @@ class Params:
         The whole-sequence refinement stops when a round moves at most this fraction of
         the vertices (0: only when none moves). Its last rounds move a few boundary
         vertices back and forth; 0.001 changes the shared characters' global FAE by at
-        most 0.2 points and saves 10-25% of global mode's time.
+        most 0.2 points and saves up to 15% of global mode's time (wolf 5.5 -> 4.8 s).
     unconstrained_refine_converged : float
         ``sequence_refine_converged`` of unconstrained sequences (``track``), whose
         registration noise keeps more vertices moving: 0.005 (FAE unchanged or lower on
