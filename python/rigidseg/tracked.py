@@ -9,10 +9,12 @@ on the re-meshed wolf the loop reaches 40% FAE in global mode where the same ani
 a dynamic mesh gets 12%.
 
 This method instead follows frame 0's vertices through the whole sequence, by chaining
-every registration (:func:`rigidseg.matching.window_positions` with a window of the
-whole sequence: frame 0's vertices go to frame 1 by the registration of pair 0, then each
-tracked point moves with the registration of pair k interpolated at it,
-:func:`rigidseg.matching.transport_affine`). The tracked points form a dynamic mesh
+every registration as the window chain of :func:`rigidseg.matching.window_positions`
+does: frame 0's vertices go to frame 1 by the registration of pair 0, then each tracked
+point moves with the registration of pair k interpolated at it
+(:func:`rigidseg.matching.transport_affine`). Frames are tracked when the dynamic loop
+reads them (in its read-ahead thread), so the registrations running ahead in the
+executor overlap the segmentation. The tracked points form a dynamic mesh
 (frame 0's connectivity in every frame), which the dynamic pipeline segments with all its
 stages: the frame loop, the whole-sequence split and refinement (global mode), and the
 per-window merges (time-varying mode). Each frame's labels then come from the tracked
@@ -25,9 +27,9 @@ Trade-offs, measured in ``bench/bench_unconstrained.py``: tracking errors add up
 the chain (on re-meshed wolf the median error after 60 pairs is 0.8 mean edge lengths,
 the 90th percentile 1.9), so labels near boundaries degrade in late frames of long
 sequences; the tracked positions take ``frames x V_0 x 24`` bytes (72 MB for 200 frames
-of 15k vertices), in a memory-mapped temporary file. Frame 0 defines the vertices that are tracked: a part
-missing from frame 0 gets labels only from the transfer (a ``new`` cluster where no
-tracked point lands).
+of 15k vertices), in a memory-mapped temporary file. Frame 0 defines the vertices that
+are tracked: a part missing from frame 0 gets labels only from the transfer (a ``new``
+cluster where no tracked point lands).
 """
 from __future__ import annotations
 
