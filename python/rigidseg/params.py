@@ -6,7 +6,7 @@ import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Optional
+from typing import Any, Callable, Optional
 
 from .errors import InputError
 
@@ -206,16 +206,10 @@ class Params:
         _choice("unconstrained_method", self.unconstrained_method, ("track", "transfer"))
         _positive("window_merge_tolerance", self.window_merge_tolerance, allow_zero=True)
         for name in ("sequence_refine_converged", "unconstrained_refine_converged"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not (isinstance(value, (int, float)) and 0 <= value < 1):
-                raise InputError(f"{name} must be a fraction in [0, 1), got {value!r}")
+            _number(name, getattr(self, name), lambda v: 0 <= v < 1, "a fraction in [0, 1)")
         _positive("unconstrained_eigengap_threshold", self.unconstrained_eigengap_threshold, allow_zero=True)
-        if not (isinstance(self.window_merge_ratio, (int, float)) and not isinstance(self.window_merge_ratio, bool)
-                and self.window_merge_ratio >= 1):
-            raise InputError(f"window_merge_ratio must be a number >= 1, got {self.window_merge_ratio!r}")
-        if not (isinstance(self.boundary_factor, (int, float)) and not isinstance(self.boundary_factor, bool)
-                and 0 < self.boundary_factor <= 1):
-            raise InputError(f"boundary_factor must be a number in (0, 1], got {self.boundary_factor!r}")
+        _number("window_merge_ratio", self.window_merge_ratio, lambda v: v >= 1, "a number >= 1")
+        _number("boundary_factor", self.boundary_factor, lambda v: 0 < v <= 1, "a number in (0, 1]")
         _positive("eps", self.eps)
         _positive("eigengap_threshold", self.eigengap_threshold, allow_zero=True)
         _positive("merge_threshold", self.merge_threshold, allow_zero=True)
@@ -225,10 +219,7 @@ class Params:
         if 0 < self.sequence_split_gain <= 1:
             raise InputError(f"sequence_split_gain must be 0 (off) or above 1, got {self.sequence_split_gain!r}")
         _positive("recheck_growth", self.recheck_growth, allow_zero=True)
-        if not (isinstance(self.min_cluster_size, (int, float)) and 0 <= self.min_cluster_size < 0.5):
-            raise InputError(
-                f"min_cluster_size must be a fraction in [0, 0.5), got {self.min_cluster_size!r}"
-            )
+        _number("min_cluster_size", self.min_cluster_size, lambda v: 0 <= v < 0.5, "a fraction in [0, 0.5)")
         if self.num_clusters is not None:
             _int("num_clusters", self.num_clusters, 1)
             if self.mode != "global":
@@ -299,6 +290,12 @@ def _choice(name: str, value: Any, allowed: tuple) -> None:
 def _int(name: str, value: Any, minimum: int) -> None:
     if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
         raise InputError(f"{name} must be an integer >= {minimum}, got {value!r}")
+
+
+def _number(name: str, value: Any, ok: Callable[[float], bool], what: str) -> None:
+    """A finite number (not a bool) for which ``ok`` holds; ``what`` says which in the message."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or not ok(value):
+        raise InputError(f"{name} must be {what}, got {value!r}")
 
 
 def _positive(name: str, value: Any, allow_zero: bool = False) -> None:

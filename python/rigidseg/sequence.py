@@ -78,9 +78,11 @@ def absorb_small(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, min_
         if near.size == 0:
             stuck.add(int(ids[c]))
             continue
-        cost, _ = _own_costs(frames, dense, ids.size)
         members = dense == c
-        best = int(near[np.argmin(cost[members][:, near].sum(axis=0))])
+        # only the small cluster's vertices under its neighbours' motions are needed
+        r, t = cluster_motions(frames, dense)
+        cost = motion_costs(frames[:, members], r[:, near], t[:, near])
+        best = int(near[np.argmin(cost.sum(axis=0))])
         labels[members] = ids[best]
         if log:
             log({"type": "merge", "cluster": int(ids[best]), "with": int(ids[c]), "reason": "small"})

@@ -197,7 +197,7 @@ def segment_tracked(seq: MeshSequence, params: Params, progress=None, *, matches
             state = ClusterState(labels=np.asarray(dyn.labels[k], dtype=np.int64), next_id=next_id)
             with timer("transfer"):
                 carry_labels(state, r["scatter"], r["gather"], r["edges"], r["on_edge"],
-                             _min_vertices(params, np.where(r["on_edge"], 0, -1)), k, seq.keys[k],
+                             _min_vertices(params, r["on_edge"]), k, seq.keys[k],
                              motion=(r["vertices"], r["registered"]) if "registered" in r else None)
             next_id = state.next_id
             events.extend(state.events)

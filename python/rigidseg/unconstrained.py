@@ -407,8 +407,9 @@ def carry_labels(state: ClusterState, scatter: np.ndarray, gather: np.ndarray, e
         [l for ls in splits.values() for l in ls]), "absorbed": int(r["absorbed"]), "rejoined": rejoined}
 
 
-def _min_vertices(params: Params, labels: np.ndarray) -> int:
-    return max(1, int(np.ceil(params.min_cluster_size * int((labels >= 0).sum()))))
+def _min_vertices(params: Params, on_edge: np.ndarray) -> int:
+    """The minimum cluster size in vertices of a frame whose usable vertices are ``on_edge``."""
+    return max(1, int(np.ceil(params.min_cluster_size * int(np.count_nonzero(on_edge)))))
 
 
 # --------------------------------------------------------------------------- the loop
@@ -509,7 +510,7 @@ def segment_unconstrained(seq: MeshSequence, params: Params, progress=None, *, m
                 after = pairs.get(k + 1)
                 with timer("transfer"):
                     carry_labels(state, m.forward, m.backward, nxt.edges, nxt.on_edge,
-                                 _min_vertices(params, np.where(nxt.on_edge, 0, -1)), k + 1, seq.keys[k + 1],
+                                 _min_vertices(params, nxt.on_edge), k + 1, seq.keys[k + 1],
                                  motion=None if after is None else (nxt.vertices, after.registered))
                 if spill is not None:
                     with timer("spill"):
@@ -584,7 +585,7 @@ def _map_back(seq: MeshSequence, store: _FrameStore, spill: _PairSpill, state: C
         fr = store.topology(k)
         m = spill.read(k)
         carry_labels(state, m.backward, m.forward, fr.edges, fr.on_edge,
-                     _min_vertices(params, np.where(fr.on_edge, 0, -1)), k, seq.keys[k],
+                     _min_vertices(params, fr.on_edge), k, seq.keys[k],
                      motion=(fr.vertices, m.registered))
         labels[k] = state.labels.astype(np.int32)
         motions[k] = frame_motion(fr.vertices, m.registered, state.labels)
