@@ -44,6 +44,7 @@ add_library(rigidseg_core STATIC
   cpp/src/knn.cpp
   cpp/src/register.cpp
   cpp/src/transfer.cpp
+  cpp/src/surface_fit.cpp
 )
 add_library(rigidseg::core ALIAS rigidseg_core)
 set_target_properties(rigidseg_core PROPERTIES

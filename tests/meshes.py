@@ -13,3 +13,13 @@ def grid_strip(nx=20, ny=4, height=0.2):
             a, b, c, d = idx[i, j], idx[i + 1, j], idx[i + 1, j + 1], idx[i, j + 1]
             f += [(a, b, c), (a, c, d)]
     return v, np.array(f)
+
+
+def assert_connected(labels, faces):
+    """Every cluster of ``labels`` (ignoring -1) is one connected piece of the mesh."""
+    from rigidseg import _core
+
+    edges = _core.mesh_edges(np.asarray(faces, dtype=np.int64), len(labels))
+    pieces = _core.connected_pieces(np.asarray(labels, dtype=np.int64), edges)
+    for c in np.unique(labels[labels >= 0]):
+        assert len(np.unique(pieces[labels == c])) == 1, f"cluster {c} is not connected"

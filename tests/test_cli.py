@@ -115,6 +115,8 @@ def test_differing_connectivity_and_window(tmp_path):
     one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--fit-rings", "0"), "fit_rings")
     one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--unconstrained-method", "chain"),
                    "unconstrained_method", "chain")
+    one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--unconstrained-boundaries", "icp"),
+                   "unconstrained_boundaries", "icp")
     one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--sequence-refine", "magic"),
                    "sequence_refine")
 

@@ -16,17 +16,12 @@ from rigidseg.evaluation import frame_assignment_error
 from rigidseg.synthetic import articulated_figure
 from rigidseg.unconstrained import carry_labels
 
+from meshes import assert_connected
+
 
 def run_cli(*args):
     return subprocess.run([sys.executable, "-m", "rigidseg.cli", *map(str, args)],
                           capture_output=True, text=True, timeout=600)
-
-
-def assert_connected(labels, faces):
-    edges = _core.mesh_edges(faces, len(labels))
-    pieces = _core.connected_pieces(np.asarray(labels, dtype=np.int64), edges)
-    for c in np.unique(labels[labels >= 0]):
-        assert len(np.unique(pieces[labels == c])) == 1, f"cluster {c} is not connected"
 
 
 def rotation(angle, axis):
@@ -135,11 +130,22 @@ def test_carry_labels_small_split_piece_rejoins_its_neighbour():
 def test_figure_with_true_correspondences_reaches_fae_under_10_percent(figure_sequence, mode, method):
     """The unconstrained figure with the correspondences carried through the re-meshing
     (external motion, ``displacements=``): tracking (or the paper's chaining, transfer
-    and global map-back)."""
+    and global map-back). Global labels are scored against the parts. A time-varying
+    segmentation merges parts that do not move against each other in a window (the
+    figure as a dynamic mesh does so in frames 8-9: 6.6% against the parts), so it is
+    scored against the dynamic mesh's time-varying labels carried through the re-meshing
+    (as horse-gallop is in bench/bench_unconstrained.py)."""
     s = figure_sequence
     seg = rigidseg.segment(s["seq"], mode=mode, displacements=s["disp"], unconstrained_method=method)
     assert seg.sequence == "unconstrained" and len(seg) == len(s["seq"])
-    fae = [frame_assignment_error(l, t) for l, t in zip(seg.labels, s["truth"])]
+    if mode == "global":
+        reference = s["truth"]
+    else:
+        fig = s["fig"]
+        dyn = rigidseg.segment(fig.vertices, faces=fig.faces, mode=mode,
+                               eigengap_threshold=rigidseg.Params().unconstrained_eigengap_threshold)
+        reference = [remesh.carry_labels(fr, dyn.labels[k], fig.faces) for k, fr in enumerate(s["frames"])]
+    fae = [frame_assignment_error(l, t) for l, t in zip(seg.labels, reference)]
     assert max(fae) < 0.10, f"FAE per frame {np.round(fae, 3)}"
     for labels, (v, f) in zip(seg.labels, s["seq"]):
         assert labels.shape == (len(v),)
@@ -172,8 +178,8 @@ def registered_global(figure_sequence):
 
 
 def test_figure_registered_is_connected_and_finds_the_parts(figure_sequence, registered_global):
-    """With the registration (default parameters). Measured on this fixture: 11 clusters
-    and FAE 0.19 mean, 0.22 worst (``transfer``, the paper's loop: 13 clusters, 0.26 /
+    """With the registration (default parameters). Measured on this fixture: 10 clusters
+    and FAE 0.06 mean, 0.08 worst (``transfer``, the paper's loop: 13 clusters, 0.26 /
     0.28); the registration smooths the motion across the joints."""
     s, seg = figure_sequence, registered_global
     for labels, (v, f) in zip(seg.labels, s["seq"]):
@@ -182,10 +188,10 @@ def test_figure_registered_is_connected_and_finds_the_parts(figure_sequence, reg
     assert max(fae) < 0.6 and min(seg.num_clusters) >= 4, (np.round(fae, 3), seg.num_clusters)
 
 
-@pytest.mark.xfail(strict=False, reason="registration smoothing: FAE 0.19 mean / 0.22 worst on the 1500-vertex "
-                                        "figure (11 clusters for 10 parts; the torso is cut) "
-                                        "(issue 4 target: under 10%)")
 def test_figure_registered_reaches_fae_under_10_percent(figure_sequence, registered_global):
+    """Issue 4's target, with the registration and the default parameters: the surface
+    refinement (``unconstrained_boundaries = "surface"``) gives 10 clusters and FAE 0.06
+    mean / 0.08 worst; on the tracked boundaries alone it was 11 clusters, 0.19 / 0.22."""
     fae = [frame_assignment_error(l, t) for l, t in zip(registered_global.labels, figure_sequence["truth"])]
     assert max(fae) < 0.10
 
@@ -194,15 +200,22 @@ def test_figure_registered_reaches_fae_under_10_percent(figure_sequence, registe
 def test_tracked_dynamic_mesh_with_exact_displacements_is_the_dynamic_result(mode):
     """``track``: the tracked points of a dynamic mesh given its own displacements are its
     vertices (the transport reproduces a vertex's displacement exactly), so the labels are
-    the dynamic pipeline's, to the vertex."""
+    the dynamic pipeline's, to the vertex, on the tracked boundaries. The surface
+    refinement (default) may move a few joint vertices that both motions fit equally (3 of
+    1200 here)."""
     fig = articulated_figure(num_vertices=1200, num_frames=10, seed=5)
     V, F = fig.vertices, fig.faces
     threshold = rigidseg.Params().unconstrained_eigengap_threshold
     dyn = rigidseg.segment(V, faces=F, mode=mode, eigengap_threshold=threshold)
-    unc = rigidseg.segment(V, faces=F, mode=mode, displacements=list(V[1:] - V[:-1]))
+    disp = list(V[1:] - V[:-1])
+    unc = rigidseg.segment(V, faces=F, mode=mode, displacements=disp, unconstrained_boundaries="tracked")
     assert unc.sequence == "unconstrained" and unc.params.unconstrained_method == "track"
     for a, b in zip(dyn.labels, unc.labels):
         assert np.array_equal(a, b)
+    surface = rigidseg.segment(V, faces=F, mode=mode, displacements=disp)
+    assert surface.params.unconstrained_boundaries == "surface"
+    for a, b in zip(dyn.labels, surface.labels):
+        assert (a != b).mean() <= 0.01
 
 
 def test_transfer_dynamic_mesh_with_exact_displacements_matches_dynamic():

@@ -8,4 +8,5 @@ void bind_rigid(pybind11::module_& m);
 void bind_motion(pybind11::module_& m);
 void bind_spectral(pybind11::module_& m);
 void bind_register(pybind11::module_& m);  // knn, register, transfer
+void bind_surface(pybind11::module_& m);
 }  // namespace rigidseg::bindings

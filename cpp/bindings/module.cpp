@@ -8,4 +8,5 @@ PYBIND11_MODULE(_core, m) {
   rigidseg::bindings::bind_motion(m);
   rigidseg::bindings::bind_spectral(m);
   rigidseg::bindings::bind_register(m);
+  rigidseg::bindings::bind_surface(m);
 }

@@ -1,4 +1,4 @@
-// Tests of knn.hpp, register.hpp and transfer.hpp: brute-force oracles, seeded randomness.
+// Tests of knn.hpp, register.hpp, transfer.hpp and surface_fit.hpp: brute-force oracles, seeded randomness.
 #include <catch2/catch.hpp>
 
 #include <Eigen/Geometry>
@@ -9,6 +9,7 @@
 #include "rigidseg/knn.hpp"
 #include "rigidseg/mesh.hpp"
 #include "rigidseg/register.hpp"
+#include "rigidseg/surface_fit.hpp"
 #include "rigidseg/transfer.hpp"
 
 using namespace rigidseg;
@@ -224,4 +225,92 @@ TEST_CASE("transport_affine reproduces an affine field and takes vertex displace
   CHECK((moved.row(0) - (v.row(3) + d.row(3))).norm() < 1e-12);
   CHECK_THROWS_AS(transport_affine(p, v, d.topRows(3)), std::invalid_argument);
   CHECK_THROWS_AS(transport_affine(p, v, d, 8, -1.0), std::invalid_argument);
+}
+
+namespace {
+/// An ellipsoid (no rotational symmetry): the UV sphere scaled per axis.
+void ellipsoid(int nu, int nv, double phase, RowMatrixX3d& V, RowMatrixX3i& F) {
+  sphere(nu, nv, 1.0, Eigen::Vector3d::Zero(), phase, V, F);
+  V.col(1) *= 0.6;
+  V.col(2) *= 0.35;
+}
+RowMatrixX3d moved_by(const Eigen::Matrix3d& R, const Eigen::Vector3d& t, const RowMatrixX3d& p) {
+  return (p * R.transpose()).rowwise() + t.transpose();
+}
+}  // namespace
+
+TEST_CASE("fit_surface_motions recovers two clusters' motions onto a differently sampled surface",
+          "[surface]") {
+  // source: two coarse ellipsoids side by side (clusters 0, 1); target: the same shapes
+  // sampled finer and shifted in phase, each moved by its own rigid motion
+  RowMatrixX3d a, b, ta, tb;
+  RowMatrixX3i fa, fb, fta, ftb;
+  ellipsoid(16, 32, 0.0, a, fa);
+  ellipsoid(24, 48, 1.0, ta, fta);
+  b = a.rowwise() + Eigen::RowVector3d(3, 0, 0);
+  tb = ta.rowwise() + Eigen::RowVector3d(3, 0, 0);
+  const Eigen::Matrix3d Ra = Eigen::AngleAxisd(0.3, Eigen::Vector3d(0, 0, 1)).toRotationMatrix();
+  const Eigen::Matrix3d Rb = Eigen::AngleAxisd(-0.25, Eigen::Vector3d(1, 1, 0).normalized()).toRotationMatrix();
+  const Eigen::Vector3d ta_(0.1, 0.2, -0.1), tb_(-0.2, 0.1, 0.15);
+  RowMatrixX3d src(a.rows() + b.rows(), 3), tgt(ta.rows() + tb.rows(), 3);
+  src << a, b;
+  tgt << moved_by(Ra, ta_, ta), moved_by(Rb, tb_, tb);
+  RowMatrixX3i fsrc(fa.rows() * 2, 3), ftgt(fta.rows() * 2, 3);
+  fsrc << fa, (fa.array() + a.rows()).matrix();
+  ftgt << fta, (fta.array() + ta.rows()).matrix();
+  VectorXi labels(src.rows());
+  labels.head(a.rows()).setZero();
+  labels.tail(b.rows()).setOnes();
+  const RowMatrixX3d n_src = vertex_normals(src, fsrc);
+  const SurfaceTarget target(tgt, vertex_normals(tgt, ftgt));
+  // start 0.1 rad and 0.1 units away from the truth
+  const Eigen::Matrix3d off = Eigen::AngleAxisd(0.1, Eigen::Vector3d(0, 1, 0)).toRotationMatrix();
+  Eigen::Matrix<double, Eigen::Dynamic, 9, Eigen::RowMajor> rot(2, 9);
+  RowMatrixX3d tr(2, 3);
+  const Eigen::Matrix3d R0a = off * Ra, R0b = off * Rb;
+  for (int i = 0; i < 9; ++i) {
+    rot(0, i) = R0a(i / 3, i % 3);
+    rot(1, i) = R0b(i / 3, i % 3);
+  }
+  // cluster b's centre stays where the truth puts it after the rotation offset
+  tr.row(0) = (ta_ + Eigen::Vector3d(0.1, 0, 0)).transpose();
+  tr.row(1) = (Rb * Eigen::Vector3d(3, 0, 0) + tb_ - R0b * Eigen::Vector3d(3, 0, 0)).transpose();
+  SurfaceFitOptions options;
+  options.iterations = 30;
+  options.tracked_weight = 0.0;
+  options.tangential_weight = 0.0;
+  options.mismatch_cost = 1.0;
+  fit_surface_motions(src, n_src, labels, target, RowMatrixX3d(0, 3), rot, tr, options);
+  const Eigen::Matrix3d truth_R[2] = {Ra, Rb};
+  const Eigen::Vector3d truth_t[2] = {ta_, Rb * Eigen::Vector3d(3, 0, 0) + tb_ - Rb * Eigen::Vector3d(3, 0, 0)};
+  for (int c = 0; c < 2; ++c) {
+    Eigen::Matrix3d R;
+    for (int i = 0; i < 9; ++i) R(i / 3, i % 3) = rot(c, i);
+    const double angle = Eigen::AngleAxisd(R * truth_R[c].transpose()).angle();
+    CHECK(angle < 0.01);  // from 0.1 rad; the residual is the sampling difference
+    // translation compared at the cluster's centre (where the fit is determined)
+    const Eigen::Vector3d centre = c == 0 ? Eigen::Vector3d(0, 0, 0) : Eigen::Vector3d(3, 0, 0);
+    const Eigen::Vector3d got = R * centre + tr.row(c).transpose();
+    const Eigen::Vector3d want = truth_R[c] * centre + truth_t[c];
+    CHECK((got - want).norm() < 0.01);
+  }
+  // the costs: small with a vertex's own cluster's motion, capped with the other's
+  VectorXi vertex(src.rows() * 2), cluster(src.rows() * 2);
+  for (Index i = 0; i < src.rows(); ++i) {
+    vertex[2 * i] = vertex[2 * i + 1] = i;
+    cluster[2 * i] = labels[i];
+    cluster[2 * i + 1] = 1 - labels[i];
+  }
+  const Eigen::VectorXd cost = surface_costs(src, n_src, vertex, cluster, target, RowMatrixX3d(0, 3), rot, tr, options);
+  double own = 0.0, other = 0.0;
+  for (Index i = 0; i < src.rows(); ++i) {
+    own = std::max(own, cost[2 * i]);
+    other += cost[2 * i + 1] / static_cast<double>(src.rows());
+    CHECK(cost[2 * i + 1] <= options.mismatch_cost);
+  }
+  CHECK(own < 1e-2);   // edge length ~0.1: within a fraction of it
+  CHECK(other > 0.2);  // moved with the other cluster's motion, vertices leave the surface
+  CHECK_THROWS_AS(surface_costs(src, n_src, vertex, cluster.array() + 1, target, RowMatrixX3d(0, 3), rot, tr,
+                                options),
+                  std::invalid_argument);
 }

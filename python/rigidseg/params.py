@@ -118,6 +118,13 @@ class Params:
         (``rigidseg.tracked``); ``transfer`` is the paper's frame-by-frame loop, each
         frame refined on its own window and its labels carried to the next
         (``rigidseg.unconstrained``).
+    unconstrained_boundaries : {"surface", "tracked"}
+        ``track`` only: after the whole-sequence stage, ``surface`` aligns every cluster
+        rigidly onto each frame's own surface (ICP from its fit to the tracked points)
+        and reassigns boundary vertices by their distance to the surfaces
+        (``rigidseg.surface``): the registration's smoothing across joints no longer
+        decides where boundaries go. ``tracked`` keeps the boundaries found on the
+        tracked trajectories.
     time_varying_method : {"global-merge", "stream"}
         Time-varying mode: ``global-merge`` segments the whole sequence as in global mode,
         then gives each frame the unions of those clusters that do not move against each
@@ -178,6 +185,7 @@ class Params:
     fit_rings: int = 1
     unconstrained_eigengap_threshold: float = 2.0
     unconstrained_method: str = "track"
+    unconstrained_boundaries: str = "surface"
     time_varying_method: str = "global-merge"
     window_merge_ratio: float = 1.25
     window_merge_tolerance: float = 0.1
@@ -204,6 +212,7 @@ class Params:
         _int("fit_rings", self.fit_rings, 1)
         _choice("time_varying_method", self.time_varying_method, ("global-merge", "stream"))
         _choice("unconstrained_method", self.unconstrained_method, ("track", "transfer"))
+        _choice("unconstrained_boundaries", self.unconstrained_boundaries, ("surface", "tracked"))
         _positive("window_merge_tolerance", self.window_merge_tolerance, allow_zero=True)
         for name in ("sequence_refine_converged", "unconstrained_refine_converged"):
             _number(name, getattr(self, name), lambda v: 0 <= v < 1, "a fraction in [0, 1)")

@@ -176,7 +176,10 @@ def _unconstrained(seq: MeshSequence, params: Params, progress, reason, **matchi
     return segment_unconstrained(seq, params, progress, **matching)
 
 
-def _segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[ProgressCallback]) -> Segmentation:
+def _segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[ProgressCallback],
+                     surface_refine: Optional[Callable[[np.ndarray], np.ndarray]] = None) -> Segmentation:
+    """The dynamic pipeline. ``surface_refine`` (unconstrained ``track`` only) refines the
+    sequence-wide labels after the whole-sequence stage, before the per-window merges."""
     timer = Timer()
     N, w = len(seq), params.window
     frames = seq.iter_frames(prefetch=w + 1)
@@ -268,14 +271,24 @@ def _segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[Progr
             if refine_on:
                 with timer("sequence_refine"):
                     _refine_over_sequence(state, read, N, F0, edges, loop, min_vertices)
-            if params.num_clusters is not None and refine_on:
+            decide_on = None
+            if surface_refine is not None:
+                decide_on = state.labels.copy()
+                with timer("surface_refine"):
+                    refined = surface_refine(state.labels)
+                moved = int((refined != state.labels).sum())
+                if moved:
+                    state.events.append({"frame": N - 1, "key": "", "type": "refine", "moved": moved,
+                                         "reason": "surface"})
+                state.labels = refined
+            if params.num_clusters is not None and (refine_on or surface_refine is not None):
                 with timer("num_clusters"):
                     _force_cluster_count(state, edges, V0, distance_sum / max(N - 1, 1), params,
                                          min_vertices, length_unit, mean_edge, N - 1, seq.keys[-1])
             if merge_tv:
                 with timer("window_merge"):
                     labels_out, motions_out = _merge_per_window(state, read, N, edges, params, mean_edge,
-                                                                seq.keys)
+                                                                seq.keys, decide_on)
             else:
                 with timer("global_motion"):
                     global_ids, global_T, motions_out = _global_motions(read, N, state.labels)
@@ -403,17 +416,25 @@ def _global_motions(read, N: int, labels: np.ndarray):
 
 
 def _merge_per_window(state: ClusterState, read, N: int, edges: np.ndarray, params: Params,
-                      mean_edge: float, keys) -> Tuple[List[np.ndarray], List[FrameMotion]]:
+                      mean_edge: float, keys, decide_on: Optional[np.ndarray] = None
+                      ) -> Tuple[List[np.ndarray], List[FrameMotion]]:
     """Time-varying labels from the global clusters: in each frame's window (k .. k+w-1)
     the clusters that do not move against each other merge (``rigidseg.sequence.
     merge_static``); the last frame keeps the previous frame's labels. Events record
     where the grouping changes: a merge when two clusters start moving together, a split
-    when they stop."""
+    when they stop.
+
+    ``decide_on``: the labels whose motions decide the merges (default: the clusters
+    themselves). Surface-refined clusters of an unconstrained sequence are merged as the
+    clusters found on the tracked trajectories are: those are the boundaries the tracked
+    motions fit (deciding on the refined ones merged more parts: re-meshed horse worst
+    frame 29% -> 45%)."""
     from .sequence import merge_static
 
     w = params.window
     base = state.labels.copy()
-    global_ids = dense_labels(base)[0]
+    decide = base if decide_on is None else np.asarray(decide_on, dtype=np.int64)
+    global_ids = np.union1d(dense_labels(decide)[0], dense_labels(base)[0])
     labels_out: List[np.ndarray] = []
     motions_out: List[FrameMotion] = []
     previous: Dict[int, int] = {}
@@ -426,13 +447,18 @@ def _merge_per_window(state: ClusterState, read, N: int, edges: np.ndarray, para
         if len(window) >= 2:
             ref = window[0]
             targets = np.concatenate(list(window)[1:], axis=0)
-            labels, merges = merge_static(ref, targets, base, edges, params.window_merge_ratio,
+            labels, merges = merge_static(ref, targets, decide, edges, params.window_merge_ratio,
                                           params.window_merge_tolerance, mean_edge)
             owner = {int(c): int(c) for c in global_ids}  # global cluster -> this frame's cluster
             for keep, gone in merges:
                 for c, o in owner.items():
                     if o == gone:
                         owner[c] = keep
+            if decide is not base:
+                labels = base.copy()
+                for c, o in owner.items():
+                    if o != c:
+                        labels[base == c] = o
             for gone, keep in owner.items():
                 if gone != keep and previous.get(gone, gone) != keep:
                     state.events.append({"frame": k, "key": keys[k], "type": "merge", "cluster": keep,

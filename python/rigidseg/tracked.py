@@ -106,7 +106,7 @@ class _TrackedFrames(ArraySequence):
         with timer("maps"):
             scatter, _, gather, _ = _core.vertex_maps(np.ascontiguousarray(self.tracked[k]), fr.vertices)
         record = {"scatter": scatter, "gather": gather, "edges": fr.edges, "on_edge": fr.on_edge,
-                  "vertices": fr.vertices}
+                  "vertices": fr.vertices, "faces": fr.faces}
         if k < N - 1:
             pairs: Dict[int, object] = {}
             self._fetch(self._source, pairs, k, k + 1, timer)
@@ -139,6 +139,24 @@ class _TrackedFrames(ArraySequence):
             os.unlink(self._path)
         except FileNotFoundError:
             pass
+
+
+def _refine_on_surfaces(tracked: _TrackedFrames, spill: _ArraySpill, labels: np.ndarray,
+                        params: Params) -> np.ndarray:
+    """``unconstrained_boundaries = "surface"``: the sequence-wide labels refined against
+    the frames' own surfaces (:mod:`rigidseg.surface`), on the frames the whole-sequence
+    stage reads (at most ``sequence_refine_frames``, evenly spaced)."""
+    from .surface import refine_on_surfaces, surface_frame
+
+    N = len(tracked.keys)
+    picks = np.unique(np.round(np.linspace(0, N - 1, min(N, params.sequence_refine_frames))).astype(int))
+    frames = []
+    for k in picks[picks > 0]:
+        tracked.read(int(k))  # tracked (and spilled) already: the loop has read every frame
+        r = spill.read(int(k))
+        frames.append(surface_frame(r["vertices"], r["faces"], np.asarray(tracked.tracked[k])))
+    return refine_on_surfaces(np.asarray(tracked.tracked[0]), tracked.faces, labels, frames,
+                              converged=params.unconstrained_refine_converged)
 
 
 def segment_tracked(seq: MeshSequence, params: Params, progress=None, *, matches=None, displacements=None,
@@ -181,7 +199,10 @@ def segment_tracked(seq: MeshSequence, params: Params, progress=None, *, matches
         # convergence fraction
         inner = params.replace(eigengap_threshold=params.unconstrained_eigengap_threshold, sequence="dynamic",
                                sequence_refine_converged=params.unconstrained_refine_converged)
-        dyn = _segment_dynamic(tracked, inner, None)
+        surface = None
+        if params.unconstrained_boundaries == "surface":
+            surface = lambda labels: _refine_on_surfaces(tracked, spill, labels, params)  # noqa: E731
+        dyn = _segment_dynamic(tracked, inner, None, surface_refine=surface)
         tracked.finish()
         source.close()
         for name, sec in dyn.timings.items():

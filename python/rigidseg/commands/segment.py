@@ -35,6 +35,8 @@ FLAGS = [
     ("--sequence-refine", "sequence_refine", str, "global mode: graphcut | naive | none (paper) whole-sequence boundary refinement"),
     ("--sequence-split-gain", "sequence_split_gain", float, "global mode: cut a cluster whose rigid residual a cut divides by this (0: paper)"),
     ("--unconstrained-method", "unconstrained_method", str, "track (default: segment frame 0's tracked vertices) | transfer (the paper's frame-by-frame loop)"),
+    ("--unconstrained-boundaries", "unconstrained_boundaries", str,
+     "track: surface (default: clusters aligned onto each frame's surface decide the boundaries) | tracked"),
     ("--time-varying-method", "time_varying_method", str, "global-merge (default) | stream (the paper's frame-by-frame loop)"),
     ("--fit-rings", "fit_rings", int, "rings of neighbours per vertex rigid fit (default 1, the paper's one-ring)"),
     ("--boundary", "boundary", str, "motion | none (the paper: no boundary reassignment)"),
