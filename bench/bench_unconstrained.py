@@ -12,7 +12,8 @@ Datasets (every frame re-triangulated on its own by ``rigidseg.remesh.retriangul
   unconstrained run, both against the truth carried through the re-meshing.
 
 Both modes, default parameters, each unconstrained method of ``--methods`` (``track``, the
-default, and ``transfer``, the paper's loop) on the same registrations (computed once per
+default, with its surface-refined boundaries; ``track-tracked``, the same on the tracked
+trajectories' boundaries only; ``transfer``, the paper's loop) on the same registrations (computed once per
 dataset). Speed: whole time-varying pipeline (registration in the executor +
 segmentation) on a 15k-vertex unconstrained sequence (horse frames re-triangulated at 15k
 vertices), frames per second, median of ``--repeats``, per method.
@@ -59,7 +60,14 @@ def summary(fae):
 
 MATCH_OPTIONS = {}  # --match-options: MatchOptions overrides for the unconstrained runs
 PARAMS = {}  # --params: Params overrides for the unconstrained runs
-METHODS = ["track", "transfer"]  # --methods
+METHODS = ["track", "track-tracked", "transfer"]  # --methods
+#: what each method name runs: ``track`` (default: surface-refined boundaries), the same
+#: on the tracked trajectories' boundaries only, and the paper's loop
+METHOD_PARAMS = {
+    "track": {"unconstrained_method": "track", "unconstrained_boundaries": "surface"},
+    "track-tracked": {"unconstrained_method": "track", "unconstrained_boundaries": "tracked"},
+    "transfer": {"unconstrained_method": "transfer"},
+}
 
 
 def match_once(unc, log, name):
@@ -102,7 +110,7 @@ def bench_horse(data, frames_sel, log):
         dyn, t_dyn = run(V, faces=F, mode=mode)
         ref = [remesh.carry_labels(fr, dyn.labels[k], F) for k, fr in enumerate(frs)]
         for method in METHODS:
-            seg, t_unc = run(unc, mode=mode, matches=ms, unconstrained_method=method)
+            seg, t_unc = run(unc, mode=mode, matches=ms, **METHOD_PARAMS[method])
             fae = fae_frames(seg.labels, ref)
             rows.append({"dataset": "horse-gallop", "mode": mode, "method": method, "frames": len(frs),
                          "vertices": int(np.mean([len(v) for v, _ in unc])),
@@ -133,7 +141,7 @@ def bench_skinned(data, name, log):
         dyn, t_dyn = run(anim.vertices, faces=anim.faces, mode=mode)
         carried = [remesh.carry_labels(fr, truth[k], anim.faces) for k, fr in enumerate(frs)]
         for method in METHODS:
-            seg, t_unc = run(unc, mode=mode, matches=ms, unconstrained_method=method)
+            seg, t_unc = run(unc, mode=mode, matches=ms, **METHOD_PARAMS[method])
             rows.append({"dataset": name, "mode": mode, "method": method, "frames": len(frs),
                          "vertices": int(np.mean([len(v) for v, _ in unc])),
                          "dynamic": {"clusters": float(np.mean(dyn.num_clusters)), "seconds": t_dyn,
@@ -160,7 +168,7 @@ def bench_speed(data, n_frames, size, repeats, log):
     for method in METHODS:
         secs, stages = [], []
         for _ in range(repeats):
-            seg, t = run(unc, mode="time-varying", unconstrained_method=method)
+            seg, t = run(unc, mode="time-varying", **METHOD_PARAMS[method])
             secs.append(t)
             stages.append(seg.timings)
         med = float(np.median(secs))
@@ -175,12 +183,12 @@ def _pct(x):
 
 
 def format_rows(rows, header=True) -> str:
-    head = (f"{'dataset':<22} {'mode':<12} {'method':<8} {'frames':>6} {'verts':>6} | {'dyn FAE w/m':>12} {'clus':>5} {'s':>6} | "
+    head = (f"{'dataset':<22} {'mode':<12} {'method':<13} {'frames':>6} {'verts':>6} | {'dyn FAE w/m':>12} {'clus':>5} {'s':>6} | "
             f"{'unc FAE w/m':>12} {'clus':>5} {'s':>6}")
     lines = [head, "-" * len(head)] if header else []
     for r in rows:
         d, u = r["dynamic"], r["unconstrained"]
-        lines.append(f"{r['dataset']:<22} {r['mode']:<12} {r.get('method', '-'):<8} {r['frames']:>6} {r['vertices']:>6} | "
+        lines.append(f"{r['dataset']:<22} {r['mode']:<12} {r.get('method', '-'):<13} {r['frames']:>6} {r['vertices']:>6} | "
                      f"{_pct(d['fae_worst']) + '/' + _pct(d['fae_mean']):>12} {d['clusters']:>5.1f} {d['seconds']:>6.1f} | "
                      f"{_pct(u['fae_worst']) + '/' + _pct(u['fae_mean']):>12} {u['clusters']:>5.1f} {u['seconds']:>6.1f}")
     return "\n".join(lines)
@@ -192,7 +200,8 @@ def main(argv=None) -> int:
     ap.add_argument("--horse-frames", default="0:24", help="START:STOP:STEP of horse-gallop for the quality rows, or 'off'")
     ap.add_argument("--skinned", default="cylinder/poses-1,wolf/poses-1",
                     help="comma-separated CHARACTER/POSES, or 'off'")
-    ap.add_argument("--methods", default="track,transfer", help="unconstrained methods to run, comma-separated")
+    ap.add_argument("--methods", default=",".join(METHODS),
+                    help=f"unconstrained methods to run, comma-separated, of {sorted(METHOD_PARAMS)}")
     ap.add_argument("--speed-frames", type=int, default=12, help="frames of the 15k-vertex speed run (0: skip)")
     ap.add_argument("--speed-vertices", type=int, default=15000)
     ap.add_argument("--repeats", type=int, default=3)
@@ -207,7 +216,12 @@ def main(argv=None) -> int:
     MATCH_OPTIONS.update(json.loads(args.match_options))
     PARAMS.update(json.loads(args.params))
     METHODS[:] = [m for m in args.methods.split(",") if m]
-    if "unconstrained_method" in PARAMS:
+    unknown = [m for m in METHODS if m not in METHOD_PARAMS]
+    if unknown:
+        print(f"bench_unconstrained: unknown method {unknown[0]!r} (choose from {sorted(METHOD_PARAMS)})",
+              file=sys.stderr)
+        return 2
+    if "unconstrained_method" in PARAMS or "unconstrained_boundaries" in PARAMS:
         print("bench_unconstrained: choose the methods with --methods, not --params", file=sys.stderr)
         return 2
     data = pathlib.Path(args.data)

@@ -1,8 +1,10 @@
-// Bindings of surface_fit.hpp. Thin: arrays in as Eigen::Ref, the GIL released around
-// the work; motions travel as (K, 3, 3) rotations flattened to (K, 9) by the caller.
+// Bindings of surface_fit.hpp and min_cut.hpp (the label refinements' kernels). Thin:
+// arrays in as Eigen::Ref, the GIL released around the work; motions travel as (K, 3, 3)
+// rotations flattened to (K, 9) by the caller.
 #include <pybind11/eigen.h>
 
 #include "bindings.hpp"
+#include "rigidseg/min_cut.hpp"
 #include "rigidseg/surface_fit.hpp"
 
 namespace py = pybind11;
@@ -47,6 +49,22 @@ void bind_surface(py::module_& m) {
         py::arg("target"), py::arg("tracked"), py::arg("rotations"), py::arg("translations"), py::arg("options"),
         py::call_guard<py::gil_scoped_release>(),
         "Cost of moving each (vertex, cluster) pair with the cluster's motion onto the target (#pairs,).");
+  m.def(
+      "min_cut_source_side",
+      [](Index num_nodes, Index source, Index sink, const Eigen::Ref<const VectorXi>& tails,
+         const Eigen::Ref<const VectorXi>& heads, const Eigen::Ref<const VectorXi>& capacities) {
+        Eigen::Matrix<bool, Eigen::Dynamic, 1> side;
+        Index flow = 0;
+        {
+          py::gil_scoped_release release;
+          side = min_cut_source_side(num_nodes, source, sink, tails, heads, capacities, &flow);
+        }
+        return py::make_tuple(side, flow);
+      },
+      py::arg("num_nodes"), py::arg("source"), py::arg("sink"), py::arg("tails"), py::arg("heads"),
+      py::arg("capacities"),
+      "Minimum s-t cut (Dinic) -> (source side (num_nodes,) bool: reachable from the source in the "
+      "residual graph, max-flow value).");
 }
 
 }  // namespace rigidseg::bindings

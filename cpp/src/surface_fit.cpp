@@ -8,6 +8,10 @@
 #include <Eigen/Cholesky>
 #include <Eigen/Geometry>
 
+#ifdef _OPENMP
+#include <omp.h>
+#endif
+
 namespace rigidseg {
 
 namespace {
@@ -72,22 +76,23 @@ void fit_surface_motions(const Eigen::Ref<const RowMatrixX3d>& points,
   VectorXi nearest;
   Eigen::VectorXd dist_sq;
   for (int it = 0; it < options.iterations; ++it) {
+#pragma omp parallel for schedule(static)
     for (Index j = 0; j < m; ++j) {
       const Index i = idx[j], c = labels[i];
       moved.row(j) = (R[c] * points.row(i).transpose() + t[c]).transpose();
     }
     target.tree.nearest(moved, nearest, dist_sq);
     // per-cluster median distance of the normal-compatible pairs (the rejection scale)
-    std::vector<std::vector<double>> dists(K);
     std::vector<char> compatible(m, 0);
+#pragma omp parallel for schedule(static)
     for (Index j = 0; j < m; ++j) {
       const Index i = idx[j], c = labels[i];
       const Eigen::Vector3d nt = target.normals.row(nearest[j]).transpose();
-      if ((R[c] * normals.row(i).transpose()).dot(nt) >= options.normal_cos) {
-        compatible[j] = 1;
-        dists[c].push_back(dist_sq[j]);
-      }
+      compatible[j] = (R[c] * normals.row(i).transpose()).dot(nt) >= options.normal_cos;
     }
+    std::vector<std::vector<double>> dists(K);
+    for (Index j = 0; j < m; ++j)
+      if (compatible[j]) dists[labels[idx[j]]].push_back(dist_sq[j]);
     std::vector<double> limit(K, 0.0);
     for (Index c = 0; c < K; ++c) {
       auto& d = dists[c];
@@ -95,34 +100,62 @@ void fit_surface_motions(const Eigen::Ref<const RowMatrixX3d>& points,
       std::nth_element(d.begin(), d.begin() + d.size() / 2, d.end());
       limit[c] = options.reject_factor * options.reject_factor * d[d.size() / 2];  // squared
     }
-    std::vector<Eigen::Matrix<double, 6, 6>> A(K, Eigen::Matrix<double, 6, 6>::Zero());
-    std::vector<Eigen::Matrix<double, 6, 1>> b(K, Eigen::Matrix<double, 6, 1>::Zero());
-    std::vector<Index> accepted(K, 0);
-    for (Index j = 0; j < m; ++j) {
-      const Index i = idx[j], c = labels[i];
-      const Eigen::Vector3d y = moved.row(j).transpose();
-      Eigen::Matrix3d M = Eigen::Matrix3d::Zero();
-      Eigen::Vector3d g = Eigen::Vector3d::Zero();  // M r (weighted residual)
-      if (compatible[j] && dist_sq[j] <= limit[c]) {
-        const Eigen::Vector3d nt = target.normals.row(nearest[j]).transpose();
-        const Eigen::Matrix3d Ms = residual_metric(nt, options.tangential_weight);
-        M += Ms;
-        g += Ms * (y - target.tree.points().row(nearest[j]).transpose());
-        ++accepted[c];
+    // normal equations per cluster, accumulated per thread then summed (deterministic:
+    // each thread's share is fixed by the static schedule and the sum runs in thread order)
+    using Mat6 = Eigen::Matrix<double, 6, 6>;
+    using Vec6 = Eigen::Matrix<double, 6, 1>;
+    int threads = 1;
+#ifdef _OPENMP
+    threads = omp_get_max_threads();
+#endif
+    std::vector<std::vector<Mat6>> A_t(threads, std::vector<Mat6>(K, Mat6::Zero()));
+    std::vector<std::vector<Vec6>> b_t(threads, std::vector<Vec6>(K, Vec6::Zero()));
+    std::vector<std::vector<Index>> accepted_t(threads, std::vector<Index>(K, 0));
+#pragma omp parallel num_threads(threads)
+    {
+      int me = 0;
+#ifdef _OPENMP
+      me = omp_get_thread_num();
+#endif
+      auto& A = A_t[me];
+      auto& b = b_t[me];
+      auto& accepted = accepted_t[me];
+#pragma omp for schedule(static)
+      for (Index j = 0; j < m; ++j) {
+        const Index i = idx[j], c = labels[i];
+        const Eigen::Vector3d y = moved.row(j).transpose();
+        Eigen::Matrix3d M = Eigen::Matrix3d::Zero();
+        Eigen::Vector3d g = Eigen::Vector3d::Zero();  // M r (weighted residual)
+        if (compatible[j] && dist_sq[j] <= limit[c]) {
+          const Eigen::Vector3d nt = target.normals.row(nearest[j]).transpose();
+          const Eigen::Matrix3d Ms = residual_metric(nt, options.tangential_weight);
+          M += Ms;
+          g += Ms * (y - target.tree.points().row(nearest[j]).transpose());
+          ++accepted[c];
+        }
+        if (wp > 0.0) {
+          M += wp * Eigen::Matrix3d::Identity();
+          g += wp * (y - tracked.row(i).transpose());
+        }
+        // y' = y + w x y + u: Jacobian [-[y]x, I]
+        Eigen::Matrix<double, 3, 6> J;
+        J << 0, y.z(), -y.y(), 1, 0, 0,
+            -y.z(), 0, y.x(), 0, 1, 0,
+            y.y(), -y.x(), 0, 0, 0, 1;
+        const Eigen::Matrix<double, 6, 3> JtM = J.transpose() * M;
+        A[c] += JtM * J;
+        b[c] -= J.transpose() * g;
       }
-      if (wp > 0.0) {
-        M += wp * Eigen::Matrix3d::Identity();
-        g += wp * (y - tracked.row(i).transpose());
-      }
-      // y' = y + w x y + u: Jacobian [-[y]x, I]
-      Eigen::Matrix<double, 3, 6> J;
-      J << 0, y.z(), -y.y(), 1, 0, 0,
-          -y.z(), 0, y.x(), 0, 1, 0,
-          y.y(), -y.x(), 0, 0, 0, 1;
-      const Eigen::Matrix<double, 6, 3> JtM = J.transpose() * M;
-      A[c] += JtM * J;
-      b[c] -= J.transpose() * g;
     }
+    std::vector<Mat6> A(K, Mat6::Zero());
+    std::vector<Vec6> b(K, Vec6::Zero());
+    std::vector<Index> accepted(K, 0);
+    for (int th = 0; th < threads; ++th)
+      for (Index c = 0; c < K; ++c) {
+        A[c] += A_t[th][c];
+        b[c] += b_t[th][c];
+        accepted[c] += accepted_t[th][c];
+      }
     for (Index c = 0; c < K; ++c) {
       if (accepted[c] < 6) continue;
       const double ridge = 1e-9 * std::max(A[c].trace(), 1e-300);
@@ -162,6 +195,7 @@ Eigen::VectorXd surface_costs(const Eigen::Ref<const RowMatrixX3d>& points,
   std::vector<Eigen::Matrix3d> R(K);
   for (Index c = 0; c < K; ++c) R[c] = rotation_of(rotations, c);
   RowMatrixX3d moved(m, 3);
+#pragma omp parallel for schedule(static)
   for (Index j = 0; j < m; ++j)
     moved.row(j) = (R[cluster[j]] * points.row(vertex[j]).transpose() + translations.row(cluster[j]).transpose())
                        .transpose();

@@ -10,6 +10,7 @@ rigidseg_cpp_test(test_motion)
 rigidseg_cpp_test(test_spectral)
 rigidseg_cpp_test(test_mesh)
 rigidseg_cpp_test(test_register)
+rigidseg_cpp_test(test_min_cut)
 
 # The installed package works for a consumer: install into a scratch prefix, then
 # configure and build tests/consumer against it with find_package(rigidseg).

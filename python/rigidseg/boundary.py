@@ -14,7 +14,7 @@ Two refinements are provided:
   smoothness term ``smoothness * F * l^2 * #{mesh edges (u, v) with l_u != l_v}``
   (``l^2`` the mean squared edge length of the reference frame, ``F`` the frames) with
   alpha-expansion moves (Boykov, Veksler, Zabih 2001), each solved exactly as a minimum
-  cut (:func:`scipy.sparse.csgraph.maximum_flow`), restricted to a band of ``band``
+  cut (``_core.min_cut_source_side``, Dinic's max-flow in C++), restricted to a band of ``band``
   rings around the expanding cluster so that the boundaries move locally; motions are
   re-fitted between rounds. The smoothness term keeps boundaries short instead of
   ragged, and stops single vertices from flipping to a cluster that fits them by chance.
@@ -35,8 +35,9 @@ from typing import Optional, Tuple
 
 import numpy as np
 from scipy.sparse import coo_matrix, csr_matrix
-from scipy.sparse.csgraph import breadth_first_order, connected_components, maximum_flow
+from scipy.sparse.csgraph import connected_components
 
+from rigidseg import _core
 from rigidseg.evaluation import best_rigid_motions
 from rigidseg.truth import mesh_edges
 
@@ -200,18 +201,10 @@ def _expand(lab: np.ndarray, alpha: int, cost: np.ndarray, edges: np.ndarray, fr
     s, t = m, m + 1
     rows = np.concatenate([np.full(m, s), np.arange(m), bu])
     cols = np.concatenate([np.arange(m), np.full(m, t), bv])
-    caps = np.concatenate([c1, c0, pair]) * scale
-    caps = np.rint(caps).astype(np.int64)
+    caps = np.rint(np.concatenate([c1, c0, pair]) * scale).astype(np.int64)
     keep = caps > 0
-    graph = csr_matrix((caps[keep].astype(np.int32), (rows[keep], cols[keep])), shape=(m + 2, m + 2))
-    graph.sum_duplicates()
-    flow = maximum_flow(graph, s, t).flow
-    residual = (graph - flow).tocsr()
-    residual.data = (residual.data > 0).astype(np.int8)
-    residual.eliminate_zeros()
-    reached = breadth_first_order(residual, s, directed=True, return_predecessors=False)
-    source_side = np.zeros(m + 2, dtype=bool)
-    source_side[reached] = True
+    source_side, _ = _core.min_cut_source_side(m + 2, s, t, rows[keep].astype(np.int64),
+                                               cols[keep].astype(np.int64), caps[keep])
     switch = np.zeros(lab.shape[0], dtype=bool)
     switch[idx[~source_side[:m]]] = True
     return switch

@@ -38,9 +38,16 @@ from .boundary import _adjacency, _dilate, _expand, _relabel, cluster_motions, e
 
 __all__ = ["SurfaceFrame", "surface_frame", "refine_on_surfaces"]
 
-#: ICP rounds per cluster and target frame, per refinement round (warm-started from the
-#: previous round's motions, so the fit keeps improving across rounds).
+#: ICP rounds per cluster and target frame in the first refinement round, and in each
+#: later one (warm-started from the previous round's motions, which only moved a few
+#: boundary vertices: the fit keeps improving across rounds).
 ICP_ROUNDS = 4
+ICP_ROUNDS_WARM = 2
+#: Stop when a round moves at most this fraction of the vertices.
+CONVERGED = 0.005
+#: Points per cluster the ICP uses (every s-th member beyond this: a rigid motion is
+#: determined long before, and the fit is the stage's main cost on 15k-vertex frames).
+MAX_FIT_POINTS = 1000
 #: Weight of the tangential residual against the nearest target vertex (point-to-plane
 #: alone lets a cylinder's part slide along its axis; the re-meshed cylinder drifted).
 TANGENTIAL_WEIGHT = 0.1
@@ -87,23 +94,40 @@ def _options(mean_edge_sq: float):
     return o
 
 
+def _fit_subset(lab: np.ndarray, k: int) -> np.ndarray:
+    """``lab`` with all but every s-th member of each cluster over ``MAX_FIT_POINTS`` set to
+    -1 (ignored by the fit); deterministic (members in index order)."""
+    out = lab.copy()
+    valid = np.nonzero(lab >= 0)[0]
+    counts = np.bincount(lab[valid], minlength=k)
+    stride = np.maximum(1, -(-counts // MAX_FIT_POINTS))
+    order = valid[np.argsort(lab[valid], kind="stable")]
+    start = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    rank = np.arange(order.size) - start[lab[order]]
+    out[order[rank % stride[lab[order]] != 0]] = -1
+    return out
+
+
 def _candidates(lab: np.ndarray, k: int, adj, band: int, valid: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
-    """(vertex, cluster) pairs whose cost the expansions can read: every vertex in its own
-    cluster, and every vertex within ``band`` rings of another cluster in that one."""
-    vs = [np.nonzero(valid)[0]]
-    cs = [lab[valid]]
+    """(vertex, cluster) pairs whose cost the expansions can read: every vertex within
+    ``band`` rings of another cluster, in its own cluster and in that one. Vertices deeper
+    inside their cluster never move (their own cost is left at 0)."""
+    vs, cs = [], []
     for c in range(k):
         inside = lab == c
         near = np.nonzero(_dilate(inside, adj, band) & ~inside & valid)[0]
         vs.append(near)
         cs.append(np.full(near.size, c, dtype=np.int64))
+    near_any = np.unique(np.concatenate(vs)) if vs else np.zeros(0, dtype=np.int64)
+    vs.append(near_any)
+    cs.append(lab[near_any])
     return np.concatenate(vs).astype(np.int64), np.concatenate(cs).astype(np.int64)
 
 
 def refine_on_surfaces(reference: np.ndarray, faces: np.ndarray, labels: np.ndarray,
                        frames: Sequence[SurfaceFrame], *, edges: Optional[np.ndarray] = None,
                        smoothness: float = 0.05, band: int = 2, iterations: int = 10,
-                       converged: float = 0.005) -> np.ndarray:
+                       converged: float = CONVERGED) -> np.ndarray:
     """Reassign boundary vertices to the cluster whose surface-fitted motion fits them.
 
     Parameters
@@ -158,6 +182,7 @@ def refine_on_surfaces(reference: np.ndarray, faces: np.ndarray, labels: np.ndar
     lam = smoothness * F * mean_edge_sq
     unreachable = F * options.mismatch_cost * 10.0  # a cost the expansions never choose
     motions: Optional[List[Tuple[np.ndarray, np.ndarray]]] = None
+    first = True
     for _ in range(iterations):
         k = int(lab.max()) + 1
         if motions is None:
@@ -165,14 +190,18 @@ def refine_on_surfaces(reference: np.ndarray, faces: np.ndarray, labels: np.ndar
             r0, t0 = cluster_motions(stacked[:, valid], lab[valid])
             motions = [(r0[i + 1].reshape(k, 9).copy(), t0[i + 1].copy()) for i in range(F)]
         fitted = []
+        options.iterations = ICP_ROUNDS if first else ICP_ROUNDS_WARM
+        first = False
+        fit_labels = _fit_subset(lab, k)
         for f, (r, t) in zip(frames, motions):
-            fitted.append(_core.fit_surface_motions(ref, normals, lab, f.target, f.tracked, r, t, options))
+            fitted.append(_core.fit_surface_motions(ref, normals, fit_labels, f.target, f.tracked, r, t, options))
         motions = [(np.ascontiguousarray(r), np.ascontiguousarray(t)) for r, t in fitted]
         vs, cs = _candidates(lab, k, adj, band, valid)
         total = np.zeros(vs.size)
         for f, (r, t) in zip(frames, motions):
             total += _core.surface_costs(ref, normals, vs, cs, f.target, f.tracked, r, t, options)
         cost = np.full((n, k), unreachable)
+        cost[np.arange(n), np.maximum(lab, 0)] = 0.0
         cost[vs, cs] = total
         cost[~valid] = 0.0
         old = lab.copy()

@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import os
 from concurrent.futures import Executor
-from typing import Dict, List, Optional
+from typing import Dict, List, Optional, Sequence
 
 import numpy as np
 
@@ -76,7 +76,8 @@ class _TrackedFrames(ArraySequence):
     executor overlap the segmentation. Each frame computed also spills the transfer's
     inputs (the maps tracked points <-> frame k, its edges, its registered positions)."""
 
-    def __init__(self, seq: MeshSequence, store, source, spill: _ArraySpill, timer, progress):
+    def __init__(self, seq: MeshSequence, store, source, spill: _ArraySpill, timer, progress,
+                 surface_frames: Sequence[int] = ()):
         import threading
 
         from .unconstrained import _fetch_pairs
@@ -96,6 +97,10 @@ class _TrackedFrames(ArraySequence):
         self._seq, self._store, self._source, self._spill = seq, store, source, spill
         self._timer, self._progress, self._fetch = timer, progress, _fetch_pairs
         self._lock = threading.Lock()
+        # the surface refinement's targets (rigidseg.surface), built while the loop waits
+        # for the registrations
+        self._surface_frames = set(surface_frames)
+        self.surfaces: Dict[int, object] = {}
 
     def describe(self, index: int) -> str:
         return self._seq.describe(index)
@@ -106,7 +111,7 @@ class _TrackedFrames(ArraySequence):
         with timer("maps"):
             scatter, _, gather, _ = _core.vertex_maps(np.ascontiguousarray(self.tracked[k]), fr.vertices)
         record = {"scatter": scatter, "gather": gather, "edges": fr.edges, "on_edge": fr.on_edge,
-                  "vertices": fr.vertices, "faces": fr.faces}
+                  "vertices": fr.vertices}
         if k < N - 1:
             pairs: Dict[int, object] = {}
             self._fetch(self._source, pairs, k, k + 1, timer)
@@ -115,6 +120,11 @@ class _TrackedFrames(ArraySequence):
             with timer("chain"):
                 self.tracked[k + 1] = m.registered if k == 0 else transport_affine(
                     self.tracked[k], fr.vertices, m.registered - fr.vertices)
+        if k in self._surface_frames:
+            from .surface import surface_frame
+
+            with timer("surface_targets"):
+                self.surfaces[k] = surface_frame(fr.vertices, fr.faces, np.asarray(self.tracked[k]))
         with timer("spill"):
             self._spill.append(k, record)
         self._store.drop_below(k + 1)
@@ -133,30 +143,42 @@ class _TrackedFrames(ArraySequence):
         self.read(len(self.keys) - 1)
 
     def close(self) -> None:
-        """Delete the temporary file of the tracked positions."""
+        """Delete the temporary file of the tracked positions (and drop the surfaces)."""
         self.tracked = None
+        self.surfaces = {}
         try:
             os.unlink(self._path)
         except FileNotFoundError:
             pass
 
 
-def _refine_on_surfaces(tracked: _TrackedFrames, spill: _ArraySpill, labels: np.ndarray,
-                        params: Params) -> np.ndarray:
-    """``unconstrained_boundaries = "surface"``: the sequence-wide labels refined against
-    the frames' own surfaces (:mod:`rigidseg.surface`), on the frames the whole-sequence
-    stage reads (at most ``sequence_refine_frames``, evenly spaced)."""
-    from .surface import refine_on_surfaces, surface_frame
+#: Most frames the surface refinement aligns onto (evenly spaced after frame 0); each
+#: costs one ICP and one cost evaluation per round. Measured (FAE mean, global / time-
+#: varying): re-meshed wolf 26.0 / 15.7 at 8 frames, 25.3 / 15.4 at 16, 26.4 / 15.7 at all
+#: 60; horse 23.0 / 22.4, 23.1 / 22.4, 23.2 / 22.5; the 12-frame figure 0.081 worst at 8,
+#: 0.085 at all 11.
+SURFACE_FRAMES = 8
 
-    N = len(tracked.keys)
-    picks = np.unique(np.round(np.linspace(0, N - 1, min(N, params.sequence_refine_frames))).astype(int))
-    frames = []
-    for k in picks[picks > 0]:
-        tracked.read(int(k))  # tracked (and spilled) already: the loop has read every frame
-        r = spill.read(int(k))
-        frames.append(surface_frame(r["vertices"], r["faces"], np.asarray(tracked.tracked[k])))
-    return refine_on_surfaces(np.asarray(tracked.tracked[0]), tracked.faces, labels, frames,
-                              converged=params.unconstrained_refine_converged)
+
+def surface_picks(num_frames: int, params: Params) -> List[int]:
+    """The frames the surface refinement aligns onto (none unless it is on)."""
+    if params.unconstrained_boundaries != "surface":
+        return []
+    count = min(num_frames - 1, params.sequence_refine_frames, SURFACE_FRAMES)
+    if count <= 0:
+        return []
+    return [int(k) for k in np.unique(np.round(np.linspace(1, num_frames - 1, count)).astype(int))]
+
+
+def _refine_on_surfaces(tracked: _TrackedFrames, labels: np.ndarray) -> np.ndarray:
+    """``unconstrained_boundaries = "surface"``: the sequence-wide labels refined against
+    the surfaces of the frames ``surface_picks`` chose (:mod:`rigidseg.surface`), built as
+    the frames were tracked."""
+    from .surface import refine_on_surfaces
+
+    tracked.finish()  # every frame is tracked already: the loop has read them all
+    frames = [tracked.surfaces[k] for k in sorted(tracked.surfaces)]
+    return refine_on_surfaces(np.asarray(tracked.tracked[0]), tracked.faces, labels, frames)
 
 
 def segment_tracked(seq: MeshSequence, params: Params, progress=None, *, matches=None, displacements=None,
@@ -193,7 +215,7 @@ def segment_tracked(seq: MeshSequence, params: Params, progress=None, *, matches
     spill = _ArraySpill()
     tracked = None
     try:
-        tracked = _TrackedFrames(seq, store, source, spill, timer, progress)
+        tracked = _TrackedFrames(seq, store, source, spill, timer, progress, surface_picks(N, params))
         # the dynamic pipeline on the tracked points; registration noise compresses the
         # spectrum and keeps boundary vertices moving: the unconstrained threshold and
         # convergence fraction
@@ -201,7 +223,7 @@ def segment_tracked(seq: MeshSequence, params: Params, progress=None, *, matches
                                sequence_refine_converged=params.unconstrained_refine_converged)
         surface = None
         if params.unconstrained_boundaries == "surface":
-            surface = lambda labels: _refine_on_surfaces(tracked, spill, labels, params)  # noqa: E731
+            surface = lambda labels: _refine_on_surfaces(tracked, labels)  # noqa: E731
         dyn = _segment_dynamic(tracked, inner, None, surface_refine=surface)
         tracked.finish()
         source.close()
