@@ -149,3 +149,37 @@ def test_time_varying_global_merge_and_stream_are_selectable(figure):
     for labels in merged.labels:
         for c in np.unique(glob):
             assert np.unique(labels[glob == c]).size == 1
+
+
+def test_merge_static_bounds_the_union_residual_in_every_frame():
+    """Two halves of a strip move together, then the right half bends in the window's last
+    frame only: averaged over the window's 4 frames the union's extra residual is a
+    quarter of the last frame's, so the average alone would merge them. The per-frame
+    bound (``WORST_FRAME_FACTOR`` times the tolerance) keeps them apart, and lets them
+    merge once the tolerance covers the last frame."""
+    from rigidseg.evaluation import best_rigid_motions
+    from meshes import grid_strip
+
+    v, f = grid_strip(nx=30, ny=4)
+    edges = mesh_edges(f)
+    mean_edge = float(np.linalg.norm(v[edges[:, 0]] - v[edges[:, 1]], axis=1).mean())
+    parts = (v[:, 0] > 0.5).astype(np.int64)
+    bent = v.copy()
+    angle = 0.02  # about the seam, in the strip's plane's normal direction
+    right = parts == 1
+    dx = bent[right, 0] - 0.5
+    bent[right, 0] = 0.5 + dx * np.cos(angle)
+    bent[right, 2] = dx * np.sin(angle)
+    targets = np.concatenate([v, v, v, bent])
+    # the union's rms residual in the last frame, in mean edge lengths (independent fit)
+    r, t = best_rigid_motions(v, bent, np.zeros(len(v), dtype=np.int64))
+    r, t = np.asarray(r).reshape(-1, 3, 3)[0], np.asarray(t).reshape(-1, 3)[0]
+    rms = float(np.sqrt(np.mean(np.sum((v @ r.T + t - bent) ** 2, axis=1)))) / mean_edge
+    k = sq.WORST_FRAME_FACTOR
+    # the average over the window (rms / 2) is within tolerance; the last frame is not
+    tol = rms / (k * 1.05)
+    assert rms / 2 <= tol
+    kept, merges = sq.merge_static(v, targets, parts, edges, 1.25, tol, mean_edge)
+    assert merges == [] and np.array_equal(kept, parts)
+    merged, merges = sq.merge_static(v, targets, parts, edges, 1.25, rms / (k * 0.95), mean_edge)
+    assert len(merges) == 1 and np.unique(merged).size == 1

@@ -137,7 +137,9 @@ class Params:
         costs at most this factor times their two motions (squared residual over the
         window), ...
     window_merge_tolerance : float
-        ... or at most this many mean edge lengths more (rms per vertex and frame).
+        ... or at most this many mean edge lengths more (rms per vertex and frame over the
+        window, and at most 1.5 times that in each frame:
+        ``rigidseg.sequence.WORST_FRAME_FACTOR``).
     fit_rings : int
         Rings of neighbours in each per-vertex rigid fit (1: the paper's one-ring).
         Wider fits average out registration noise on unconstrained sequences (the

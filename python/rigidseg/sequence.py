@@ -146,6 +146,15 @@ def split_by_gain(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, min
             return labels
 
 
+#: merge_static: the union's extra residual in any one frame of the window may exceed the
+#: tolerance by this factor (rms). Measured (time-varying FAE mean / worst frame): at 1.5
+#: wolf smooth 7.2 / 21.4, wolf rigid 0.6 / 7.3, cheburashka smooth 26.5 / 68.7; without
+#: the bound (as at 2.0) 7.9 / 36.7, 1.4 / 32.3, 26.5 / 68.7. The per-frame bound alone
+#: (0.12-0.15, no average) either raised the smooth wolf's mean (10.2% at 0.12) or merged
+#: slow parts of the rigid procedural figure (0.15).
+WORST_FRAME_FACTOR = 1.5
+
+
 def merge_static(reference: np.ndarray, targets: np.ndarray, labels: np.ndarray, edges: np.ndarray,
                  ratio: float, tolerance: float, mean_edge: float) -> Tuple[np.ndarray, List[Tuple[int, int]]]:
     """Merge adjacent clusters that do not move against each other over one window.
@@ -156,8 +165,12 @@ def merge_static(reference: np.ndarray, targets: np.ndarray, labels: np.ndarray,
     adjacent clusters merge when one rigid motion explains their union almost as well as
     their own two motions: the union's cost (squared residual summed over the window's
     frames and vertices) is at most ``ratio`` times the sum of their costs, or exceeds
-    it by at most ``tolerance`` mean edge lengths rms per vertex and frame (which also
-    merges exactly rigid parts, whose costs are zero). The pair adding the least cost per
+    it by at most ``tolerance`` mean edge lengths rms per vertex and frame over the window
+    and by at most ``WORST_FRAME_FACTOR`` times that in each of its frames (which also
+    merges exactly rigid parts, whose costs are zero). The per-frame bound catches parts
+    that start moving against each other in the window's last frame, which the truth
+    separates already and the window's average hid (the smooth wolf's worst frame 36.7%
+    -> 21.4%, the rigid wolf's 32.3% -> 7.3%, means lower). The pair adding the least cost per
     vertex merges first, then costs are re-fitted, until no pair qualifies.
 
     Parameters
@@ -178,8 +191,9 @@ def merge_static(reference: np.ndarray, targets: np.ndarray, labels: np.ndarray,
     from . import _core
 
     labels = np.asarray(labels, dtype=np.int64).copy()
-    frames = max(1, targets.shape[0] // max(1, reference.shape[0]))
-    floor = frames * (tolerance * mean_edge) ** 2
+    n = reference.shape[0]
+    frames = max(1, targets.shape[0] // max(1, n))
+    floor = (tolerance * mean_edge) ** 2  # per vertex and frame
     merges: List[Tuple[int, int]] = []
     while True:
         ids, dense = dense_labels(labels)
@@ -191,17 +205,29 @@ def merge_static(reference: np.ndarray, targets: np.ndarray, labels: np.ndarray,
         # One fit gives both costs: the residual of a cluster paired with itself is its
         # own (moments are additive, so the "union" doubles them and fits the same motion).
         own_pairs = np.repeat(np.arange(len(ids), dtype=np.int64)[:, None], 2, axis=1)
-        msq = np.asarray(_core.cluster_pair_distances(
-            reference, targets, dense, len(ids), np.concatenate([own_pairs, pairs]),
-            np.concatenate([np.zeros((len(ids), 3)), centers]), distance="residual", length_unit=1.0,
-            local_frame=True))
+        all_pairs = np.concatenate([own_pairs, pairs])
+        all_centers = np.concatenate([np.zeros((len(ids), 3)), centers])
         size = np.bincount(dense[dense >= 0], minlength=len(ids)).astype(np.float64)
-        own = size * msq[:len(ids)]
         n_union = size[pairs[:, 0]] + size[pairs[:, 1]]
-        union = n_union * msq[len(ids):]
-        parts = own[pairs[:, 0]] + own[pairs[:, 1]]
+        # frame by frame (each frame's motions are fitted on their own, so the window's
+        # costs are the sums): the tolerance holds in every frame, so that a part that
+        # starts moving in the window's last frame is not averaged away
+        union = np.zeros(len(pairs))
+        parts = np.zeros(len(pairs))
+        worst = np.zeros(len(pairs))
+        for f in range(frames):
+            msq = np.asarray(_core.cluster_pair_distances(
+                reference, np.ascontiguousarray(targets[f * n:(f + 1) * n]), dense, len(ids), all_pairs,
+                all_centers, distance="residual", length_unit=1.0, local_frame=True))
+            own_f = size * msq[:len(ids)]
+            union_f = n_union * msq[len(ids):]
+            parts_f = own_f[pairs[:, 0]] + own_f[pairs[:, 1]]
+            union += union_f
+            parts += parts_f
+            worst = np.maximum(worst, union_f - parts_f)
         extra = union - parts
-        ok = (union <= ratio * parts) | (extra <= n_union * floor)
+        ok = (union <= ratio * parts) | ((extra <= n_union * frames * floor)
+                                         & (worst <= n_union * floor * WORST_FRAME_FACTOR ** 2))
         if not ok.any():
             return labels, merges
         cand = np.flatnonzero(ok)

@@ -22,8 +22,9 @@ partly with its neighbour. Here, instead:
 A cluster never appears; one may vanish when its neighbours explain its vertices better
 (the spurious cluster that registration noise cuts out of a rigid part).
 
-Measured (``bench/bench_unconstrained.py``, and docs/method.md): on the re-meshed
-1500-vertex procedural figure, global FAE 0.19 -> 0.04 and 11 -> 10 clusters.
+Measured (``bench/bench_unconstrained.py``, docs/method.md): on the re-meshed 1500-vertex
+procedural figure with its registration, global FAE 0.22 -> 0.08 worst frame and 11 -> 10
+clusters; re-meshed wolf 29.3% -> 26.0%, horse-gallop 25.3% -> 23.0% (global, mean).
 """
 from __future__ import annotations
 
