@@ -84,7 +84,7 @@ class _TrackedFrames(ArraySequence):
 
         import tempfile
 
-        first = store.topology(0)
+        first = store.edges(0)
         self.faces = first.faces
         # the tracked positions live in a temporary file (memory-mapped): long captures
         # need frames x V_0 x 24 bytes, which the page cache holds only as far as it can
@@ -107,7 +107,7 @@ class _TrackedFrames(ArraySequence):
 
     def _advance(self) -> None:
         k, N, timer = self.done, len(self.keys), self._timer
-        fr = self._store.topology(k)
+        fr = self._store.edges(k)
         with timer("maps"):
             scatter, _, gather, _ = _core.vertex_maps(np.ascontiguousarray(self.tracked[k]), fr.vertices)
         record = {"scatter": scatter, "gather": gather, "edges": fr.edges, "on_edge": fr.on_edge,
@@ -207,7 +207,7 @@ def segment_tracked(seq: MeshSequence, params: Params, progress=None, *, matches
     timer = Timer()
     N = len(seq)
     store = _FrameStore(seq, timer, params.fit_rings)
-    if not np.ptp(store.topology(0).vertices, axis=0).any():
+    if not np.ptp(store.edges(0).vertices, axis=0).any():
         raise InputError(f"{seq.describe(0)}: the mesh is degenerate (all vertices coincide)")
     workers = os.cpu_count() or 1
     source = _PairSource(store, matches, displacements, executor, match_options,

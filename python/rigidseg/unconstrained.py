@@ -141,6 +141,19 @@ class _FrameStore:
                 raise InputError(f"{self.seq.describe(i)}: the mesh has no edges")
         return fr
 
+    def edges(self, i: int) -> _Frame:
+        """The frame with its edges and ``on_edge`` only (no rings of neighbours: the
+        ``track`` method fits no per-vertex motions on the frames themselves)."""
+        fr = self.get(i)
+        if fr.edges is None:
+            with self.timer("topology"):
+                fr.edges = np.asarray(_core.mesh_edges(fr.faces, len(fr.vertices)))
+                fr.on_edge = np.zeros(len(fr.vertices), dtype=bool)
+                fr.on_edge[fr.edges.ravel()] = True
+            if len(fr.edges) == 0:
+                raise InputError(f"{self.seq.describe(i)}: the mesh has no edges")
+        return fr
+
     def drop_below(self, i: int) -> None:
         for j in [j for j in self.frames if j < i]:
             del self.frames[j]
