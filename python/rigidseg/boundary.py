@@ -203,8 +203,7 @@ def _expand(lab: np.ndarray, alpha: int, cost: np.ndarray, edges: np.ndarray, fr
     cols = np.concatenate([np.arange(m), np.full(m, t), bv])
     caps = np.rint(np.concatenate([c1, c0, pair]) * scale).astype(np.int64)
     keep = caps > 0
-    source_side, _ = _core.min_cut_source_side(m + 2, s, t, rows[keep].astype(np.int64),
-                                               cols[keep].astype(np.int64), caps[keep])
+    source_side, _ = _core.min_cut_source_side(m + 2, s, t, rows[keep], cols[keep], caps[keep])
     switch = np.zeros(lab.shape[0], dtype=bool)
     switch[idx[~source_side[:m]]] = True
     return switch
@@ -317,6 +316,22 @@ def _merge_rigid(v, lab, edges, reference, tol_sq):
         lab = _relabel(lab)[0]
 
 
+def expansion_round(lab: np.ndarray, k: int, cost: np.ndarray, edges: np.ndarray, adj: csr_matrix,
+                    lam: float, band: int, valid: np.ndarray) -> np.ndarray:
+    """One round of graph-cut reassignment: an alpha expansion of every cluster 0..k-1 into
+    the ``valid`` vertices within ``band`` rings of it (data ``cost`` ``(n, k)``, Potts
+    weight ``lam`` per cut edge), then every cluster made connected again. ``lab`` is
+    modified in place; the result is returned."""
+    for alpha in range(k):
+        inside = lab == alpha
+        if not inside.any():
+            continue
+        free = _dilate(inside, adj, band) & ~inside & valid
+        if free.any():
+            lab[_expand(lab, alpha, cost, edges, free, lam)] = alpha
+    return enforce_connected(lab, edges, cost)
+
+
 def _total_cost(v, lab, reference) -> float:
     r, t = cluster_motions(v, lab, reference)
     return float(motion_costs(v, r, t, reference)[np.arange(lab.size), lab].sum())
@@ -334,16 +349,9 @@ def _refine_boundaries(v, lab, k, edges, adj, lam, method, iterations, band, ref
             near = (adj @ onehot).toarray() > 0
             near[np.arange(n), lab] = True
             lab = np.argmin(np.where(near, cost, np.inf), axis=1)
+            lab = enforce_connected(lab, edges, cost)
         else:
-            for alpha in range(k):
-                inside = lab == alpha
-                if not inside.any():
-                    continue
-                free = _dilate(inside, adj, band) & ~inside & valid
-                if not free.any():
-                    continue
-                lab[_expand(lab, alpha, cost, edges, free, lam)] = alpha
-        lab = enforce_connected(lab, edges, cost)
+            lab = expansion_round(lab, k, cost, edges, adj, lam, band, valid)
         if int((lab != old).sum()) <= min_moves:
             break
     return lab

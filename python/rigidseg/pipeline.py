@@ -447,18 +447,17 @@ def _merge_per_window(state: ClusterState, read, N: int, edges: np.ndarray, para
         if len(window) >= 2:
             ref = window[0]
             targets = np.concatenate(list(window)[1:], axis=0)
-            labels, merges = merge_static(ref, targets, decide, edges, params.window_merge_ratio,
-                                          params.window_merge_tolerance, mean_edge)
+            _, merges = merge_static(ref, targets, decide, edges, params.window_merge_ratio,
+                                     params.window_merge_tolerance, mean_edge)
             owner = {int(c): int(c) for c in global_ids}  # global cluster -> this frame's cluster
             for keep, gone in merges:
                 for c, o in owner.items():
                     if o == gone:
                         owner[c] = keep
-            if decide is not base:
-                labels = base.copy()
-                for c, o in owner.items():
-                    if o != c:
-                        labels[base == c] = o
+            labels = base.copy()
+            for c, o in owner.items():
+                if o != c:
+                    labels[base == c] = o
             for gone, keep in owner.items():
                 if gone != keep and previous.get(gone, gone) != keep:
                     state.events.append({"frame": k, "key": keys[k], "type": "merge", "cluster": keep,

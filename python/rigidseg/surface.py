@@ -32,10 +32,9 @@ from dataclasses import dataclass
 from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
-from scipy.sparse import coo_matrix
 
 from . import _core
-from .boundary import _adjacency, _dilate, _expand, _relabel, cluster_motions, enforce_connected
+from .boundary import _adjacency, _dilate, _relabel, cluster_motions, expansion_round
 
 __all__ = ["SurfaceFrame", "surface_frame", "refine_on_surfaces"]
 
@@ -183,16 +182,14 @@ def refine_on_surfaces(reference: np.ndarray, faces: np.ndarray, labels: np.ndar
     lam = smoothness * F * mean_edge_sq
     unreachable = F * options.mismatch_cost * 10.0  # a cost the expansions never choose
     motions: Optional[List[Tuple[np.ndarray, np.ndarray]]] = None
-    first = True
     for _ in range(iterations):
         k = int(lab.max()) + 1
+        options.iterations = ICP_ROUNDS if motions is None else ICP_ROUNDS_WARM
         if motions is None:
             stacked = np.stack([ref] + [f.tracked for f in frames])
             r0, t0 = cluster_motions(stacked[:, valid], lab[valid])
             motions = [(r0[i + 1].reshape(k, 9).copy(), t0[i + 1].copy()) for i in range(F)]
         fitted = []
-        options.iterations = ICP_ROUNDS if first else ICP_ROUNDS_WARM
-        first = False
         fit_labels = _fit_subset(lab, k)
         for f, (r, t) in zip(frames, motions):
             fitted.append(_core.fit_surface_motions(ref, normals, fit_labels, f.target, f.tracked, r, t, options))
@@ -206,14 +203,9 @@ def refine_on_surfaces(reference: np.ndarray, faces: np.ndarray, labels: np.ndar
         cost[vs, cs] = total
         cost[~valid] = 0.0
         old = lab.copy()
-        for alpha in range(k):
-            inside = lab == alpha
-            if not inside.any():
-                continue
-            free = _dilate(inside, adj, band) & ~inside & valid
-            if free.any():
-                lab[_expand(lab, alpha, cost, edges, free, lam)] = alpha
-        lab[valid] = enforce_connected(np.where(valid, lab, 0), edges, cost)[valid]
+        # vertices on no face (-1) have no edges: cluster 0 in the round, -1 again after it
+        round_lab = expansion_round(np.where(valid, lab, 0), k, cost, edges, adj, lam, band, valid)
+        lab = np.where(valid, round_lab, -1)
         moved = int((lab != old).sum())
         present = np.unique(lab[valid])
         if present.size < k:  # a cluster vanished: renumber, keep the others' motions

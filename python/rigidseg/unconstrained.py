@@ -130,20 +130,17 @@ class _FrameStore:
         return fr.vertices, fr.faces
 
     def topology(self, i: int) -> _Frame:
-        fr = self.get(i)
+        """The frame with its edges and its ``_core.MeshTopology`` (rings for the fits)."""
+        fr = self.edges(i)
         if fr.topology is None:
             with self.timer("topology"):
                 fr.topology = _core.MeshTopology(fr.faces, len(fr.vertices), self.fit_rings)
-                fr.edges = np.asarray(fr.topology.edges)
-                fr.on_edge = np.zeros(len(fr.vertices), dtype=bool)
-                fr.on_edge[fr.edges.ravel()] = True
-            if len(fr.edges) == 0:
-                raise InputError(f"{self.seq.describe(i)}: the mesh has no edges")
         return fr
 
     def edges(self, i: int) -> _Frame:
         """The frame with its edges and ``on_edge`` only (no rings of neighbours: the
-        ``track`` method fits no per-vertex motions on the frames themselves)."""
+        ``track`` method fits no per-vertex motions on the frames themselves; the edges
+        are those of ``MeshTopology``, ``_core.mesh_edges``)."""
         fr = self.get(i)
         if fr.edges is None:
             with self.timer("topology"):
