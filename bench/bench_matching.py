@@ -1,9 +1,15 @@
 """Matching error on re-meshed horse-gallop: rigidseg's patch registration vs do-nothing,
 rigid ICP (the same code with one rigid level) and Coherent Point Drift (pycpd, on a
 3000-point subsample, if installed). Error = distance from each registered vertex to its
-true point on frame k+1, in mean edge lengths of the re-meshed frame k+1.
+true point on frame k+1, in mean edge lengths of the re-meshed frame k+1; "lost" is the
+share of vertices more than 3 edge lengths off (a part registered onto another one).
+
+Rows ``rigidseg`` (each pair on its own, ``prediction="none"``) and ``rigidseg-predicted``
+(the same pair with the velocity prediction of a sequence: the start predicted from the
+registration of pair k-1, whose time is not counted, as in a sequence it is already paid).
 
     python bench/bench_matching.py --data ../shared/data --pairs 0,10,20,30,40 --out bench_matching.json
+    python bench/bench_matching.py --data ../shared/data --pairs 1:47 --repeats 1   # every pair
 """
 import argparse
 import json
@@ -14,7 +20,7 @@ import numpy as np
 
 from bench_common import machine_info, write_json
 from rigidseg import _core, remesh
-from rigidseg.matching import MatchOptions, match_pair
+from rigidseg.matching import MatchOptions, match_pair, predicted_positions
 from rigidseg.skinning import read_obj
 
 
@@ -34,7 +40,7 @@ def cpd(src, tgt, n=3000, seed=0):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--data", default=os.environ.get("RIGIDSEG_DATA", "../shared/data"))
-    ap.add_argument("--pairs", default="0,10,20,30,40")
+    ap.add_argument("--pairs", default="0,10,20,30,40", help="comma-separated pairs, or START:STOP")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--out", default="bench_matching.json")
     ap.add_argument("--options", default="{}", help="JSON MatchOptions overrides for the rigidseg row")
@@ -42,29 +48,44 @@ def main():
     options = json.loads(a.options)
     files = sorted(os.listdir(os.path.join(a.data, "horse-gallop")))
     files = [os.path.join(a.data, "horse-gallop", f) for f in files if f.endswith(".obj")]
-    methods = {"do-nothing": lambda A, B: A.vertices.copy(),
-               "rigid-icp": lambda A, B: match_pair(A.vertices, A.faces, B.vertices, B.faces,
+    methods = {"do-nothing": lambda A, B, pred: A.vertices.copy(),
+               "rigid-icp": lambda A, B, pred: match_pair(A.vertices, A.faces, B.vertices, B.faces,
                                                     MatchOptions(patch_radii=(0.0,), iterations_per_level=20, threads=1)).registered,
-               "rigidseg": lambda A, B: match_pair(A.vertices, A.faces, B.vertices, B.faces, MatchOptions(**{"threads": 1, **options})).registered}
+               "rigidseg": lambda A, B, pred: match_pair(A.vertices, A.faces, B.vertices, B.faces,
+                                                   MatchOptions(**{"threads": 1, "prediction": "none", **options})).registered,
+               "rigidseg-predicted": lambda A, B, pred: match_pair(A.vertices, A.faces, B.vertices, B.faces,
+                                                             MatchOptions(**{"threads": 1, **options}),
+                                                             predicted=pred).registered}
     try:
         import pycpd  # noqa: F401
-        methods["pycpd-3000"] = lambda A, B: cpd(A.vertices, B.vertices)
+        methods["pycpd-3000"] = lambda A, B, pred: cpd(A.vertices, B.vertices)
     except ImportError:
         pass
     errs = {m: [] for m in methods}
     secs = {m: [] for m in methods}
-    for k in [int(x) for x in a.pairs.split(",")]:
+    if ":" in a.pairs:
+        start, stop = (int(x) for x in a.pairs.split(":"))
+        pairs = list(range(start, min(stop, len(files) - 1)))
+    else:
+        pairs = [int(x) for x in a.pairs.split(",")]
+    for k in pairs:
         v0, f = read_obj(files[k])
         v1, _ = read_obj(files[k + 1])
         A = remesh.retriangulate(v0, f, int(1.1 * len(v0)), seed=k)
         B = remesh.retriangulate(v1, f, int(0.9 * len(v0)), seed=1000 + k)
+        predicted = None
+        if k > 0:  # the previous pair of a sequence, registered on its own, predicts this one
+            vp, _ = read_obj(files[k - 1])
+            P = remesh.retriangulate(vp, f, len(v0), seed=2000 + k)
+            predicted = predicted_positions(A.vertices, match_pair(P.vertices, P.faces, A.vertices, A.faces,
+                                                                     MatchOptions(threads=1, prediction="none")))
         truth = remesh.true_positions(A, v1, f)
         e = remesh.mean_edge_length(B.vertices, B.faces)
         for name, fn in methods.items():
             ts = []
             for _ in range(a.repeats if name != "pycpd-3000" else 1):
                 t0 = time.perf_counter()
-                x = fn(A, B)
+                x = fn(A, B, predicted)
                 ts.append(time.perf_counter() - t0)
             secs[name].append(float(np.median(ts)))
             errs[name].append(np.linalg.norm(x - truth, axis=1) / e)
@@ -72,14 +93,18 @@ def main():
     for name in methods:
         d = np.concatenate(errs[name])
         rows[name] = {"median": float(np.median(d)), "p90": float(np.percentile(d, 90)),
+                      "lost": float(np.mean(d > 3.0)),
+                      "worst_pair_lost": float(max(np.mean(x > 3.0) for x in errs[name])),
                       "seconds_per_pair": float(np.median(secs[name]))}
     info = {"machine": machine_info(), "pairs": a.pairs, "repeats": a.repeats, "options": options,
             "omp_num_threads": os.environ.get("OMP_NUM_THREADS")}
     write_json(a.out, {"info": info, "results": rows})
     print(json.dumps(info))
-    print(f"{'method':<12} {'median':>8} {'p90':>8} {'s/pair':>8}   (mean edge lengths of frame k+1)")
+    print(f"{'method':<19} {'median':>8} {'p90':>8} {'lost %':>7} {'worst %':>8} {'s/pair':>8}"
+          "   (mean edge lengths of frame k+1; lost: > 3 of them, worst: the worst pair's)")
     for name, r in rows.items():
-        print(f"{name:<12} {r['median']:8.3f} {r['p90']:8.3f} {r['seconds_per_pair']:8.3f}")
+        print(f"{name:<19} {r['median']:8.3f} {r['p90']:8.3f} {100 * r['lost']:7.2f} "
+              f"{100 * r['worst_pair_lost']:8.2f} {r['seconds_per_pair']:8.3f}")
 
 
 if __name__ == "__main__":

@@ -12,11 +12,15 @@ Datasets (every frame re-triangulated on its own by ``rigidseg.remesh.retriangul
   unconstrained run, both against the truth carried through the re-meshing.
 
 Both modes, default parameters, each unconstrained method of ``--methods`` (``track``, the
-default, with its surface-refined boundaries; ``track-tracked``, the same on the tracked
-trajectories' boundaries only; ``transfer``, the paper's loop) on the same registrations (computed once per
-dataset). Speed: whole time-varying pipeline (registration in the executor +
+default, with its surface-refined boundaries and the velocity-predicted registration;
+``track-independent``, the same with the pairs registered independently, the paper's
+registration; ``track-tracked``, the default on the tracked trajectories' boundaries
+only; ``transfer``, the paper's loop), the registrations computed once per dataset and
+set of options. Speed: whole time-varying pipeline (registration in the executor +
 segmentation) on a 15k-vertex unconstrained sequence (horse frames re-triangulated at 15k
-vertices), frames per second, median of ``--repeats``, per method.
+vertices), frames per second, median of ``--repeats``, per method; ``--speed-frames``
+takes a comma-separated list of sequence lengths (the default 12,36: the whole-sequence
+stage is a fixed cost, so short sequences run slower per frame).
 
     python bench/bench_unconstrained.py --data ../shared/data
     python bench/bench_unconstrained.py --horse-frames 0:12 --speed-frames 8 --repeats 1
@@ -60,40 +64,56 @@ def summary(fae):
 
 MATCH_OPTIONS = {}  # --match-options: MatchOptions overrides for the unconstrained runs
 PARAMS = {}  # --params: Params overrides for the unconstrained runs
-METHODS = ["track", "track-tracked", "transfer"]  # --methods
-#: what each method name runs: ``track`` (default: surface-refined boundaries), the same
-#: on the tracked trajectories' boundaries only, and the paper's loop
+METHODS = ["track", "track-independent", "track-tracked", "transfer"]  # --methods
+#: what each method name runs: ``track`` (default: surface-refined boundaries, pairs
+#: registered with the velocity prediction), the same with independent pairs (the
+#: paper's registration, ``prediction="none"``), the same on the tracked trajectories'
+#: boundaries only, and the paper's loop
 METHOD_PARAMS = {
     "track": {"unconstrained_method": "track", "unconstrained_boundaries": "surface"},
+    "track-independent": {"unconstrained_method": "track", "unconstrained_boundaries": "surface"},
     "track-tracked": {"unconstrained_method": "track", "unconstrained_boundaries": "tracked"},
     "transfer": {"unconstrained_method": "transfer"},
 }
+#: MatchOptions of a method on top of --match-options
+METHOD_MATCH = {"track-independent": {"prediction": "none"}}
 
 
-def match_once(unc, log, name):
-    """The registrations of a dataset, shared by its unconstrained runs."""
-    from rigidseg.matching import MatchOptions, match_sequence
+class Registrations:
+    """The registrations of a dataset, computed once per set of MatchOptions and shared by
+    the unconstrained runs that use them."""
 
-    t0 = time.perf_counter()
-    ms = match_sequence(unc, MatchOptions(**MATCH_OPTIONS))
-    log(f"{name}: {len(ms)} pairs registered in {time.perf_counter() - t0:.1f} s")
-    return ms
+    def __init__(self, unc, log, name):
+        self.unc, self.log, self.name, self.cache = unc, log, name, {}
+
+    def __call__(self, method):
+        from rigidseg.matching import MatchOptions, match_sequence
+
+        options = {**MATCH_OPTIONS, **METHOD_MATCH.get(method, {})}
+        key = json.dumps(options, sort_keys=True)
+        if key not in self.cache:
+            t0 = time.perf_counter()
+            self.cache[key] = match_sequence(self.unc, MatchOptions(**options))
+            self.log(f"{self.name}: {len(self.cache[key])} pairs registered ({options or 'defaults'}) "
+                     f"in {time.perf_counter() - t0:.1f} s")
+        return self.cache[key]
 
 
-def run(seq, **kw):
+def run(seq, method=None, **kw):
     import rigidseg
     from rigidseg.matching import MatchOptions
 
     if "faces" not in kw:  # unconstrained runs only
-        if MATCH_OPTIONS and "matches" not in kw:
-            kw["match_options"] = MatchOptions(**MATCH_OPTIONS)
-        kw = {**kw, **PARAMS}
+        options = {**MATCH_OPTIONS, **METHOD_MATCH.get(method, {})}
+        if options and "matches" not in kw:
+            kw["match_options"] = MatchOptions(**options)
+        kw = {**kw, **METHOD_PARAMS.get(method, {}), **PARAMS}
     t0 = time.perf_counter()
     seg = rigidseg.segment(seq, **kw)
     return seg, time.perf_counter() - t0
 
 
-def bench_horse(data, frames_sel, log):
+def bench_horse(data, frames_sel, log, seed=1):
     from rigidseg import remesh
     from rigidseg.io import load_sequence
 
@@ -101,18 +121,18 @@ def bench_horse(data, frames_sel, log):
     V = np.stack([seq.read(i)[0] for i in range(len(seq))])
     F = seq.read(0)[1]
     t0 = time.perf_counter()
-    frs = remeshed(V, F, seed=1)
-    log(f"horse-gallop: {len(frs)} frames re-meshed in {time.perf_counter() - t0:.1f} s")
+    frs = remeshed(V, F, seed=seed)
+    log(f"horse-gallop: {len(frs)} frames re-meshed (seed {seed}) in {time.perf_counter() - t0:.1f} s")
     unc = [(fr.vertices, fr.faces) for fr in frs]
-    ms = match_once(unc, log, "horse-gallop")
+    registrations = Registrations(unc, log, "horse-gallop")
     rows = []
     for mode in ("global", "time-varying"):
         dyn, t_dyn = run(V, faces=F, mode=mode)
         ref = [remesh.carry_labels(fr, dyn.labels[k], F) for k, fr in enumerate(frs)]
         for method in METHODS:
-            seg, t_unc = run(unc, mode=mode, matches=ms, **METHOD_PARAMS[method])
+            seg, t_unc = run(unc, method, mode=mode, matches=registrations(method))
             fae = fae_frames(seg.labels, ref)
-            rows.append({"dataset": "horse-gallop", "mode": mode, "method": method, "frames": len(frs),
+            rows.append({"dataset": "horse-gallop", "mode": mode, "method": method, "seed": seed, "frames": len(frs),
                          "vertices": int(np.mean([len(v) for v, _ in unc])),
                          "dynamic": {"clusters": float(np.mean(dyn.num_clusters)), "seconds": t_dyn,
                                      "fae_worst": None, "fae_mean": None},
@@ -124,7 +144,7 @@ def bench_horse(data, frames_sel, log):
     return rows
 
 
-def bench_skinned(data, name, log):
+def bench_skinned(data, name, log, seed=2):
     from rigidseg import remesh
     from rigidseg.skinning import make_animation
     from rigidseg.truth import ground_truth
@@ -132,17 +152,17 @@ def bench_skinned(data, name, log):
     character, poses = name.split("/")
     anim = make_animation(data / "skinned" / character, poses)
     gt = ground_truth(anim.vertices, anim.transforms, anim.faces, anim.smooth_weights, anim.bones, oracle=False)
-    frs = remeshed(anim.vertices, anim.faces, seed=2)
+    frs = remeshed(anim.vertices, anim.faces, seed=seed)
     unc = [(fr.vertices, fr.faces) for fr in frs]
-    ms = match_once(unc, log, name)
+    registrations = Registrations(unc, log, name)
     rows = []
     for mode in ("global", "time-varying"):
         truth = [gt.global_labels] * len(frs) if mode == "global" else list(gt.tv_labels)
         dyn, t_dyn = run(anim.vertices, faces=anim.faces, mode=mode)
         carried = [remesh.carry_labels(fr, truth[k], anim.faces) for k, fr in enumerate(frs)]
         for method in METHODS:
-            seg, t_unc = run(unc, mode=mode, matches=ms, **METHOD_PARAMS[method])
-            rows.append({"dataset": name, "mode": mode, "method": method, "frames": len(frs),
+            seg, t_unc = run(unc, method, mode=mode, matches=registrations(method))
+            rows.append({"dataset": name, "mode": mode, "method": method, "seed": seed, "frames": len(frs),
                          "vertices": int(np.mean([len(v) for v, _ in unc])),
                          "dynamic": {"clusters": float(np.mean(dyn.num_clusters)), "seconds": t_dyn,
                                      **summary(fae_frames(dyn.labels, truth))},
@@ -168,7 +188,7 @@ def bench_speed(data, n_frames, size, repeats, log):
     for method in METHODS:
         secs, stages = [], []
         for _ in range(repeats):
-            seg, t = run(unc, mode="time-varying", **METHOD_PARAMS[method])
+            seg, t = run(unc, method, mode="time-varying")
             secs.append(t)
             stages.append(seg.timings)
         med = float(np.median(secs))
@@ -202,8 +222,13 @@ def main(argv=None) -> int:
                     help="comma-separated CHARACTER/POSES, or 'off'")
     ap.add_argument("--methods", default=",".join(METHODS),
                     help=f"unconstrained methods to run, comma-separated, of {sorted(METHOD_PARAMS)}")
-    ap.add_argument("--speed-frames", type=int, default=12, help="frames of the 15k-vertex speed run (0: skip)")
+    ap.add_argument("--speed-frames", default="12,36",
+                    help="comma-separated frame counts of the 15k-vertex speed runs (0: skip)")
     ap.add_argument("--speed-vertices", type=int, default=15000)
+    ap.add_argument("--seeds", default="",
+                    help="comma-separated re-meshing seeds of the quality rows, each dataset re-meshed once "
+                         "per seed, with a mean over seeds (default: horse 1, skinned 2). FAE moves by "
+                         "several points between re-meshings, so compare methods over several seeds")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--json", default=str(HERE / "results" / "unconstrained.json"))
     ap.add_argument("--params", default="{}", help="JSON Params overrides for the unconstrained runs")
@@ -230,17 +255,36 @@ def main(argv=None) -> int:
         return 2
     log = lambda text: print(text, flush=True)  # noqa: E731
     print(format_rows([]), flush=True)
-    rows = bench_horse(data, args.horse_frames, log) if args.horse_frames != "off" else []
-    if args.skinned != "off":
-        for name in args.skinned.split(","):
-            rows += bench_skinned(data, name, log)
-    speed = bench_speed(data, args.speed_frames, args.speed_vertices, args.repeats, log) if args.speed_frames else None
+    seeds = [int(x) for x in args.seeds.split(",") if x]
+    rows = []
+    for seed in seeds or [None]:
+        if args.horse_frames != "off":
+            rows += bench_horse(data, args.horse_frames, log, *([seed] if seed is not None else []))
+        if args.skinned != "off":
+            for name in args.skinned.split(","):
+                rows += bench_skinned(data, name, log, *([seed] if seed is not None else []))
+    lengths = [int(x) for x in args.speed_frames.split(",") if int(x) > 0]
+    speed = {str(n): bench_speed(data, n, args.speed_vertices, args.repeats, log) for n in lengths} or None
     print()
     print(format_rows(rows))
-    for method, sp in (speed or {}).items():
-        print(f"\nspeed ({method}): {sp['frames']} frames x {sp['vertices']} vertices, time-varying, whole pipeline: "
-              f"{sp['frames_per_second']:.2f} frames/s (median of {args.repeats}: {sp['median_seconds']:.1f} s); "
-              f"stages of the last run {sp['stages_last_run']}")
+    if len(seeds) > 1:
+        print(f"\nmean over seeds {seeds} (unconstrained FAE worst/mean, %):")
+        groups = {}
+        for r in rows:
+            groups.setdefault((r["dataset"], r["mode"], r["method"]), []).append(r["unconstrained"])
+        for (dataset, mode, method), us in groups.items():
+            worst = np.mean([u["fae_worst"] for u in us])
+            mean = np.mean([u["fae_mean"] for u in us])
+            spread = np.ptp([u["fae_mean"] for u in us])
+            print(f"  {dataset:<22} {mode:<12} {method:<17} {100 * worst:5.1f}/{100 * mean:5.1f} "
+                  f"(mean's range over seeds {100 * spread:.1f})")
+    for n, runs in (speed or {}).items():
+        peer = runs.get("track-independent")
+        for method, sp in runs.items():
+            ratio = f", {sp['frames_per_second'] / peer['frames_per_second']:.2f}x track-independent" if peer else ""
+            print(f"\nspeed ({method}, {n} frames): {sp['frames']} frames x {sp['vertices']} vertices, time-varying, "
+                  f"whole pipeline: {sp['frames_per_second']:.2f} frames/s (median of {args.repeats}: "
+                  f"{sp['median_seconds']:.1f} s{ratio}); stages of the last run {sp['stages_last_run']}")
     out = {"machine": machine_info(), "match_options": MATCH_OPTIONS, "params": PARAMS, "horse_frames": args.horse_frames, "rows": rows, "speed": speed}
     print(f"\nmachine: {out['machine']}\nwritten {write_json(args.json, out)}")
     return 0

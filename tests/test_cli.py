@@ -119,6 +119,12 @@ def test_differing_connectivity_and_window(tmp_path):
                    "unconstrained_boundaries", "icp")
     one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--sequence-refine", "magic"),
                    "sequence_refine")
+    # argparse's own errors are one line too
+    one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--prediction", "linear"),
+                   "--prediction", "linear")
+    one_line_error(run_cli("match", ok, "--out", tmp_path / "o", "--prediction", "linear"),
+                   "rigidseg match", "--prediction", "linear")
+    one_line_error(run_cli("segment", ok), "--out")
 
 
 def test_non_triangle_faces_that_cannot_be_triangulated(tmp_path):

@@ -95,6 +95,108 @@ def test_registration_starts_from_initial_positions():
         _core.register_meshes(vs, fs, vt, ft, options, truth[:10])
 
 
+def two_ellipsoids(a, b):
+    v, f = ellipsoid(12, 24)
+    return np.concatenate([v + a, v + b]), np.concatenate([f, f + len(v)])
+
+
+def test_velocity_prediction_keeps_a_fast_part_in_its_own_place():
+    """An ellipsoid moving 2.2 units per frame, past a still one: in the second pair the
+    moving one starts right above the still one and, registered alone, is pulled onto it;
+    the prediction from the first pair's motion puts it where it goes."""
+    decoy = np.array([2.2, -0.8, 0.0])
+    frames = [two_ellipsoids(np.array([2.2 * i, 0.0, 0.0]), decoy) for i in range(3)]
+
+    def errors(prediction):
+        ms = list(matching.iter_matches(frames, matching.MatchOptions(prediction=prediction)))
+        return [np.linalg.norm(m.registered - frames[k + 1][0], axis=1) for k, m in enumerate(ms)], ms
+
+    alone, _ = errors("none")
+    chained, ms = errors("velocity")
+    assert np.median(alone[1]) > 0.2  # the failure the prediction is for
+    assert max(e.max() for e in chained) < 1e-2
+    assert [m.used_prediction for m in ms] == [False, True]  # pair 0 has no prediction
+
+
+def test_a_wrong_prediction_is_not_kept():
+    vs, fs = ellipsoid(12, 24)
+    vt, ft = ellipsoid(10, 20, phase=1.0)
+    vt = vt @ rotation(0.2, [0, 0, 1]).T
+    plain = matching.match_pair(vs, fs, vt, ft)
+    wrong = matching.match_pair(vs, fs, vt, ft, predicted=vs + [3.0, 0.0, 0.0])
+    assert not plain.used_prediction and not wrong.used_prediction
+    np.testing.assert_array_equal(wrong.registered, plain.registered)
+    good = matching.match_pair(vs, fs, vt, ft, predicted=plain.registered)
+    assert good.used_prediction
+    with pytest.raises(InputError, match=r"predicted positions .* shape \(290, 3\), got \(10, 3\)"):
+        matching.match_pair(vs, fs, vt, ft, predicted=vs[:10])
+    with pytest.raises(InputError, match="prediction must be one of"):
+        matching.match_pair(vs, fs, vt, ft, matching.MatchOptions(prediction="linear"))
+
+
+def test_a_registration_in_two_stages_computes_what_one_call_computes():
+    """The chain's coarse stage (up to the first non-rigid level) continued by its fine
+    stage from the coarse result equals one registration, with or without a prediction."""
+    import dataclasses
+
+    from rigidseg.registration_chain import split_levels
+
+    decoy = np.array([2.2, -0.8, 0.0])
+    (vs, fs), (vt, ft) = two_ellipsoids(np.array([2.2, 0, 0]), decoy), two_ellipsoids(np.array([4.4, 0, 0]), decoy)
+    vt = vt @ rotation(0.1, [0, 0, 1]).T
+    opts = dataclasses.asdict(matching.MatchOptions(threads=1))
+    coarse, fine = split_levels(opts["patch_radii"])
+    for predicted in (None, vt):
+        whole = matching._register_job(vs, fs, vt, ft, opts, predicted)
+        first = matching._register_job(vs, fs, vt, ft, dict(opts, patch_radii=coarse), predicted, None, True)
+        second = matching._register_job(vs, fs, vt, ft, dict(opts, patch_radii=fine), None, first["registered"])
+        np.testing.assert_array_equal(second["registered"], whole["registered"])
+        np.testing.assert_array_equal(second["backward"], whole["backward"])
+        np.testing.assert_array_equal(first["backward"], _core.vertex_maps(first["registered"], vt)[2])
+        assert first["used_prediction"] == whole["used_prediction"] == (predicted is not None)
+
+
+def test_predicted_chain_passes_coarse_results_on_and_reports_errors():
+    """The chain's bookkeeping with a stand-in job: each coarse stage gets the previous
+    coarse result's displacement as its prediction, each fine stage its own coarse result
+    as its start, and a failing stage raises at its pair (no hang)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from rigidseg.registration_chain import PredictedChain, split_levels
+
+    assert split_levels((0.0, 0.2, 0.1)) == ((0.0, 0.2), (0.1,))
+    assert split_levels((0.1,)) == ((0.1,), ())
+    assert split_levels((0.0,)) is None
+    calls = []
+
+    def job(sv, sf, tv, tf, options, predicted, initial, coarse_stage=False):
+        stage = options["stage"]
+        calls.append((stage, predicted is not None, initial is not None))
+        if stage == "coarse" and float(sv[0, 0]) == 2.0:
+            raise ValueError("frame 2 cannot be registered")
+        start = predicted if predicted is not None else sv
+        out = (initial if initial is not None else start) + (0.5 if stage == "coarse" else 0.25)
+        return {"registered": out, "forward": None, "backward": np.arange(len(tv)), "seconds": 1.0,
+                "used_prediction": predicted is not None}
+
+    meshes = [(np.full((4, 3), float(i)), np.zeros((1, 3), dtype=np.int64)) for i in range(4)]
+    with ThreadPoolExecutor(2) as ex:
+        chain = PredictedChain(ex, job, {"stage": "coarse"}, {"stage": "fine"})
+        for i, m in enumerate(meshes):
+            chain.offer(i, m)
+        first = chain.result(0)
+        np.testing.assert_allclose(first["registered"], 0.75)  # 0 + coarse 0.5 + fine 0.25
+        assert first["seconds"] == 2.0 and not first["used_prediction"]
+        second = chain.result(1)
+        # prediction for frame 1: its vertices (1) moved by pair 0's coarse displacement (0.5)
+        np.testing.assert_allclose(second["registered"], 1.0 + 0.5 + 0.5 + 0.25)
+        assert second["used_prediction"]
+        with pytest.raises(ValueError, match="frame 2"):
+            chain.result(2)
+        chain.close()
+    assert ("fine", False, True) in calls and ("coarse", True, False) in calls
+
+
 def test_maps_are_complete_valid_indices():
     vs, fs = ellipsoid(12, 24)
     vt, ft = ellipsoid(10, 20, phase=1.0)

@@ -306,14 +306,18 @@ def test_parts_that_fuse_and_separate_keep_two_clusters(mode, method, fused):
 
 
 # --------------------------------------------------------------------------- executors
-def test_dask_local_cluster_gives_the_local_labels(figure_sequence):
+@pytest.mark.parametrize("prediction", ["velocity", "none"])
+def test_dask_local_cluster_gives_the_local_labels(figure_sequence, prediction):
+    """Both registration schedules on a Dask executor: independent pairs, and the chain of
+    predicted coarse stages driven by the futures' completion callbacks."""
     distributed = pytest.importorskip("distributed")
     seq = figure_sequence["seq"][:6]
     params = rigidseg.Params(sequence="unconstrained")
-    local = rigidseg.segment(seq, params=params)
+    options = matching.MatchOptions(prediction=prediction)
+    local = rigidseg.segment(seq, params=params, match_options=options)
     with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
                                   dashboard_address=None) as cluster, distributed.Client(cluster) as client:
-        remote = rigidseg.segment(seq, params=params, executor=client.get_executor())
+        remote = rigidseg.segment(seq, params=params, executor=client.get_executor(), match_options=options)
     for a, b in zip(local.labels, remote.labels):
         assert np.array_equal(a, b)
     assert local.events == remote.events
@@ -436,6 +440,12 @@ def test_cli_match_options_change_the_registration(small_folder, tmp_path):
     assert not np.allclose(pa[0].registered, matching.load_matches(c, seq)[0].registered)
     bad = run_cli("match", small_folder, "--out", tmp_path / "d", "--robust-rigidity", "-2")
     assert bad.returncode == 2 and "robust_rigidity" in bad.stderr and len(bad.stderr.strip().splitlines()) == 1
+    for prediction in ("none", "velocity"):  # the CLI's registrations are the library's
+        out = tmp_path / f"p-{prediction}"
+        assert run_cli("match", small_folder, "--out", out, "--frames", "0:3", "--prediction", prediction).returncode == 0
+        lib = matching.match_sequence(seq, matching.MatchOptions(threads=1, prediction=prediction))
+        for x, y in zip(matching.load_matches(out, seq), lib):
+            np.testing.assert_array_equal(x.registered, y.registered)
 
 
 def test_unconstrained_eigengap_threshold_governs_the_unconstrained_splits(figure_sequence):

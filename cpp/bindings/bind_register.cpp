@@ -60,6 +60,7 @@ void bind_register(py::module_& m) {
       .def_readwrite("max_distance_factor", &RegisterOptions::max_distance_factor)
       .def_readwrite("samples_per_patch", &RegisterOptions::samples_per_patch)
       .def_readwrite("min_samples", &RegisterOptions::min_samples)
+      .def_readwrite("last_level_uses_every_vertex", &RegisterOptions::last_level_uses_every_vertex)
       .def_readwrite("tolerance_edges", &RegisterOptions::tolerance_edges)
       .def_readwrite("damping", &RegisterOptions::damping)
       .def_readwrite("direct_max_patches", &RegisterOptions::direct_max_patches)
@@ -72,14 +73,15 @@ void bind_register(py::module_& m) {
       "register_meshes",
       [](const Eigen::Ref<const RowMatrixX3d>& sv, const Eigen::Ref<const RowMatrixX3i>& sf,
          const Eigen::Ref<const RowMatrixX3d>& tv, const Eigen::Ref<const RowMatrixX3i>& tf,
-         const RegisterOptions& options, const py::object& initial) {
+         const RegisterOptions& options, const py::object& initial, const py::object& predicted) {
         RegisterResult r;
-        RowMatrixX3d start;
-        const bool has_start = !initial.is_none();
+        RowMatrixX3d start, guess;
+        const bool has_start = !initial.is_none(), has_guess = !predicted.is_none();
         if (has_start) start = initial.cast<RowMatrixX3d>();
+        if (has_guess) guess = predicted.cast<RowMatrixX3d>();
         {
           py::gil_scoped_release release;
-          r = register_meshes(sv, sf, tv, tf, options, has_start ? &start : nullptr);
+          r = register_meshes(sv, sf, tv, tf, options, has_start ? &start : nullptr, has_guess ? &guess : nullptr);
         }
         py::list levels;
         for (const auto& l : r.levels) {
@@ -99,14 +101,20 @@ void bind_register(py::module_& m) {
         out["mean_edge_length"] = r.mean_edge_length;
         out["converged"] = r.converged;
         out["message"] = r.message;
+        out["used_prediction"] = r.used_prediction;
+        out["start_distance"] = r.start_distance;
+        out["prediction_distance"] = r.prediction_distance;
         return out;
       },
       py::arg("source_vertices"), py::arg("source_faces"), py::arg("target_vertices"),
       py::arg("target_faces"), py::arg("options") = RegisterOptions(), py::arg("initial") = py::none(),
+      py::arg("predicted") = py::none(),
       "Non-rigid patch registration of the source mesh onto the target (Cagniart et al. 2010), "
-      "optionally from the source's current positions `initial` (Vs,3) (template tracking); "
+      "optionally from the source's current positions `initial` (Vs,3) (template tracking) and "
+      "with a second, predicted start `predicted` (Vs,3) kept when it covers the target better; "
       "returns a dict with 'registered' (Vs,3), 'patch_of_vertex', 'patch_transforms' (P,16), "
-      "'levels', 'mean_edge_length', 'converged', 'message'.");
+      "'levels', 'mean_edge_length', 'converged', 'message', 'used_prediction', "
+      "'start_distance', 'prediction_distance'.");
   m.def("vertex_normals", &vertex_normals, py::arg("vertices"), py::arg("faces"),
         py::call_guard<py::gil_scoped_release>(), "Area-weighted unit vertex normals (V,3).");
   m.def(

@@ -352,7 +352,8 @@ RegisterResult register_meshes(const Eigen::Ref<const RowMatrixX3d>& xs,
                                const Eigen::Ref<const RowMatrixX3i>& fs,
                                const Eigen::Ref<const RowMatrixX3d>& xt,
                                const Eigen::Ref<const RowMatrixX3i>& ft,
-                               const RegisterOptions& opt, const RowMatrixX3d* initial) {
+                               const RegisterOptions& opt, const RowMatrixX3d* initial,
+                               const RowMatrixX3d* predicted) {
   if (xs.rows() < 1 || xt.rows() < 1)
     throw std::invalid_argument("register_meshes needs #Vs >= 1 and #Vt >= 1, got " +
                                 std::to_string(xs.rows()) + " and " + std::to_string(xt.rows()));
@@ -372,6 +373,9 @@ RegisterResult register_meshes(const Eigen::Ref<const RowMatrixX3d>& xs,
   if (initial != nullptr && (initial->rows() != xs.rows() || !initial->allFinite()))
     throw std::invalid_argument("register_meshes: initial positions must be finite, one row per source vertex (" +
                                 std::to_string(xs.rows()) + "), got " + std::to_string(initial->rows()));
+  if (predicted != nullptr && (predicted->rows() != xs.rows() || !predicted->allFinite()))
+    throw std::invalid_argument("register_meshes: predicted positions must be finite, one row per source vertex (" +
+                                std::to_string(xs.rows()) + "), got " + std::to_string(predicted->rows()));
 
 #ifdef _OPENMP
   const int saved_threads = omp_get_max_threads();
@@ -398,23 +402,26 @@ RegisterResult register_meshes(const Eigen::Ref<const RowMatrixX3d>& xs,
 
   RegisterResult result;
   result.mean_edge_length = stats.mean_edge;
-  // blended positions after the previous level (the first level fits its patches to them)
-  RowMatrixX3d current = initial != nullptr ? *initial : RowMatrixX3d(xs);
   const int num_levels = static_cast<int>(opt.patch_radii.size());
-  Level L;
-  PatchState s;
-
-  for (int lev = 0; lev < num_levels; ++lev) {
+  // patch radius of a level; infinite for a rigid level (one patch per component)
+  auto level_radius = [&](int lev) {
     const double f = opt.patch_radii[static_cast<size_t>(lev)];
-    const bool rigid_level = !(f > 0.0) || f >= 1e6;
-    const double radius = rigid_level ? std::numeric_limits<double>::infinity()
-                                      : std::max(f * scale, opt.min_radius_edges * edge_len);
-    L = build_level(xs, edges, adjacency, radius);
-    s = fit_patches(xs, current, L);
+    const bool rigid = !(f > 0.0) || f >= 1e6;
+    return rigid ? std::numeric_limits<double>::infinity() : std::max(f * scale, opt.min_radius_edges * edge_len);
+  };
+
+  // One level of the coarse-to-fine ICP: the patches of L fitted to `start`, then the ICP
+  // iterations. Leaves the patch transforms in s and the statistics in ls; returns the
+  // blended positions.
+  auto run_level = [&](int lev, const Level& L, const RowMatrixX3d& start, PatchState& s,
+                       RegisterLevelStats& ls) -> RowMatrixX3d {
+    const double radius = L.radius;
+    const bool rigid_level = std::isinf(radius);
+    s = fit_patches(xs, start, L);
     const Index P = L.num_patches;
     const double level_len = rigid_level ? diag : radius;
     const double max_dist_sq = std::pow(opt.max_distance_factor * level_len, 2);
-    const bool finest = lev == num_levels - 1;
+    const bool finest = lev == num_levels - 1 && opt.last_level_uses_every_vertex;
     const Index nsamp = std::max(opt.min_samples, opt.samples_per_patch * P);
     const std::vector<Index> src_samples = finest ? stride_samples(Vs, Vs) : stride_samples(Vs, nsamp);
     const Index tsamp = static_cast<Index>(std::llround(static_cast<double>(src_samples.size()) *
@@ -433,7 +440,7 @@ RegisterResult register_meshes(const Eigen::Ref<const RowMatrixX3d>& xs,
     nthreads = omp_get_max_threads();
 #endif
     std::vector<Accumulator> accs(static_cast<size_t>(nthreads));
-    RegisterLevelStats ls;
+    ls = RegisterLevelStats();
     ls.radius = radius;
     ls.num_patches = P;
 
@@ -630,7 +637,60 @@ RegisterResult register_meshes(const Eigen::Ref<const RowMatrixX3d>& xs,
       if (!result.converged) break;
       if (move < opt.tolerance_edges * edge_len) break;
     }
-    current = blend(xs, L, s, opt.blend_sigma * (rigid_level ? diag : radius));
+    return blend(xs, L, s, opt.blend_sigma * (rigid_level ? diag : radius));
+  };
+
+  // How well positions y of the source cover the target: mean distance from y to the
+  // nearest target vertex plus mean distance from the target vertices to the nearest of
+  // y. A part registered onto the wrong limb lies on the surface (small first term) but
+  // leaves the true limb's target vertices far from every registered vertex.
+  // Both terms on min_samples evenly strided vertices (the same for every candidate): a
+  // comparison, not a measurement, and a lost limb spans far more vertices than the stride.
+  const std::vector<Index> cover_src = stride_samples(Vs, opt.min_samples);
+  const std::vector<Index> cover_tgt = stride_samples(Vt, opt.min_samples);
+  auto coverage_distance = [&](const RowMatrixX3d& y) {
+    RowMatrixX3d ys(static_cast<Index>(cover_src.size()), 3);
+    for (size_t i = 0; i < cover_src.size(); ++i) ys.row(static_cast<Index>(i)) = y.row(cover_src[i]);
+    const KdTree tree(ys);
+    double to_target = 0.0, to_source = 0.0;
+    const Index ns_cover = ys.rows(), nt_cover = static_cast<Index>(cover_tgt.size());
+#pragma omp parallel for reduction(+ : to_target) schedule(static)
+    for (Index i = 0; i < ns_cover; ++i) {
+      double d2 = 0.0;
+      target_tree.nearest(ys.row(i).transpose(), &d2);
+      to_target += std::sqrt(d2);
+    }
+#pragma omp parallel for reduction(+ : to_source) schedule(static)
+    for (Index i = 0; i < nt_cover; ++i) {
+      double d2 = 0.0;
+      tree.nearest(xt.row(cover_tgt[static_cast<size_t>(i)]).transpose(), &d2);
+      to_source += std::sqrt(d2);
+    }
+    return to_target / static_cast<double>(ns_cover) + to_source / static_cast<double>(nt_cover);
+  };
+
+  // The predicted start joins at the first non-rigid level (its rigid levels would fit a
+  // single motion to the prediction and discard its articulation).
+  int first_soft = -1;
+  for (int lev = 0; lev < num_levels && first_soft < 0; ++lev)
+    if (!std::isinf(level_radius(lev))) first_soft = lev;
+
+  // blended positions after the previous level (the first level fits its patches to them)
+  RowMatrixX3d current = initial != nullptr ? *initial : RowMatrixX3d(xs);
+  Level L;
+  PatchState s;
+  for (int lev = 0; lev < num_levels; ++lev) {
+    L = build_level(xs, edges, adjacency, level_radius(lev));
+    if (predicted != nullptr && lev == first_soft) {
+      result.start_distance = coverage_distance(current);
+      result.prediction_distance = coverage_distance(*predicted);
+      if (result.prediction_distance <= result.start_distance) {
+        current = *predicted;
+        result.used_prediction = true;
+      }
+    }
+    RegisterLevelStats ls;
+    current = run_level(lev, L, current, s, ls);
     result.levels.push_back(ls);
     if (!result.converged) break;
   }

@@ -2,6 +2,7 @@
 #include <catch2/catch.hpp>
 
 #include <Eigen/Geometry>
+#include <algorithm>
 #include <cmath>
 #include <random>
 #include <vector>
@@ -313,4 +314,44 @@ TEST_CASE("fit_surface_motions recovers two clusters' motions onto a differently
   CHECK_THROWS_AS(surface_costs(src, n_src, vertex, cluster.array() + 1, target, RowMatrixX3d(0, 3), rot, tr,
                                 options),
                   std::invalid_argument);
+}
+
+TEST_CASE("a predicted start keeps a fast part off its neighbour; a wrong one is not kept", "[register]") {
+  // ellipsoid A moves 2.2 along x; a still one (the decoy) sits below A's start, so A,
+  // registered from its own positions, is pulled onto the decoy
+  RowMatrixX3d e;
+  RowMatrixX3i fe;
+  ellipsoid(12, 24, 0.0, e, fe);
+  const Index n = e.rows();
+  auto two = [&](const Eigen::RowVector3d& a, const Eigen::RowVector3d& b) {
+    RowMatrixX3d v(2 * n, 3);
+    v << (e.rowwise() + a), (e.rowwise() + b);
+    return v;
+  };
+  RowMatrixX3i f(2 * fe.rows(), 3);
+  f << fe, (fe.array() + n).matrix();
+  const Eigen::RowVector3d decoy(2.2, -0.8, 0.0);
+  const RowMatrixX3d src = two(Eigen::RowVector3d(2.2, 0, 0), decoy);
+  const RowMatrixX3d tgt = two(Eigen::RowVector3d(4.4, 0, 0), decoy);
+  const RegisterOptions opt;
+  auto median_error = [&](const RowMatrixX3d& r) {
+    Eigen::VectorXd d = (r - tgt).rowwise().norm();
+    std::sort(d.data(), d.data() + d.size());
+    return d[d.size() / 2];
+  };
+  const RegisterResult cold = register_meshes(src, f, tgt, f, opt);
+  CHECK(median_error(cold.registered) > 0.2);
+  CHECK_FALSE(cold.used_prediction);
+  CHECK(std::isnan(cold.start_distance));
+
+  const RegisterResult warm = register_meshes(src, f, tgt, f, opt, nullptr, &tgt);
+  CHECK(warm.used_prediction);
+  CHECK(warm.prediction_distance < warm.start_distance);
+  CHECK((warm.registered - tgt).rowwise().norm().maxCoeff() < 1e-2);
+
+  const RowMatrixX3d off = src.rowwise() + Eigen::RowVector3d(0, 0, 5);
+  const RegisterResult wrong = register_meshes(src, f, tgt, f, opt, nullptr, &off);
+  CHECK_FALSE(wrong.used_prediction);
+  CHECK((wrong.registered - cold.registered).cwiseAbs().maxCoeff() == 0.0);
+  CHECK_THROWS_AS(register_meshes(src, f, tgt, f, opt, nullptr, &e), std::invalid_argument);
 }

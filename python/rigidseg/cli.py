@@ -13,10 +13,19 @@ from .errors import InputError
 COMMANDS = ["segment", "demo", "animate", "evaluate", "view", "render", "export", "match", "remesh"]
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (no usage block): a user's mistake is one message
+    naming the option, as for the errors the commands themselves raise. The subcommands'
+    parsers are of the same class (argparse creates them with the parent's class)."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="rigidseg",
         description="Split an animated mesh into the parts that move rigidly (Arcila et al., INRIA RR-7856).",
         epilog="Run 'rigidseg COMMAND --help' for a command's options and examples.",

@@ -13,6 +13,19 @@ For each pair of frames ``k -> k+1``:
   releases the GIL; a Dask ``client.get_executor()`` or a process pool run them on other
   machines or processes; the job function and its arguments are picklable).
 
+Motion prediction (``MatchOptions.prediction``, default ``"velocity"``). Between two
+frames a fast limb can move further than nearest-neighbour correspondences reach, and
+the registration then lays it onto a neighbouring limb: on horse-gallop re-meshed,
+three of 23 pairs lose 4-12% of their vertices that way (errors of 10-30 edge
+lengths), and every later frame of a tracked sequence inherits the loss. With
+``"velocity"``, pair k also starts from frame k moved by pair k-1's displacements
+(each vertex of frame k takes the displacement of its backward-map vertex: constant
+velocity); the C++ registration runs its first non-rigid level from both starts and
+keeps the one that covers frame k+1 better, so a wrong prediction (a motion that turns
+around) costs time only. Only the registrations' coarse stages then form a chain; their
+fine stages still run in parallel (:mod:`rigidseg.registration_chain`). ``"none"`` is
+the paper's independent pairs.
+
 Time window (chaining). The per-vertex rigid fits of frame k need the positions of
 frame k's vertices in frames k+1 .. k+w-1. They come from chaining the registrations
 (:func:`window_positions`): ``P_1 = registered_k`` and
@@ -52,11 +65,13 @@ from typing import Dict, Iterator, List, Optional, Sequence, Tuple, Union
 import numpy as np
 
 from .errors import InputError
+from .registration_chain import PredictedChain, split_levels
 
 __all__ = [
     "MatchOptions",
     "PairMatch",
     "match_pair",
+    "predicted_positions",
     "match_sequence",
     "iter_matches",
     "window_positions",
@@ -69,6 +84,7 @@ __all__ = [
 ]
 
 MATCHES_FILE = "matches.npz"
+PREDICTIONS = ("velocity", "none")
 Mesh = Tuple[np.ndarray, np.ndarray]
 
 
@@ -92,6 +108,9 @@ class MatchOptions:
     threads : int
         OpenMP threads per registration (0: the OpenMP default). Jobs run through an
         executor use 1 unless set.
+    prediction : {"velocity", "none"}
+        Second start of pair k from pair k-1's displacements (see the module notes);
+        ``"none"``: independent pairs (the paper's), run in parallel.
     """
 
     patch_radii: Tuple[float, ...] = (0.0, 0.2, 0.1, 0.05, 0.025)
@@ -103,8 +122,11 @@ class MatchOptions:
     max_normal_angle_deg: float = 60.0
     max_distance_factor: float = 1.0
     threads: int = 0
+    prediction: str = "velocity"
 
     def validate(self) -> "MatchOptions":
+        if self.prediction not in PREDICTIONS:
+            raise InputError(f"prediction must be one of {', '.join(PREDICTIONS)}, got {self.prediction!r}")
         if not self.patch_radii:
             raise InputError("patch_radii must hold at least one radius")
         if any(r < 0 for r in self.patch_radii):
@@ -125,6 +147,8 @@ class MatchOptions:
 
         o = _core.RegisterOptions()
         for f in dataclasses.fields(self):
+            if f.name == "prediction":  # chosen by the sequence loop, not a registration option
+                continue
             value = getattr(self, f.name)
             setattr(o, f.name, list(value) if f.name == "patch_radii" else value)
         return o
@@ -141,6 +165,7 @@ class PairMatch:
     backward : (V_k+1,) int64 -- vertex of F_k+1 -> nearest vertex of F'_k
     source : (V_k, 3) float64 or None -- frame k's vertices (for displacements)
     seconds : float -- registration wall time (0 when loaded)
+    used_prediction : bool -- the registration kept its predicted start (not saved)
     """
 
     registered: np.ndarray
@@ -148,6 +173,7 @@ class PairMatch:
     backward: np.ndarray
     source: Optional[np.ndarray] = None
     seconds: float = 0.0
+    used_prediction: bool = False
 
     @property
     def displacements(self) -> np.ndarray:
@@ -157,18 +183,36 @@ class PairMatch:
         return self.registered - self.source
 
 
-def _register_job(sv, sf, tv, tf, options: Dict) -> Dict[str, np.ndarray]:
-    """One pair's work (module level, picklable, for any executor)."""
+def _register_job(sv, sf, tv, tf, options: Dict, predicted: Optional[np.ndarray] = None,
+                  initial: Optional[np.ndarray] = None, coarse_stage: bool = False) -> Dict[str, np.ndarray]:
+    """One pair's work (module level, picklable, for any executor); ``initial``: continue
+    a registration from its earlier levels' result (the fine stage of a chain);
+    ``coarse_stage``: the first levels of a registration continued later (the last level
+    samples as inside the whole run; only the backward map is built)."""
     import time
 
     from . import _core
 
-    opts = MatchOptions(**options)
+    opts = MatchOptions(**options).to_core()
+    opts.last_level_uses_every_vertex = not coarse_stage
     t0 = time.perf_counter()
-    res = _core.register_meshes(sv, sf, tv, tf, opts.to_core())
-    fwd, _, bwd, _ = _core.vertex_maps(res["registered"], tv)
+    res = _core.register_meshes(sv, sf, tv, tf, opts, initial, predicted)
+    if coarse_stage:
+        fwd, bwd = None, _core.KdTree(res["registered"]).nearest(tv)[0]
+    else:
+        fwd, _, bwd, _ = _core.vertex_maps(res["registered"], tv)
     return {"registered": res["registered"], "forward": fwd, "backward": bwd,
-            "seconds": time.perf_counter() - t0}
+            "seconds": time.perf_counter() - t0, "used_prediction": bool(res["used_prediction"])}
+
+
+def predicted_positions(source_vertices: np.ndarray, previous: "PairMatch") -> np.ndarray:
+    """Frame k's vertices moved by pair k-1's displacements (constant velocity).
+
+    Each vertex of frame k takes the displacement of its backward-map vertex of F'_{k-1}
+    (the registered vertex nearest to it), ``previous.registered - previous.source``.
+    """
+    disp = previous.displacements
+    return np.asarray(source_vertices, dtype=np.float64) + disp[np.asarray(previous.backward)]
 
 
 def _as_mesh(v, f, where: str) -> Mesh:
@@ -178,13 +222,26 @@ def _as_mesh(v, f, where: str) -> Mesh:
 
 
 def match_pair(source_vertices, source_faces, target_vertices, target_faces,
-               options: Optional[MatchOptions] = None) -> PairMatch:
-    """Register frame k onto frame k+1 and build the forward and backward maps."""
+               options: Optional[MatchOptions] = None, predicted: Optional[np.ndarray] = None) -> PairMatch:
+    """Register frame k onto frame k+1 and build the forward and backward maps.
+
+    ``predicted`` (V_k, 3), optional: a second start (e.g. :func:`predicted_positions`),
+    kept when it covers frame k+1 better.
+    """
     sv, sf = _as_mesh(source_vertices, source_faces, "source frame")
     tv, tf = _as_mesh(target_vertices, target_faces, "target frame")
     opts = (options or MatchOptions()).validate()
-    out = _register_job(sv, sf, tv, tf, dataclasses.asdict(opts))
-    return PairMatch(out["registered"], out["forward"], out["backward"], sv, out["seconds"])
+    if predicted is not None:
+        predicted = np.ascontiguousarray(predicted, dtype=np.float64)
+        if predicted.shape != sv.shape or not np.isfinite(predicted).all():
+            raise InputError(f"predicted positions must be finite with shape {sv.shape}, got {predicted.shape}")
+    return _pair_match(_register_job(sv, sf, tv, tf, dataclasses.asdict(opts), predicted), sv)
+
+
+def _pair_match(out: Dict, source: np.ndarray) -> PairMatch:
+    return PairMatch(out["registered"], np.asarray(out["forward"], dtype=np.int64),
+                     np.asarray(out["backward"], dtype=np.int64), source, float(out["seconds"]),
+                     bool(out.get("used_prediction", False)))
 
 
 def _frames_of(frames) -> Tuple[int, callable]:
@@ -201,7 +258,10 @@ def iter_matches(frames, options: Optional[MatchOptions] = None, executor: Optio
     ``frames`` is a :class:`rigidseg.io.MeshSequence` or a list of ``(vertices, faces)``.
     With no ``executor`` a local thread pool of ``os.cpu_count()`` workers runs the pairs
     (one OpenMP thread each). Any :class:`concurrent.futures.Executor` works, e.g. a Dask
-    ``client.get_executor()``.
+    ``client.get_executor()``. With ``options.prediction = "velocity"`` (the default) pair
+    k starts also from pair k-1's motion: the pairs' coarse stages run as a chain and
+    their fine stages in parallel (:mod:`rigidseg.registration_chain`); frames are read up
+    to ``ahead + 1`` pairs beyond the one yielded.
     """
     opts = (options or MatchOptions()).validate()
     d = dataclasses.asdict(opts)
@@ -214,6 +274,12 @@ def iter_matches(frames, options: Optional[MatchOptions] = None, executor: Optio
     if own:
         d["threads"] = d["threads"] or 1
         executor = ThreadPoolExecutor(max_workers=max(1, os.cpu_count() or 1))
+    stages = split_levels(opts.patch_radii) if opts.prediction == "velocity" else None
+    chain = None
+    if stages is not None:
+        coarse, fine = stages
+        chain = PredictedChain(executor, _register_job, dict(d, patch_radii=coarse),
+                               dict(d, patch_radii=fine) if fine else None)
     try:
         meshes: Dict[int, Mesh] = {}
 
@@ -223,18 +289,27 @@ def iter_matches(frames, options: Optional[MatchOptions] = None, executor: Optio
             return meshes[i]
 
         pending: Dict[int, Future] = {}
-        nxt = 0
+        nxt = 0  # independent pairs: next pair to submit; chain: next frame to offer
         for k in range(n - 1):
-            while nxt < n - 1 and nxt < k + max(1, ahead):
-                sv, sf = mesh(nxt)
-                tv, tf = mesh(nxt + 1)
-                pending[nxt] = executor.submit(_register_job, sv, sf, tv, tf, d)
-                nxt += 1
-            out = pending.pop(k).result()
-            yield PairMatch(out["registered"], np.asarray(out["forward"], dtype=np.int64),
-                            np.asarray(out["backward"], dtype=np.int64), mesh(k)[0], float(out["seconds"]))
+            if chain is not None:
+                while nxt < n and nxt <= k + max(1, ahead) + 1:
+                    chain.offer(nxt, mesh(nxt))
+                    nxt += 1
+                out = chain.result(k)
+            else:
+                while nxt < n - 1 and nxt < k + max(1, ahead):
+                    sv, sf = mesh(nxt)
+                    tv, tf = mesh(nxt + 1)
+                    pending[nxt] = executor.submit(_register_job, sv, sf, tv, tf, d)
+                    nxt += 1
+                out = pending.pop(k).result()
+            yield _pair_match(out, mesh(k)[0])
             meshes.pop(k, None)
+            if chain is not None:
+                chain.drop(k)
     finally:
+        if chain is not None:
+            chain.close()
         if own:
             executor.shutdown(wait=True)
 

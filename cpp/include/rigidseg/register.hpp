@@ -28,6 +28,7 @@
 ///
 /// Thread-safety: register_meshes is a pure function; it runs OpenMP loops inside
 /// (set options.threads or OMP_NUM_THREADS).
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -67,6 +68,11 @@ struct RegisterOptions {
   /// uses every vertex.
   Index samples_per_patch = 24;
   Index min_samples = 3000;
+  /// The last level uses every vertex (as the finest). False for a registration split in
+  /// stages (the coarse stage of a chain, continued later from its result by a call with
+  /// the remaining levels and @p initial): its last level then samples as it would inside
+  /// the whole run, so the stages compute what one call computes.
+  bool last_level_uses_every_vertex = true;
   /// Stop a level early once every patch moves less than this many mean edge lengths
   /// (translation of its centre, plus rotation angle times radius) in one iteration.
   double tolerance_edges = 1e-3;
@@ -100,6 +106,13 @@ struct RegisterResult {
   double mean_edge_length = 0.0;   ///< of the source
   bool converged = true;           ///< false if a factorization failed (the step was skipped)
   std::string message;
+  /// With a @p predicted start: whether it was kept, and the coverage distances of the
+  /// two starts before the first non-rigid level (mean distance from the source to the
+  /// nearest target vertex plus the target's to the nearest source vertex, both over
+  /// min_samples evenly strided vertices); NaN when not compared.
+  bool used_prediction = false;
+  double start_distance = std::numeric_limits<double>::quiet_NaN();
+  double prediction_distance = std::numeric_limits<double>::quiet_NaN();
 };
 
 /// Deform the source mesh onto the target mesh.
@@ -114,13 +127,26 @@ struct RegisterResult {
 ///                        patches on the rest positions, so parts stay rigid with respect
 ///                        to the template instead of accumulating shape drift. Null: the
 ///                        source's own positions.
+/// @param predicted       optional second start, @c size = [#Vs, 3]: a prediction of the
+///                        source's positions on the target, e.g. the source moved by the
+///                        previous pair's displacements (constant velocity). Between
+///                        frames, a fast limb can move further than nearest-neighbour
+///                        correspondences reach and be registered onto a neighbouring
+///                        limb; a prediction starts it near its true place. Before the
+///                        first non-rigid level, the positions reached by the rigid levels
+///                        and the prediction are compared, and the one covering the target
+///                        better (smaller coverage distance, see RegisterResult) is
+///                        continued; the prediction skips the rigid levels, which would
+///                        reduce it to one motion. A wrong prediction (a motion that turns
+///                        around) is not kept. Null: one start.
 /// @throws std::invalid_argument on empty meshes, out-of-range indices or bad options
 RegisterResult register_meshes(const Eigen::Ref<const RowMatrixX3d>& source_vertices,
                                const Eigen::Ref<const RowMatrixX3i>& source_faces,
                                const Eigen::Ref<const RowMatrixX3d>& target_vertices,
                                const Eigen::Ref<const RowMatrixX3i>& target_faces,
                                const RegisterOptions& options = RegisterOptions(),
-                               const RowMatrixX3d* initial = nullptr);
+                               const RowMatrixX3d* initial = nullptr,
+                               const RowMatrixX3d* predicted = nullptr);
 
 /// Area-weighted vertex normals (unit; zero for vertices in no face).
 /// @return @c size = [#V, 3]

@@ -27,6 +27,10 @@ def add_parser(sub) -> None:
                    help="Cauchy scale of a robust rigidity term, in medians of the patch pairs' "
                         "disagreement (default 0: quadratic; 1 follows articulations closer, see "
                         "bench/README.md)")
+    p.add_argument("--prediction", choices=("velocity", "none"), default=None,
+                   help="velocity (default): pair k also starts from pair k-1's motion and keeps the "
+                        "start that fits better (pairs run one after another); none: independent "
+                        "pairs, run in parallel (the paper's)")
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
     p.set_defaults(run=run)
 
@@ -48,6 +52,8 @@ def run(args) -> int:
         opts.point_to_point_weight = args.point_to_point_weight
     if args.robust_rigidity is not None:
         opts.robust_rigidity = args.robust_rigidity
+    if args.prediction is not None:
+        opts.prediction = args.prediction
     opts.validate()
     workers = args.workers or (os.cpu_count() or 1)
     with ThreadPoolExecutor(workers) as ex:

@@ -61,6 +61,10 @@ def add_parser(sub) -> None:
     p.add_argument("--displacements", metavar="FILE.npz",
                    help="unconstrained sequences: per-vertex displacements disp_k of frame k "
                         "towards k+1 (external motion, e.g. scene flow) instead of the registration")
+    p.add_argument("--prediction", choices=("velocity", "none"), default=None,
+                   help="unconstrained sequences: also start each pair's registration from the "
+                        "previous pair's motion, keeping the start that fits better (velocity, the "
+                        "default), or register the pairs independently and in parallel (none, the paper's)")
     p.add_argument("--params", help="start from the parameters of an earlier run (its summary.json)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing result folder")
     p.add_argument("--export-meshes", action="store_true", help="also write meshes/<frame>.ply coloured by cluster")
@@ -91,8 +95,13 @@ def run(args) -> int:
     sequence = load_sequence(args.input)
     if args.matches and args.displacements:
         raise InputError("give either --matches or --displacements, not both")
+    match_options = None
+    if args.prediction is not None:
+        from ..matching import MatchOptions
+
+        match_options = MatchOptions(prediction=args.prediction)
     seg = segment(sequence, params=params, progress=ProgressBar(enabled=args.progress),
-                  matches=args.matches, displacements=args.displacements)
+                  matches=args.matches, displacements=args.displacements, match_options=match_options)
     seg.save(out, overwrite=args.overwrite, export_meshes=args.export_meshes,
              sequence=sequence.select(params.frames))
     if not args.quiet:
