@@ -20,9 +20,10 @@ three of 23 pairs lose 4-12% of their vertices that way (errors of 10-30 edge
 lengths), and every later frame of a tracked sequence inherits the loss. With
 ``"velocity"``, pair k also starts from frame k moved by pair k-1's displacements
 (each vertex of frame k takes the displacement of its backward-map vertex: constant
-velocity); the C++ registration runs its first non-rigid level from both starts and
-keeps the one that covers frame k+1 better, so a wrong prediction (a motion that turns
-around) costs time only. Only the registrations' coarse stages then form a chain; their
+velocity); before its first non-rigid level the C++ registration compares the positions
+its rigid levels reached with the prediction, by how well each covers frame k+1, and
+continues from the better one, so a wrong prediction (a motion that turns around) is not
+kept. Only the registrations' coarse stages then form a chain; their
 fine stages still run in parallel (:mod:`rigidseg.registration_chain`). ``"none"`` is
 the paper's independent pairs.
 

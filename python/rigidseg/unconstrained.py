@@ -181,7 +181,7 @@ def _check_pair(m: PairMatch, k: int, n_k: int, n_next: int, where: str) -> Pair
         raise InputError(f"{where}: forward_{k} must hold {n_k} indices in [0, {n_next})")
     if bwd.shape != (n_next,) or (bwd.size and (bwd.min() < 0 or bwd.max() >= n_k)):
         raise InputError(f"{where}: backward_{k} must hold {n_next} indices in [0, {n_k})")
-    return PairMatch(reg, fwd, bwd, m.source, m.seconds)
+    return PairMatch(reg, fwd, bwd, m.source, m.seconds, m.used_prediction)
 
 
 class _PairSource:
