@@ -197,6 +197,23 @@ def test_predicted_chain_passes_coarse_results_on_and_reports_errors():
     assert ("fine", False, True) in calls and ("coarse", True, False) in calls
 
 
+def test_closing_a_chained_iteration_early_stops_the_chain():
+    """A consumer that stops after one pair (an error, Ctrl-C) closes the generator: the
+    chain submits nothing more, the local pool shuts down, and a new run works."""
+    import threading
+
+    vs, fs = ellipsoid(10, 20)
+    frames = [(vs @ rotation(0.1 * k, [0, 0, 1]).T, fs) for k in range(6)]
+    before = threading.active_count()
+    it = matching.iter_matches(frames, matching.MatchOptions(threads=1))
+    first = next(it)
+    it.close()
+    assert threading.active_count() <= before  # the pool's threads are gone
+    again = matching.match_sequence(frames, matching.MatchOptions(threads=1))
+    np.testing.assert_array_equal(again[0].registered, first.registered)
+    assert len(again) == 5
+
+
 def test_maps_are_complete_valid_indices():
     vs, fs = ellipsoid(12, 24)
     vt, ft = ellipsoid(10, 20, phase=1.0)
