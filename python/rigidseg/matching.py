@@ -66,7 +66,7 @@ from typing import Dict, Iterator, List, Optional, Sequence, Tuple, Union
 import numpy as np
 
 from .errors import InputError
-from .registration_chain import PredictedChain, split_levels
+from .registration_chain import PredictedChain, constant_velocity, split_levels
 
 __all__ = [
     "MatchOptions",
@@ -212,8 +212,9 @@ def predicted_positions(source_vertices: np.ndarray, previous: "PairMatch") -> n
     Each vertex of frame k takes the displacement of its backward-map vertex of F'_{k-1}
     (the registered vertex nearest to it), ``previous.registered - previous.source``.
     """
-    disp = previous.displacements
-    return np.asarray(source_vertices, dtype=np.float64) + disp[np.asarray(previous.backward)]
+    if previous.source is None:
+        raise InputError("the previous match has no source vertices; the prediction needs frame k-1")
+    return constant_velocity(source_vertices, previous.source, previous.registered, previous.backward)
 
 
 def _as_mesh(v, f, where: str) -> Mesh:

@@ -22,7 +22,7 @@ from typing import Callable, Dict, Optional, Tuple
 
 import numpy as np
 
-__all__ = ["PredictedChain", "split_levels"]
+__all__ = ["PredictedChain", "split_levels", "constant_velocity"]
 
 Mesh = Tuple[np.ndarray, np.ndarray]
 
@@ -35,6 +35,14 @@ def split_levels(radii) -> Optional[Tuple[tuple, tuple]]:
         if 0.0 < r < 1e6:
             return radii[:i + 1], radii[i + 1:]
     return None
+
+
+def constant_velocity(vertices: np.ndarray, source: np.ndarray, registered: np.ndarray,
+                      backward: np.ndarray) -> np.ndarray:
+    """Frame k's ``vertices`` moved by pair k-1's displacements ``registered - source``:
+    each vertex takes the displacement of its backward-map vertex of F'_{k-1}."""
+    disp = np.asarray(registered, dtype=np.float64) - np.asarray(source, dtype=np.float64)
+    return np.asarray(vertices, dtype=np.float64) + disp[np.asarray(backward)]
 
 
 class PredictedChain:
@@ -58,7 +66,7 @@ class PredictedChain:
         self._meshes: Dict[int, Mesh] = {}
         self._predicted: Dict[int, np.ndarray] = {}
         self._done: Dict[int, Future] = {}     # pair -> future of its last stage
-        self._coarse_out: Dict[int, Dict] = {}  # pair -> coarse result (for seconds / flag)
+        self._coarse_out: Dict[int, Tuple[float, bool]] = {}  # pair -> coarse (seconds, used_prediction)
         self._next = 0                         # next pair whose coarse stage is submitted
         self._busy = False                     # a coarse stage is running
         self._closed = False
@@ -80,11 +88,11 @@ class PredictedChain:
                     raise self._error
                 self._cond.wait()
             fut = self._done.pop(k)
+            coarse = self._coarse_out.pop(k, None)
         out = dict(fut.result())
-        coarse = self._coarse_out.pop(k, None)
         if coarse is not None:  # the fine stage's result, plus the coarse stage's share
-            out["seconds"] = float(out["seconds"]) + float(coarse["seconds"])
-            out["used_prediction"] = bool(coarse["used_prediction"])
+            out["seconds"] = float(out["seconds"]) + coarse[0]
+            out["used_prediction"] = coarse[1]
         return out
 
     def drop(self, i: int) -> None:
@@ -127,11 +135,9 @@ class PredictedChain:
                 if self._fine is None:
                     self._done[k] = fut
                 else:
-                    self._coarse_out[k] = out
+                    self._coarse_out[k] = (float(out["seconds"]), bool(out["used_prediction"]))
                     self._done[k] = self._executor.submit(self._job, sv, sf, tv, tf, self._fine, None, coarse)
-                # constant velocity: each vertex of frame k+1 takes the displacement of its
-                # backward-map vertex of the coarse F'_k
-                self._predicted[k + 1] = tv + (coarse - sv)[np.asarray(out["backward"])]
+                self._predicted[k + 1] = constant_velocity(tv, sv, coarse, out["backward"])
                 self._next, self._busy = k + 1, False
                 self._pump()
             except BaseException as exc:  # e.g. the executor shut down: the caller sees it
