@@ -46,6 +46,7 @@ add_library(rigidseg_core STATIC
   cpp/src/transfer.cpp
   cpp/src/surface_fit.cpp
   cpp/src/min_cut.cpp
+  cpp/src/graph_cut.cpp
 )
 add_library(rigidseg::core ALIAS rigidseg_core)
 set_target_properties(rigidseg_core PROPERTIES

@@ -5,6 +5,7 @@ import itertools
 import numpy as np
 import pytest
 
+from rigidseg import _core
 from rigidseg import boundary as bd
 from rigidseg import evaluation as ev
 from rigidseg import skinning as sk
@@ -67,7 +68,7 @@ def test_expansion_move_is_exact():
         alpha = trial % 3
         free = (lab != alpha) & (rng.random(n) < 0.8)
         new = lab.copy()
-        new[bd._expand(lab, alpha, cost, edges, free, lam)] = alpha
+        new[_core.alpha_expansion(lab, alpha, cost, edges, lam, free)] = alpha
         idx = np.nonzero(free)[0]
         best = np.inf
         for bits in itertools.product([0, 1], repeat=idx.size):

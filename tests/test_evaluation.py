@@ -133,6 +133,50 @@ def test_best_rigid_motions_recover_transform():
         assert np.linalg.det(r[0, c]) == pytest.approx(1.0)
 
 
+def _reference_best_rigid_motions(p, q, labels, w):
+    """The sparse-matrix implementation the C++ moments replaced (the same sums in the
+    same order, so unweighted motions, the pipeline's, must be equal to the bit)."""
+    from scipy.sparse import coo_matrix
+    n, k = p.shape[0], int(labels.max()) + 1
+    s = coo_matrix((w, (labels, np.arange(n))), shape=(k, n)).tocsr()
+    mass = np.asarray(s.sum(axis=1)).ravel()
+    mass_safe = np.where(mass > 0, mass, 1.0)
+    cp = (s @ p) / mass_safe[:, None]
+    pc = p - cp[labels]
+    n_frames = q.shape[0]
+    qf = np.transpose(q, (1, 0, 2)).reshape(n, -1)
+    cq = (s @ qf).reshape(k, n_frames, 3).transpose(1, 0, 2) / mass_safe[None, :, None]
+    rows = (labels[:, None] * 3 + np.arange(3)[None, :]).ravel()
+    pw = coo_matrix(((pc * w[:, None]).ravel(), (rows, np.repeat(np.arange(n), 3))), shape=(3 * k, n)).tocsr()
+    h = (pw @ qf).reshape(k, 3, n_frames, 3).transpose(2, 0, 1, 3)
+    u, _, vt = np.linalg.svd(h)
+    d = np.sign(np.linalg.det(np.swapaxes(vt, -1, -2) @ np.swapaxes(u, -1, -2)))
+    d = np.where(d == 0, 1.0, d)
+    vt = vt.copy()
+    vt[..., 2, :] *= d[..., None]
+    r = np.swapaxes(vt, -1, -2) @ np.swapaxes(u, -1, -2)
+    return r, cq - np.einsum("fkij,kj->fki", r, cp)
+
+
+def test_best_rigid_motions_equal_the_sparse_reference_to_the_bit():
+    rng = np.random.default_rng(4)
+    for trial in range(5):
+        n, f, k = int(rng.integers(20, 400)), int(rng.integers(1, 9)), int(rng.integers(1, 7))
+        p = rng.normal(size=(n, 3)) * 10 + 100  # far from the origin: round-off shows
+        q = rng.normal(size=(f, n, 3)) * 10 + 100
+        labels = rng.integers(0, k, n)
+        labels[:k] = np.arange(k)
+        w = rng.random(n) if trial % 2 else np.ones(n)
+        r, t = ev.best_rigid_motions(p, q, labels, weights=w if trial % 2 else None)
+        r0, t0 = _reference_best_rigid_motions(p, q, labels, w)
+        if trial % 2:  # weighted (no caller uses it): scipy sums the weights in another order
+            np.testing.assert_allclose(r, r0, rtol=0, atol=1e-10)
+            np.testing.assert_allclose(t, t0, rtol=0, atol=1e-8)
+        else:
+            np.testing.assert_array_equal(r, r0)
+            np.testing.assert_array_equal(t, t0)
+
+
 def test_evaluate_report():
     v, labels = _two_part_animation()
     rep = ev.evaluate(labels, labels, vertices=v)

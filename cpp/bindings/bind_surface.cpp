@@ -1,9 +1,10 @@
-// Bindings of surface_fit.hpp and min_cut.hpp (the label refinements' kernels). Thin:
+// Bindings of surface_fit.hpp, min_cut.hpp and graph_cut.hpp (the label refinements' kernels). Thin:
 // arrays in as Eigen::Ref, the GIL released around the work; motions travel as (K, 3, 3)
 // rotations flattened to (K, 9) by the caller.
 #include <pybind11/eigen.h>
 
 #include "bindings.hpp"
+#include "rigidseg/graph_cut.hpp"
 #include "rigidseg/min_cut.hpp"
 #include "rigidseg/surface_fit.hpp"
 
@@ -65,6 +66,15 @@ void bind_surface(py::module_& m) {
       py::arg("capacities"),
       "Minimum s-t cut (Dinic) -> (source side (num_nodes,) bool: reachable from the source in the "
       "residual graph, max-flow value).");
+  m.def("enforce_connected", &enforce_connected, py::arg("labels"), py::arg("edges"), py::arg("cost"),
+        py::call_guard<py::gil_scoped_release>(),
+        "Every label's vertices made connected: stray pieces join their cheapest neighbouring label -> (n,) labels.");
+  m.def("alpha_expansion", &alpha_expansion, py::arg("labels"), py::arg("alpha"), py::arg("cost"), py::arg("edges"),
+        py::arg("smoothness"), py::arg("free"), py::call_guard<py::gil_scoped_release>(),
+        "One alpha expansion (one minimum cut) -> (n,) bool: the free vertices that switch to alpha.");
+  m.def("expansion_round", &expansion_round, py::arg("labels"), py::arg("cost"), py::arg("edges"),
+        py::arg("smoothness"), py::arg("band"), py::arg("valid"), py::call_guard<py::gil_scoped_release>(),
+        "One round of alpha expansions (Potts smoothness, within band rings), then enforce_connected -> (n,) labels.");
 }
 
 }  // namespace rigidseg::bindings

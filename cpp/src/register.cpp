@@ -428,6 +428,18 @@ RegisterResult register_meshes(const Eigen::Ref<const RowMatrixX3d>& xs,
                                                          static_cast<double>(Vt) / static_cast<double>(Vs)));
     const std::vector<Index> tgt_samples =
         opt.target_to_source_weight > 0.0 ? stride_samples(Vt, std::max<Index>(1, tsamp)) : std::vector<Index>();
+    // The nearest-neighbour queries of both data terms run in the spatial order of the
+    // samples (computed once per level: the source samples' order on the undeformed
+    // source, which the deformation barely changes), then the pairs are accumulated in
+    // sample order, as before: the order speeds the queries and changes no result.
+    RowMatrixX3d src_query(static_cast<Index>(src_samples.size()), 3);
+    for (size_t i = 0; i < src_samples.size(); ++i) src_query.row(static_cast<Index>(i)) = xs.row(src_samples[i]);
+    const std::vector<Index> src_order = spatial_order(src_query);
+    RowMatrixX3d tgt_query(static_cast<Index>(tgt_samples.size()), 3);
+    for (size_t i = 0; i < tgt_samples.size(); ++i) tgt_query.row(static_cast<Index>(i)) = xt.row(tgt_samples[i]);
+    const std::vector<Index> tgt_order = spatial_order(tgt_query);
+    VectorXi src_nearest, tgt_nearest;
+    Eigen::VectorXd src_dist_sq, tgt_dist_sq;
 
     // sparsity pattern: diagonal blocks + neighbouring pairs
     std::vector<Eigen::Triplet<double>> trip;
@@ -470,6 +482,10 @@ RegisterResult register_meshes(const Eigen::Ref<const RowMatrixX3d>& xs,
           g_center[static_cast<size_t>(p)] = s.R[static_cast<size_t>(p)] * L.centroid[static_cast<size_t>(p)] +
                                              s.t[static_cast<size_t>(p)];
         for (auto& a : accs) a.reset(P);
+#pragma omp parallel for schedule(static)
+        for (size_t i = 0; i < src_samples.size(); ++i) src_query.row(static_cast<Index>(i)) = pred.row(src_samples[i]);
+        target_tree.nearest(src_query, src_order, src_nearest, src_dist_sq);
+        if (source_tree) source_tree->nearest(tgt_query, tgt_order, tgt_nearest, tgt_dist_sq);
         // 2. data pairs (correspondences are re-estimated once per ICP iteration; with
         // several Gauss-Newton steps they are re-used, only the predictions move)
 #pragma omp parallel
@@ -483,8 +499,8 @@ RegisterResult register_meshes(const Eigen::Ref<const RowMatrixX3d>& xs,
           for (size_t i = 0; i < src_samples.size(); ++i) {
             const Index v = src_samples[i];
             const Eigen::Vector3d a = pred.row(v).transpose();
-            double d2 = 0.0;
-            const Index j = target_tree.nearest(a, &d2);
+            const double d2 = src_dist_sq[static_cast<Index>(i)];
+            const Index j = src_nearest[static_cast<Index>(i)];
             if (d2 > max_dist_sq) continue;
             const Eigen::Vector3d n = nt.row(j).transpose();
             if (n.dot(pred_n.row(v).transpose()) < cos_max) continue;
@@ -499,8 +515,8 @@ RegisterResult register_meshes(const Eigen::Ref<const RowMatrixX3d>& xs,
             for (size_t i = 0; i < tgt_samples.size(); ++i) {
               const Index j = tgt_samples[i];
               const Eigen::Vector3d y = xt.row(j).transpose();
-              double d2 = 0.0;
-              const Index v = source_tree->nearest(y, &d2);
+              const double d2 = tgt_dist_sq[static_cast<Index>(i)];
+              const Index v = tgt_nearest[static_cast<Index>(i)];
               if (d2 > max_dist_sq) continue;
               const Eigen::Vector3d n = nt.row(j).transpose();
               if (n.dot(pred_n.row(v).transpose()) < cos_max) continue;

@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <stdexcept>
+#include <string>
 
 namespace rigidseg {
 
@@ -177,6 +178,50 @@ Eigen::Matrix4d rigid_inverse(const Eigen::Matrix4d& T) {
   inv.topLeftCorner<3, 3>() = Rt;
   inv.topRightCorner<3, 1>() = -Rt * T.topRightCorner<3, 1>();
   return inv;
+}
+
+KabschMoments kabsch_moments(const Eigen::Ref<const RowMatrixX3d>& source, const Eigen::Ref<const RowMatrixX3d>& targets,
+                             const Eigen::Ref<const VectorXi>& labels, Index num_clusters,
+                             const Eigen::Ref<const Eigen::VectorXd>& weights) {
+  const Index n = source.rows(), K = num_clusters;
+  if (labels.size() != n) throw std::invalid_argument("kabsch_moments: labels must have one entry per source point");
+  if (n == 0 || targets.rows() % n != 0)
+    throw std::invalid_argument("kabsch_moments: targets must hold whole frames of the " + std::to_string(n) +
+                                " source points, got " + std::to_string(targets.rows()) + " rows");
+  if (weights.size() != 0 && weights.size() != n)
+    throw std::invalid_argument("kabsch_moments: weights must be empty or one per source point");
+  if (K < 1 || labels.minCoeff() < 0 || labels.maxCoeff() >= K)
+    throw std::invalid_argument("kabsch_moments: labels must lie in [0, num_clusters)");
+  const Index F = targets.rows() / n;
+  const bool weighted = weights.size() != 0;
+  KabschMoments m;
+  m.mass = Eigen::VectorXd::Zero(K);
+  m.source_sum = RowMatrixX3d::Zero(K, 3);
+  m.target_sum.setZero(K, 3 * F);
+  m.cross.setZero(3 * K, 3 * F);
+  // pass 1: weights and source sums (each sum in point order: w p, then added)
+  for (Index i = 0; i < n; ++i) {
+    const Index c = labels[i];
+    const double w = weighted ? weights[i] : 1.0;
+    m.mass[c] += w;
+    for (int a = 0; a < 3; ++a) m.source_sum(c, a) += w * source(i, a);
+  }
+  RowMatrixX3d centroid(K, 3);
+  for (Index c = 0; c < K; ++c) centroid.row(c) = m.source_sum.row(c) / (m.mass[c] > 0.0 ? m.mass[c] : 1.0);
+  // pass 2: target sums and the cross moments of the centred source
+  for (Index i = 0; i < n; ++i) {
+    const Index c = labels[i];
+    const double w = weighted ? weights[i] : 1.0;
+    double pw[3];
+    for (int a = 0; a < 3; ++a) pw[a] = (source(i, a) - centroid(c, a)) * w;
+    for (Index f = 0; f < F; ++f)
+      for (int b = 0; b < 3; ++b) {
+        const double q = targets(f * n + i, b);
+        m.target_sum(c, 3 * f + b) += w * q;
+        for (int a = 0; a < 3; ++a) m.cross(3 * c + a, 3 * f + b) += pw[a] * q;
+      }
+  }
+  return m;
 }
 
 }  // namespace rigidseg

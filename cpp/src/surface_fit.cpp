@@ -75,13 +75,18 @@ void fit_surface_motions(const Eigen::Ref<const RowMatrixX3d>& points,
   RowMatrixX3d moved(m, 3);
   VectorXi nearest;
   Eigen::VectorXd dist_sq;
+  // the queries' spatial order, once: each cluster moves rigidly, so points close on the
+  // reference stay close in every iteration (the order speeds the queries, nothing else)
+  RowMatrixX3d rest(m, 3);
+  for (Index j = 0; j < m; ++j) rest.row(j) = points.row(idx[static_cast<size_t>(j)]);
+  const std::vector<Index> order = spatial_order(rest);
   for (int it = 0; it < options.iterations; ++it) {
 #pragma omp parallel for schedule(static)
     for (Index j = 0; j < m; ++j) {
       const Index i = idx[j], c = labels[i];
       moved.row(j) = (R[c] * points.row(i).transpose() + t[c]).transpose();
     }
-    target.tree.nearest(moved, nearest, dist_sq);
+    target.tree.nearest(moved, order, nearest, dist_sq);
     // per-cluster median distance of the normal-compatible pairs (the rejection scale)
     std::vector<char> compatible(m, 0);
 #pragma omp parallel for schedule(static)

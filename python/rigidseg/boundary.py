@@ -14,7 +14,7 @@ Two refinements are provided:
   smoothness term ``smoothness * F * l^2 * #{mesh edges (u, v) with l_u != l_v}``
   (``l^2`` the mean squared edge length of the reference frame, ``F`` the frames) with
   alpha-expansion moves (Boykov, Veksler, Zabih 2001), each solved exactly as a minimum
-  cut (``_core.min_cut_source_side``, Dinic's max-flow in C++), restricted to a band of ``band``
+  cut (Dinic's max-flow; the rounds run in C++, ``_core.expansion_round``), restricted to a band of ``band``
   rings around the expanding cluster so that the boundaries move locally; motions are
   re-fitted between rounds. The smoothness term keeps boundaries short instead of
   ragged, and stops single vertices from flipping to a cluster that fits them by chance.
@@ -35,7 +35,6 @@ from typing import Optional, Tuple
 
 import numpy as np
 from scipy.sparse import coo_matrix, csr_matrix
-from scipy.sparse.csgraph import connected_components
 
 from rigidseg import _core
 from rigidseg.evaluation import best_rigid_motions
@@ -101,112 +100,32 @@ def _adjacency(edges: np.ndarray, n: int) -> csr_matrix:
 
 
 def enforce_connected(labels: np.ndarray, edges: np.ndarray, cost: np.ndarray) -> np.ndarray:
-    """Make every cluster connected without adding clusters.
+    """Make every cluster connected without adding clusters (``_core.enforce_connected``).
 
-    Each cluster keeps its largest connected piece; every other piece joins the adjacent
-    cluster whose data cost summed over the piece is lowest (repeated until stable).
+    Each cluster keeps its largest connected piece (ties: the piece holding the lowest
+    vertex); every other piece joins the adjacent cluster whose data cost summed over the
+    piece is lowest (ties: the lowest id), repeated until stable.
 
     Parameters
     ----------
     labels : ``(n,)`` int 0..K-1.
     edges : ``(E, 2)`` mesh edges.
     cost : ``(n, K)`` data cost.
-    """
-    lab = np.asarray(labels, dtype=np.int64).copy()
-    n = lab.shape[0]
-    for _ in range(20):
-        same = lab[edges[:, 0]] == lab[edges[:, 1]]
-        se = edges[same]
-        g = coo_matrix((np.ones(len(se)), (se[:, 0], se[:, 1])), shape=(n, n))
-        n_pieces, piece = connected_components(g, directed=False)
-        size = np.bincount(piece, minlength=n_pieces)
-        piece_label = np.zeros(n_pieces, dtype=np.int64)
-        piece_label[piece] = lab
-        # main piece of each label: the largest
-        order = np.lexsort((-size, piece_label))
-        sorted_label = piece_label[order]
-        first = np.ones(n_pieces, dtype=bool)          # by position in ``order``
-        first[1:] = sorted_label[1:] != sorted_label[:-1]
-        main = np.zeros(n_pieces, dtype=bool)
-        main[order[first]] = True
-        stray = np.nonzero(~main)[0]
-        if stray.size == 0:
-            return lab
-        # labels adjacent to each stray piece, and the piece's summed cost per label
-        ce = edges[~same]
-        pu, pv = piece[ce[:, 0]], piece[ce[:, 1]]
-        piece_cost = coo_matrix((np.ones(n), (piece, np.arange(n))), shape=(n_pieces, n)).tocsr() @ cost
-        adj = coo_matrix((np.ones(2 * len(ce)), (np.concatenate([pu, pv]),
-                                                 np.concatenate([lab[ce[:, 1]], lab[ce[:, 0]]]))),
-                         shape=(n_pieces, cost.shape[1])).toarray() > 0
-        changed = False
-        for p in stray:
-            cand = np.nonzero(adj[p])[0]
-            if cand.size == 0:
-                continue  # an isolated mesh component: nothing to join
-            best = cand[np.argmin(piece_cost[p, cand])]
-            lab[piece == p] = best
-            changed = True
-        if not changed:
-            return lab
-    return lab
 
+    Returns
+    -------
+    numpy.ndarray
+        ``(n,)`` int64 labels.
+    """
+    return np.asarray(_core.enforce_connected(np.ascontiguousarray(labels, dtype=np.int64),
+                                              np.ascontiguousarray(edges, dtype=np.int64),
+                                              np.ascontiguousarray(cost, dtype=np.float64)))
 
 def _dilate(mask: np.ndarray, adj: csr_matrix, rings: int) -> np.ndarray:
     out = mask.copy()
     for _ in range(rings):
         out = out | (adj @ out.astype(np.float64) > 0)
     return out
-
-
-def _expand(lab: np.ndarray, alpha: int, cost: np.ndarray, edges: np.ndarray, free: np.ndarray,
-            lam: float) -> np.ndarray:
-    """One alpha-expansion restricted to the vertices ``free`` (boolean, none labelled alpha).
-
-    Returns the boolean mask (over all vertices) of the vertices that switch to alpha.
-    """
-    idx = np.nonzero(free)[0]
-    m = idx.size
-    local = np.full(lab.shape[0], -1, dtype=np.int64)
-    local[idx] = np.arange(m)
-    c0 = cost[idx, lab[idx]].copy()     # cost of keeping the label
-    c1 = cost[idx, alpha].copy()        # cost of switching to alpha
-    u, v = edges[:, 0], edges[:, 1]
-    fu, fv = free[u], free[v]
-    # edges with one free end: unary terms on the free end
-    for a_free, a, b in ((fu & ~fv, u, v), (fv & ~fu, v, u)):
-        a_, b_ = a[a_free], b[a_free]
-        np.add.at(c0, local[a_], lam * (lab[a_] != lab[b_]))
-        np.add.at(c1, local[a_], lam * (lab[b_] != alpha))
-    # edges with both ends free: A = lam [l_u != l_v], B = C = lam, D = 0
-    both = fu & fv
-    bu, bv = local[u[both]], local[v[both]]
-    a_term = lam * (lab[u[both]] != lab[v[both]])
-    np.add.at(c1, bu, lam - a_term)      # (C - A) x_u
-    np.add.at(c0, bv, lam)               # (D - C) x_v = -lam x_v  ==  +lam on x_v = 0
-    pair = 2.0 * lam - a_term            # (B + C - A - D) (1 - x_u) x_v  -> edge u -> v
-    # normalise unaries, clip hopeless differences, scale to integers
-    base = np.minimum(c0, c1)
-    c0 -= base
-    c1 -= base
-    cap = 100.0 * lam
-    c0 = np.minimum(c0, cap)
-    c1 = np.minimum(c1, cap)
-    scale = 1000.0 / lam
-    # Every pairwise capacity is >= 0 and no vertex prefers alpha (its cost to the sink
-    # rounds to 0 and to the source does not): no s-t path, nothing switches. Most
-    # expansions of the late rounds are such, and building the flow graph is what costs.
-    if not np.rint(c0 * scale).any() and (np.rint(c1 * scale) > 0).all():
-        return np.zeros(lab.shape[0], dtype=bool)
-    s, t = m, m + 1
-    rows = np.concatenate([np.full(m, s), np.arange(m), bu])
-    cols = np.concatenate([np.arange(m), np.full(m, t), bv])
-    caps = np.rint(np.concatenate([c1, c0, pair]) * scale).astype(np.int64)
-    keep = caps > 0
-    source_side, _ = _core.min_cut_source_side(m + 2, s, t, rows[keep], cols[keep], caps[keep])
-    switch = np.zeros(lab.shape[0], dtype=bool)
-    switch[idx[~source_side[:m]]] = True
-    return switch
 
 
 def _cluster_cost(v: np.ndarray, mask: np.ndarray, reference: int) -> float:
@@ -316,21 +235,17 @@ def _merge_rigid(v, lab, edges, reference, tol_sq):
         lab = _relabel(lab)[0]
 
 
-def expansion_round(lab: np.ndarray, k: int, cost: np.ndarray, edges: np.ndarray, adj: csr_matrix,
-                    lam: float, band: int, valid: np.ndarray) -> np.ndarray:
-    """One round of graph-cut reassignment: an alpha expansion of every cluster 0..k-1 into
-    the ``valid`` vertices within ``band`` rings of it (data ``cost`` ``(n, k)``, Potts
-    weight ``lam`` per cut edge), then every cluster made connected again. ``lab`` is
-    modified in place; the result is returned."""
-    for alpha in range(k):
-        inside = lab == alpha
-        if not inside.any():
-            continue
-        free = _dilate(inside, adj, band) & ~inside & valid
-        if free.any():
-            lab[_expand(lab, alpha, cost, edges, free, lam)] = alpha
-    return enforce_connected(lab, edges, cost)
-
+def expansion_round(lab: np.ndarray, cost: np.ndarray, edges: np.ndarray, lam: float, band: int,
+                    valid: np.ndarray) -> np.ndarray:
+    """One round of graph-cut reassignment (``_core.expansion_round``): an alpha
+    expansion of every cluster into the ``valid`` vertices within ``band`` rings of it
+    (data ``cost`` ``(n, K)``, Potts weight ``lam`` per cut edge, each expansion one
+    minimum cut), then every cluster made connected again. Returns the new labels;
+    ``lab`` is not modified."""
+    return np.asarray(_core.expansion_round(np.ascontiguousarray(lab, dtype=np.int64),
+                                            np.ascontiguousarray(cost, dtype=np.float64),
+                                            np.ascontiguousarray(edges, dtype=np.int64), float(lam), int(band),
+                                            np.ascontiguousarray(valid, dtype=bool)))
 
 def _total_cost(v, lab, reference) -> float:
     r, t = cluster_motions(v, lab, reference)
@@ -351,7 +266,7 @@ def _refine_boundaries(v, lab, k, edges, adj, lam, method, iterations, band, ref
             lab = np.argmin(np.where(near, cost, np.inf), axis=1)
             lab = enforce_connected(lab, edges, cost)
         else:
-            lab = expansion_round(lab, k, cost, edges, adj, lam, band, valid)
+            lab = expansion_round(lab, cost, edges, lam, band, valid)
         if int((lab != old).sum()) <= min_moves:
             break
     return lab

@@ -26,6 +26,8 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 from scipy.sparse import coo_matrix
 
+from rigidseg import _core
+
 __all__ = [
     "match_clusters",
     "frame_assignment_error",
@@ -234,21 +236,16 @@ def best_rigid_motions(source: np.ndarray, target: np.ndarray, labels: np.ndarra
         raise ValueError(f"source (n, 3), target (F, n, 3), labels (n,) expected, shapes "
                          f"are {p.shape}, {q.shape}, {labels.shape}")
     k = int(labels.max()) + 1
-    w = np.ones(n) if weights is None else np.asarray(weights, dtype=np.float64)
-    s = coo_matrix((w, (labels, np.arange(n))), shape=(k, n)).tocsr()  # (K, n)
-    mass = np.asarray(s.sum(axis=1)).ravel()
-    mass_safe = np.where(mass > 0, mass, 1.0)
-    cp = (s @ p) / mass_safe[:, None]                                # (K, 3)
-    pc = p - cp[labels]                                              # centred source
+    w = np.zeros(0) if weights is None else np.ascontiguousarray(weights, dtype=np.float64)
     n_frames = q.shape[0]
-    qf = np.transpose(q, (1, 0, 2)).reshape(n, -1)                   # (n, F*3)
-    cq = (s @ qf).reshape(k, n_frames, 3).transpose(1, 0, 2) / mass_safe[None, :, None]
-    # H[f, c] = sum_i w_i pc_i (q_i - cq_c)^T = sum_i w_i pc_i q_i^T (pc sums to 0)
-    # H[f, c] = sum_i w_i pc_i q_fi^T as one sparse product: rows (c, a), columns (f, b)
-    rows = (labels[:, None] * 3 + np.arange(3)[None, :]).ravel()
-    cols = np.repeat(np.arange(n), 3)
-    pw = coo_matrix(((pc * w[:, None]).ravel(), (rows, cols)), shape=(3 * k, n)).tocsr()
-    h = (pw @ qf).reshape(k, 3, n_frames, 3).transpose(2, 0, 1, 3)  # (F, K, 3, 3)
+    # one pass in C++ over the points, reading the frames as they lie (F, n, 3)
+    mass, source_sum, target_sum, cross = _core.kabsch_moments(
+        np.ascontiguousarray(p), np.ascontiguousarray(q).reshape(-1, 3), np.ascontiguousarray(labels), k, w)
+    mass_safe = np.where(mass > 0, mass, 1.0)
+    cp = source_sum / mass_safe[:, None]                             # (K, 3)
+    cq = target_sum.reshape(k, n_frames, 3).transpose(1, 0, 2) / mass_safe[None, :, None]
+    # H[f, c] = sum_i w_i (p_i - cp_c) q_fi^T (the centred source sums to 0)
+    h = cross.reshape(k, 3, n_frames, 3).transpose(2, 0, 1, 3)       # (F, K, 3, 3)
     u, _, vt = np.linalg.svd(h)
     d = np.sign(np.linalg.det(np.swapaxes(vt, -1, -2) @ np.swapaxes(u, -1, -2)))
     d = np.where(d == 0, 1.0, d)

@@ -204,7 +204,7 @@ def refine_on_surfaces(reference: np.ndarray, faces: np.ndarray, labels: np.ndar
         cost[~valid] = 0.0
         old = lab.copy()
         # vertices on no face (-1) have no edges: cluster 0 in the round, -1 again after it
-        round_lab = expansion_round(np.where(valid, lab, 0), k, cost, edges, adj, lam, band, valid)
+        round_lab = expansion_round(np.where(valid, lab, 0), cost, edges, lam, band, valid)
         lab = np.where(valid, round_lab, -1)
         moved = int((lab != old).sum())
         present = np.unique(lab[valid])

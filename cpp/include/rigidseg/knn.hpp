@@ -12,6 +12,7 @@
 /// query the same tree concurrently (every query uses its own result set). The batch
 /// queries below run an OpenMP loop themselves.
 #include <memory>
+#include <vector>
 
 #include <Eigen/Core>
 
@@ -21,6 +22,13 @@ namespace rigidseg {
 
 using RowMatrixXi = Eigen::Matrix<Index, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 using RowMatrixXd = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+
+/// A permutation of the rows of @p points along a Morton (Z-order) curve of their bounding
+/// box (10 bits per axis, ties by row): points close in space come close in the order.
+/// Querying a KdTree in this order is faster; the answers do not depend on it.
+/// @param points @c size = [#P, 3]
+/// @return the #P row indices, each once
+std::vector<Index> spatial_order(const Eigen::Ref<const RowMatrixX3d>& points);
 
 class KdTree {
  public:
@@ -43,12 +51,20 @@ class KdTree {
   /// Nearest point to @p query; writes its squared distance to @p dist_sq if not null.
   Index nearest(const Eigen::Vector3d& query, double* dist_sq = nullptr) const;
 
-  /// Nearest point of every query row (OpenMP over the queries).
+  /// Nearest point of every query row (OpenMP over the queries, run in spatial_order).
   /// @param queries @c size = [#Q, 3]
   /// @param indices out, @c size = [#Q], in [0, #P)
   /// @param dist_sq out, @c size = [#Q], squared distances
   void nearest(const Eigen::Ref<const RowMatrixX3d>& queries, VectorXi& indices,
                Eigen::VectorXd& dist_sq) const;
+
+  /// The same, the queries run in a given @p order (e.g. the spatial_order of positions
+  /// the queries stay close to, computed once for many queries); the results do not
+  /// depend on it.
+  /// @param order a permutation of [0, #Q)
+  /// @throws std::invalid_argument if @p order does not have #Q entries
+  void nearest(const Eigen::Ref<const RowMatrixX3d>& queries, const std::vector<Index>& order,
+               VectorXi& indices, Eigen::VectorXd& dist_sq) const;
 
   /// The @p k nearest points of every query row, closest first (OpenMP over the queries).
   /// @param indices out, @c size = [#Q, k]

@@ -61,6 +61,31 @@ RigidFit fit_rigid(const PairMoments& moments, const Eigen::Vector3d& origin);
 RigidFit fit_rigid(const Eigen::Ref<const RowMatrixX3d>& source,
                    const Eigen::Ref<const RowMatrixX3d>& target);
 
+/// Per-cluster moments of a Kabsch fit from one source frame to many target frames, in
+/// one pass over the points and without transposing the frames (rigidseg's
+/// ``best_rigid_motions`` finishes the fit: centroids, then one 3x3 SVD per cluster and
+/// frame). Sums run over the points in index order.
+struct KabschMoments {
+  Eigen::VectorXd mass;  ///< @c size = [K]: sum of the weights
+  RowMatrixX3d source_sum;  ///< @c size = [K, 3]: sum of w p
+  /// @c size = [K, 3F]: sum of w q, frame f in columns 3f .. 3f+2
+  Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> target_sum;
+  /// @c size = [3K, 3F]: row 3c+a, column 3f+b holds sum over the cluster of
+  /// w (p - c_p)_a q_b, with c_p the cluster's weighted source centroid
+  Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> cross;
+};
+
+/// Kabsch moments of every cluster.
+/// @param source  @c size = [n, 3]
+/// @param targets @c size = [F n, 3], frame-major (frame f in rows f n .. f n + n - 1)
+/// @param labels  @c size = [n], in [0, K)
+/// @param num_clusters K
+/// @param weights @c size = [n] or empty (all 1)
+/// @throws std::invalid_argument on inconsistent sizes or labels out of range
+KabschMoments kabsch_moments(const Eigen::Ref<const RowMatrixX3d>& source, const Eigen::Ref<const RowMatrixX3d>& targets,
+                             const Eigen::Ref<const VectorXi>& labels, Index num_clusters,
+                             const Eigen::Ref<const Eigen::VectorXd>& weights);
+
 /// SE(3) logarithm: the twist (omega, u) with T = exp([omega]x, u), where omega is the
 /// rotation vector (|omega| in [0, pi]) and u = V(omega)^-1 t [Murray, Li, Sastry 94].
 /// Accurate near the identity and near half turns.
