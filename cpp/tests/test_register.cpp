@@ -81,6 +81,33 @@ TEST_CASE("KdTree matches brute force and owns its points", "[knn]") {
   CHECK_THROWS_AS(KdTree(RowMatrixX3d(0, 3)), std::invalid_argument);
 }
 
+TEST_CASE("spatial_order is a permutation that keeps neighbours close; queries in any order agree", "[knn]") {
+  const RowMatrixX3d pts = random_points(2000, 5);
+  const std::vector<Index> order = spatial_order(pts);
+  std::vector<Index> sorted = order;
+  std::sort(sorted.begin(), sorted.end());
+  for (Index i = 0; i < pts.rows(); ++i) REQUIRE(sorted[static_cast<size_t>(i)] == i);
+  // consecutive points along the order are far closer than in the random input order
+  double along = 0.0, input = 0.0;
+  for (Index i = 1; i < pts.rows(); ++i) {
+    along += (pts.row(order[static_cast<size_t>(i)]) - pts.row(order[static_cast<size_t>(i - 1)])).norm();
+    input += (pts.row(i) - pts.row(i - 1)).norm();
+  }
+  CHECK(along < 0.25 * input);
+  CHECK(spatial_order(pts) == order);  // a function of the points alone
+  // a tree answers the same whatever order its queries run in
+  const KdTree tree(random_points(700, 6));
+  VectorXi a, b;
+  Eigen::VectorXd da, db;
+  tree.nearest(pts, a, da);
+  std::vector<Index> identity(static_cast<size_t>(pts.rows()));
+  for (Index i = 0; i < pts.rows(); ++i) identity[static_cast<size_t>(i)] = i;
+  tree.nearest(pts, identity, b, db);
+  CHECK(a == b);
+  CHECK(da == db);
+  CHECK_THROWS_AS(tree.nearest(pts, std::vector<Index>(3, 0), b, db), std::invalid_argument);
+}
+
 TEST_CASE("geodesic patches cover every vertex within the radius", "[register]") {
   RowMatrixX3d V;
   RowMatrixX3i F;

@@ -86,6 +86,49 @@ TEST_CASE("degenerate sources give finite, documented results", "[rigid]") {
   }
 }
 
+TEST_CASE("kabsch_moments equal the sums they are defined by", "[rigid]") {
+  std::mt19937 rng(3);
+  std::normal_distribution<double> N(0.0, 1.0);
+  const Index n = 40, F = 3, K = 4;
+  RowMatrixX3d p(n, 3), q(F * n, 3);
+  VectorXi lab(n);
+  Eigen::VectorXd w(n);
+  for (Index i = 0; i < n; ++i) {
+    for (int a = 0; a < 3; ++a) p(i, a) = N(rng);
+    lab[i] = i % K;
+    w[i] = 0.5 + std::abs(N(rng));
+  }
+  for (Index r = 0; r < F * n; ++r)
+    for (int a = 0; a < 3; ++a) q(r, a) = N(rng);
+  const KabschMoments m = kabsch_moments(p, q, lab, K, w);
+  for (Index c = 0; c < K; ++c) {
+    double mass = 0.0;
+    Eigen::RowVector3d sp = Eigen::RowVector3d::Zero();
+    for (Index i = 0; i < n; ++i)
+      if (lab[i] == c) {
+        mass += w[i];
+        sp += w[i] * p.row(i);
+      }
+    CHECK(m.mass[c] == Approx(mass));
+    CHECK((m.source_sum.row(c) - sp).norm() < 1e-12);
+    const Eigen::RowVector3d centroid = sp / mass;
+    for (Index f = 0; f < F; ++f) {
+      Eigen::Matrix3d H = Eigen::Matrix3d::Zero();
+      Eigen::RowVector3d sq = Eigen::RowVector3d::Zero();
+      for (Index i = 0; i < n; ++i)
+        if (lab[i] == c) {
+          H += w[i] * (p.row(i) - centroid).transpose() * q.row(f * n + i);
+          sq += w[i] * q.row(f * n + i);
+        }
+      CHECK((m.cross.block(3 * c, 3 * f, 3, 3) - H).norm() < 1e-12);
+      CHECK((m.target_sum.block(c, 3 * f, 1, 3) - sq).norm() < 1e-12);
+    }
+  }
+  CHECK_THROWS_AS(kabsch_moments(p, q.topRows(F * n - 1), lab, K, w), std::invalid_argument);
+  CHECK_THROWS_AS(kabsch_moments(p, q, lab, K - 1, w), std::invalid_argument);
+  CHECK_THROWS_AS(kabsch_moments(p, q, lab, K, w.head(3)), std::invalid_argument);
+}
+
 TEST_CASE("SE(3) log/exp round trip, including near identity and half turns", "[rigid]") {
   for (double angle : {0.0, 1e-9, 1e-5, 0.5, 2.5, 3.14159, M_PI - 1e-9}) {
     const Eigen::Matrix4d T = make_transform(angle, {0.2, 1, -0.4}, {0.3, -2, 1});
