@@ -91,6 +91,18 @@ def test_cylinder_smooth_time_varying_near_oracle(shared_data):
     assert fae.max() <= oracle.max() + 0.10
 
 
+def test_wolf_smooth_time_varying_near_oracle(shared_data):
+    # issue 3: mean FAE <= oracle mean + 5 points, worst frame <= oracle worst + 10
+    # (measured 5.8% / 11.6% against 3.3% / 7.9%; without the bridged merges of
+    # rigidseg.sequence.merge_static, window_merge_bridges=False: 7.2% / 21.4%)
+    anim, gt = _skinned(shared_data, "wolf", "poses-1", rigid=False)
+    seg = rigidseg.segment(anim.vertices, faces=anim.faces, mode="time-varying")
+    fae = ev.frame_assignment_errors(np.stack(seg.labels).astype(np.int64), gt.tv_labels)
+    oracle = ev.frame_assignment_errors(gt.oracle_tv, gt.tv_labels)
+    assert fae.mean() <= oracle.mean() + 0.05
+    assert fae.max() <= oracle.max() + 0.10
+
+
 @pytest.mark.parametrize("name, poses", [("wolf", "poses-1"), ("cheburashka", "poses-2")])
 def test_rigid_characters_time_varying_mean_within_2_percent(shared_data, name, poses):
     # issue 3: rigid weights, time-varying mean FAE <= 2% (measured 1.4% on wolf, 1.9% on

@@ -183,3 +183,56 @@ def test_merge_static_bounds_the_union_residual_in_every_frame():
     assert merges == [] and np.array_equal(kept, parts)
     merged, merges = sq.merge_static(v, targets, parts, edges, 1.25, rms / (k * 0.95), mean_edge)
     assert len(merges) == 1 and np.unique(merged).size == 1
+
+
+def _banded_strip(left, right, band_motion):
+    """A strip in three clusters (x < left, left <= x < right, x >= right); over a 4-frame
+    window the two outer clusters stay still and the band moves by ``band_motion(u, j)``
+    in z (u in [0, 1] across the band, j the frame)."""
+    from meshes import grid_strip
+    v, f = grid_strip(nx=31, ny=6, height=0.2)
+    edges = mesh_edges(f)
+    mean_edge = float(np.linalg.norm(v[edges[:, 0]] - v[edges[:, 1]], axis=1).mean())
+    x = v[:, 0]
+    labels = np.where(x < left, 0, np.where(x < right, 1, 2)).astype(np.int64)
+    band = labels == 1
+    u = (x[band] - left) / (right - left)
+    targets = []
+    for j in range(1, 5):
+        t = v.copy()
+        t[band, 2] += band_motion(u, j)
+        targets.append(t)
+    return v, np.concatenate(targets), labels, edges, mean_edge
+
+
+def test_merge_static_bridges_a_deforming_band_between_parts_moving_together():
+    """Two still parts with a band of soft skin between them that deforms (a neighbour
+    pulling on it): neither part merges with the band on its own (one motion for a part
+    and the band costs 5x their own), but the two parts move together, and one motion
+    explains the three within BRIDGE_RATIO (1.9x), so they merge (into the largest's
+    id). A band that moves rigidly on its own (a part), or one wider than a side, does
+    not."""
+    deform = lambda u, j: 0.02 * j * np.sin(2 * np.pi * u)
+    ref, targets, labels, edges, mean_edge = _banded_strip(0.4, 0.6, deform)
+    out, merges = sq.merge_static(ref, targets, labels, edges, 1.25, 0.1, mean_edge, bridges=False)
+    np.testing.assert_array_equal(out, labels)
+    out, merges = sq.merge_static(ref, targets, labels, edges, 1.25, 0.1, mean_edge)
+    assert np.unique(out).tolist() == [2] and sorted(merges) == [(2, 0), (2, 1)]
+    # the band moves as a part of its own: one motion for the three costs far more
+    ref, targets, labels, edges, mean_edge = _banded_strip(0.4, 0.6, lambda u, j: 0.02 * j + 0 * u)
+    out, merges = sq.merge_static(ref, targets, labels, edges, 1.25, 0.1, mean_edge)
+    np.testing.assert_array_equal(out, labels)
+    # the band is wider than the left part: a part between two others, not a band
+    ref, targets, labels, edges, mean_edge = _banded_strip(0.2, 0.6, deform)
+    out, merges = sq.merge_static(ref, targets, labels, edges, 1.25, 0.1, mean_edge)
+    np.testing.assert_array_equal(out, labels)
+
+
+def test_window_merge_bridges_is_a_checked_parameter(figure):
+    assert rigidseg.Params().window_merge_bridges is True
+    with pytest.raises(rigidseg.InputError, match="window_merge_bridges"):
+        rigidseg.Params().replace(window_merge_bridges="yes")
+    # the rigid figure has no bands of soft skin: both settings give the same labels
+    on = rigidseg.segment(figure.vertices, faces=figure.faces)
+    off = rigidseg.segment(figure.vertices, faces=figure.faces, window_merge_bridges=False)
+    np.testing.assert_array_equal(np.stack(on.labels), np.stack(off.labels))

@@ -140,6 +140,12 @@ class Params:
         ... or at most this many mean edge lengths more (rms per vertex and frame over the
         window, and at most 1.5 times that in each frame:
         ``rigidseg.sequence.WORST_FRAME_FACTOR``).
+    window_merge_bridges : bool
+        ``global-merge``: when no adjacent pair merges, two clusters that do not touch but
+        pass the same test merge together with a cluster between them that is smaller
+        than both, if one motion explains the three at most
+        ``rigidseg.sequence.BRIDGE_RATIO`` times worse than their own (a band of soft
+        skin between two parts that move together). ``false``: adjacent pairs only.
     fit_rings : int
         Rings of neighbours in each per-vertex rigid fit (1: the paper's one-ring).
         Wider fits average out registration noise on unconstrained sequences (the
@@ -191,6 +197,7 @@ class Params:
     time_varying_method: str = "global-merge"
     window_merge_ratio: float = 1.25
     window_merge_tolerance: float = 0.1
+    window_merge_bridges: bool = True
     kmeans_restarts: int = 4
     seed: int = 0
     frames: Optional[str] = None
@@ -239,6 +246,8 @@ class Params:
             raise InputError(f"skip_rigid must be true or false, got {self.skip_rigid!r}")
         if not isinstance(self.rigid_join, bool):
             raise InputError(f"rigid_join must be true or false, got {self.rigid_join!r}")
+        if not isinstance(self.window_merge_bridges, bool):
+            raise InputError(f"window_merge_bridges must be true or false, got {self.window_merge_bridges!r}")
         if self.frames is not None:
             parse_frames(self.frames)
         return self

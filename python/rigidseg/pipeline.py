@@ -448,7 +448,8 @@ def _merge_per_window(state: ClusterState, read, N: int, edges: np.ndarray, para
             ref = window[0]
             targets = np.concatenate(list(window)[1:], axis=0)
             _, merges = merge_static(ref, targets, decide, edges, params.window_merge_ratio,
-                                     params.window_merge_tolerance, mean_edge)
+                                     params.window_merge_tolerance, mean_edge,
+                                     bridges=params.window_merge_bridges)
             owner = {int(c): int(c) for c in global_ids}  # global cluster -> this frame's cluster
             for keep, gone in merges:
                 for c, o in owner.items():

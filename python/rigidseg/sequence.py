@@ -155,8 +155,18 @@ def split_by_gain(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, min
 WORST_FRAME_FACTOR = 1.5
 
 
+#: merge_static, bridges: one rigid motion may explain two clusters that move together and
+#: the smaller band between them at most this factor worse than their own three motions.
+#: Bands of smooth skin between two static parts of the smooth wolf give 1.6-2.1 (the
+#: band deforms as a moving neighbour pulls on it); a rigid part that moves between two
+#: static ones gives orders of magnitude more (1e10 on the rigid wolf). 2.2 and 2.6 give
+#: the same results on every shared animation.
+BRIDGE_RATIO = 2.5
+
+
 def merge_static(reference: np.ndarray, targets: np.ndarray, labels: np.ndarray, edges: np.ndarray,
-                 ratio: float, tolerance: float, mean_edge: float) -> Tuple[np.ndarray, List[Tuple[int, int]]]:
+                 ratio: float, tolerance: float, mean_edge: float, *,
+                 bridges: bool = True) -> Tuple[np.ndarray, List[Tuple[int, int]]]:
     """Merge adjacent clusters that do not move against each other over one window.
 
     The time-varying segmentation of ``method = "global-merge"``: the global clusters are
@@ -173,6 +183,14 @@ def merge_static(reference: np.ndarray, targets: np.ndarray, labels: np.ndarray,
     -> 21.4%, the rigid wolf's 32.3% -> 7.3%, means lower). The pair adding the least cost per
     vertex merges first, then costs are re-fitted, until no pair qualifies.
 
+    ``bridges``: on smooth skin, the global segmentation has clusters of their own for
+    bands between parts (the blend of two bones' motions fits them best over the whole
+    sequence). In a window where a neighbouring part moves, such a band deforms, so
+    neither side merges with it, and two parts that move together stay apart. When no
+    adjacent pair qualifies, two clusters that do not touch but pass the same test
+    merge together with a cluster between them that is smaller than both, if one motion
+    explains the three at most ``BRIDGE_RATIO`` times worse than their own motions.
+
     Parameters
     ----------
     reference : numpy.ndarray ``(n, 3)`` the window's first frame.
@@ -182,57 +200,143 @@ def merge_static(reference: np.ndarray, targets: np.ndarray, labels: np.ndarray,
     ratio : float (>= 1)
     tolerance : float (mean edge lengths)
     mean_edge : float
+    bridges : bool
 
     Returns
     -------
-    labels : numpy.ndarray ``(n,)``; a merge keeps the larger cluster's id.
+    labels : numpy.ndarray ``(n,)``; a merge keeps the largest cluster's id.
     merges : list of (kept, gone) id pairs, in order.
     """
-    from . import _core
-
     labels = np.asarray(labels, dtype=np.int64).copy()
-    n = reference.shape[0]
-    frames = max(1, targets.shape[0] // max(1, n))
+    window = _Window(reference, targets)
     floor = (tolerance * mean_edge) ** 2  # per vertex and frame
     merges: List[Tuple[int, int]] = []
     while True:
         ids, dense = dense_labels(labels)
-        if len(ids) < 2:
+        k = len(ids)
+        if k < 2:
             return labels, merges
-        pairs, centers, _, _ = cluster_adjacency(dense, edges, reference, len(ids))
+        pairs, centers, _, _ = cluster_adjacency(dense, edges, reference, k)
         if len(pairs) == 0:
             return labels, merges
-        # One fit gives both costs: the residual of a cluster paired with itself is its
-        # own (moments are additive, so the "union" doubles them and fits the same motion).
-        own_pairs = np.repeat(np.arange(len(ids), dtype=np.int64)[:, None], 2, axis=1)
-        all_pairs = np.concatenate([own_pairs, pairs])
-        all_centers = np.concatenate([np.zeros((len(ids), 3)), centers])
-        size = np.bincount(dense[dense >= 0], minlength=len(ids)).astype(np.float64)
+        size = np.bincount(dense[dense >= 0], minlength=k).astype(np.float64)
+        union, parts, worst = window.pair_costs(dense, k, pairs, centers, size)
+        ok, per_vertex = _static(union, parts, worst, size[pairs[:, 0]] + size[pairs[:, 1]], ratio, floor,
+                                 window.frames)
+        group = None
+        if ok.any():
+            cand = np.flatnonzero(ok)
+            p = int(cand[np.argmin(per_vertex[cand])])  # first minimum: deterministic
+            group = [int(pairs[p, 0]), int(pairs[p, 1])]
+        elif bridges:
+            group = _bridge(window, dense, k, pairs, centers, size, ratio, floor)
+        if group is None:
+            return labels, merges
+        keep = max(group, key=lambda c: (size[c], -c))
+        for g in group:
+            if g != keep:
+                labels[labels == ids[g]] = ids[keep]
+                merges.append((int(ids[keep]), int(ids[g])))
+
+
+class _Window:
+    """A window's frames and the per-frame rigid costs of clusters and of their unions."""
+
+    def __init__(self, reference: np.ndarray, targets: np.ndarray):
+        self.reference = reference
+        self.n = reference.shape[0]
+        self.frames = max(1, targets.shape[0] // max(1, self.n))
+        self.targets = [np.ascontiguousarray(targets[f * self.n:(f + 1) * self.n]) for f in range(self.frames)]
+
+    def _residuals(self, dense, k, pairs, centers):
+        from . import _core
+
+        return [np.asarray(_core.cluster_pair_distances(self.reference, t, dense, k, pairs, centers,
+                                                        distance="residual", length_unit=1.0, local_frame=True))
+                for t in self.targets]
+
+    def pair_costs(self, dense, k, pairs, centers, size):
+        """Per pair: the union's cost over the window, the sum of the two clusters' own,
+        and the worst frame's extra cost. One fit gives both costs: the residual of a
+        cluster paired with itself is its own (moments are additive, so the "union"
+        doubles them and fits the same motion). Frame by frame (each frame's motions are
+        fitted on their own, so the window's costs are the sums)."""
+        own_pairs = np.repeat(np.arange(k, dtype=np.int64)[:, None], 2, axis=1)
         n_union = size[pairs[:, 0]] + size[pairs[:, 1]]
-        # frame by frame (each frame's motions are fitted on their own, so the window's
-        # costs are the sums): the tolerance holds in every frame, so that a part that
-        # starts moving in the window's last frame is not averaged away
         union = np.zeros(len(pairs))
         parts = np.zeros(len(pairs))
         worst = np.zeros(len(pairs))
-        for f in range(frames):
-            msq = np.asarray(_core.cluster_pair_distances(
-                reference, np.ascontiguousarray(targets[f * n:(f + 1) * n]), dense, len(ids), all_pairs,
-                all_centers, distance="residual", length_unit=1.0, local_frame=True))
-            own_f = size * msq[:len(ids)]
-            union_f = n_union * msq[len(ids):]
+        for msq in self._residuals(dense, k, np.concatenate([own_pairs, pairs]),
+                                   np.concatenate([np.zeros((k, 3)), centers])):
+            own_f = size * msq[:k]
+            union_f = n_union * msq[k:]
             parts_f = own_f[pairs[:, 0]] + own_f[pairs[:, 1]]
             union += union_f
             parts += parts_f
             worst = np.maximum(worst, union_f - parts_f)
-        extra = union - parts
-        ok = (union <= ratio * parts) | ((extra <= n_union * frames * floor)
-                                         & (worst <= n_union * floor * WORST_FRAME_FACTOR ** 2))
-        if not ok.any():
-            return labels, merges
-        cand = np.flatnonzero(ok)
-        p = int(cand[np.argmin(extra[cand] / n_union[cand])])  # first minimum: deterministic
-        a, b = int(ids[pairs[p, 0]]), int(ids[pairs[p, 1]])
-        keep, gone = (a, b) if size[pairs[p, 0]] >= size[pairs[p, 1]] else (b, a)
-        labels[labels == gone] = keep
-        merges.append((keep, gone))
+        return union, parts, worst
+
+    def group_ratio(self, dense, k, group) -> float:
+        """One motion for the union of ``group`` against their own motions (costs over
+        the window)."""
+        merged = dense.copy()
+        for g in group[1:]:
+            merged[dense == g] = group[0]
+        own = np.repeat(np.arange(k, dtype=np.int64)[:, None], 2, axis=1)
+        zero = np.zeros((k, 3))
+        size = np.bincount(dense[dense >= 0], minlength=k).astype(np.float64)
+        together = float(np.sum(size[group]))
+        parts = sum(float(np.dot(size[group], msq[group])) for msq in self._residuals(dense, k, own, zero))
+        union = sum(together * float(msq[group[0]]) for msq in self._residuals(merged, k, own, zero))
+        return union / max(parts, 1e-300)
+
+
+def _static(union, parts, worst, n_union, ratio, floor, frames):
+    """The merge test (see merge_static) and the extra cost per vertex."""
+    extra = union - parts
+    ok = (union <= ratio * parts) | ((extra <= n_union * frames * floor)
+                                     & (worst <= n_union * floor * WORST_FRAME_FACTOR ** 2))
+    return ok, extra / n_union
+
+
+def _bridge(window: _Window, dense, k, pairs, centers, size, ratio, floor) -> Optional[List[int]]:
+    """The bridged merge of merge_static: clusters (a, c), not adjacent, with a common
+    neighbour b smaller than both, that pass the merge test, the one adding the least
+    cost per vertex, if one motion explains a, b and c within BRIDGE_RATIO. Returns
+    [a, c, b] (dense indices) or None."""
+    bridged, via = _bridged_pairs(pairs, k)
+    if len(bridged):
+        thin = size[via[:, 2]] < np.minimum(size[bridged[:, 0]], size[bridged[:, 1]])
+        bridged, via = bridged[thin], via[thin]
+    if not len(bridged):
+        return None
+    mid = 0.5 * (centers[via[:, 0]] + centers[via[:, 1]])
+    union, parts, worst = window.pair_costs(dense, k, bridged, mid, size)
+    ok, per_vertex = _static(union, parts, worst, size[bridged[:, 0]] + size[bridged[:, 1]], ratio, floor,
+                             window.frames)
+    for q in np.flatnonzero(ok)[np.argsort(per_vertex[ok], kind="stable")]:
+        group = [int(bridged[q, 0]), int(bridged[q, 1]), int(via[q, 2])]
+        if window.group_ratio(dense, k, group) <= BRIDGE_RATIO:
+            return group
+    return None
+
+
+def _bridged_pairs(pairs: np.ndarray, k: int) -> Tuple[np.ndarray, np.ndarray]:
+    """Clusters a < c that do not touch but share a neighbour b: ``(P, 2)`` pairs, and
+    ``(P, 3)`` rows (index of the pair a-b, index of the pair b-c, b) for the lowest
+    such b."""
+    index = {(int(a), int(b)): i for i, (a, b) in enumerate(pairs)}
+    neighbours: List[List[int]] = [[] for _ in range(k)]
+    for a, b in pairs:
+        neighbours[int(a)].append(int(b))
+        neighbours[int(b)].append(int(a))
+    found = {}
+    for b in range(k):
+        around = sorted(neighbours[b])
+        for i, a in enumerate(around):
+            for c in around[i + 1:]:
+                if (a, c) not in index and (a, c) not in found:
+                    found[(a, c)] = (index[(min(a, b), max(a, b))], index[(min(b, c), max(b, c))], b)
+    keys = sorted(found)
+    return (np.array(keys, dtype=np.int64).reshape(-1, 2),
+            np.array([found[x] for x in keys], dtype=np.int64).reshape(-1, 3))
