@@ -54,6 +54,16 @@ def test_existing_output_refused_then_overwritten_and_params_rerun(frames_dir, t
     assert json.loads((out / "summary.json").read_text())["params"]["window"] == 3
 
 
+def test_boolean_switches_reach_the_params(frames_dir, tmp_path):
+    out = tmp_path / "r"
+    r = run_cli("segment", frames_dir, "--out", out, "--no-window-merge-bridges", "--no-skip-rigid", "--quiet")
+    assert r.returncode == 0, r.stderr
+    params = json.loads((out / "summary.json").read_text())["params"]
+    assert params["window_merge_bridges"] is False and params["skip_rigid"] is False
+    r = run_cli("segment", frames_dir, "--out", tmp_path / "d", "--quiet")
+    assert json.loads((tmp_path / "d" / "summary.json").read_text())["params"]["window_merge_bridges"] is True
+
+
 def test_no_partial_result_left_on_failure(tmp_path):
     folder = tmp_path / "frames"
     folder.mkdir()

@@ -55,6 +55,9 @@ def add_parser(sub) -> None:
         p.add_argument(flag, dest=field, type=kind, default=None, help=text)
     p.add_argument("--no-skip-rigid", dest="skip_rigid", action="store_false", default=None,
                    help="run the spectral split on every cluster, even rigid ones (the paper's behaviour)")
+    p.add_argument("--no-window-merge-bridges", dest="window_merge_bridges", action="store_false", default=None,
+                   help="time-varying global-merge: merge touching clusters only (no merges across a band "
+                        "of soft skin between two parts moving together)")
     p.add_argument("--matches", metavar="DIR",
                    help="unconstrained sequences: read DIR/matches.npz (from `rigidseg match`) "
                         "instead of registering the frames")
