@@ -45,6 +45,30 @@ struct Neighbours {
   }
 };
 
+// The connected pieces of each label (components of the edges inside a label, numbered
+// by first vertex), their sizes and labels, and each label's main piece: its largest,
+// the lowest-numbered among equals.
+struct Pieces {
+  VectorXi piece;
+  Index count = 0;
+  std::vector<Index> size, label, main_of;
+  Pieces(const VectorXi& lab, const Eigen::Ref<const RowMatrixX2i>& edges, Index num_labels)
+      : piece(connected_pieces(lab, edges)), main_of(static_cast<size_t>(num_labels), -1) {
+    count = piece.size() ? piece.maxCoeff() + 1 : 0;
+    size.assign(static_cast<size_t>(count), 0);
+    label.assign(static_cast<size_t>(count), -1);
+    for (Index v = 0; v < piece.size(); ++v) {
+      ++size[static_cast<size_t>(piece[v])];
+      label[static_cast<size_t>(piece[v])] = lab[v];
+    }
+    for (Index p = 0; p < count; ++p) {
+      Index& best = main_of[static_cast<size_t>(label[static_cast<size_t>(p)])];
+      if (best < 0 || size[static_cast<size_t>(p)] > size[static_cast<size_t>(best)]) best = p;
+    }
+  }
+  bool stray(Index p) const { return main_of[static_cast<size_t>(label[static_cast<size_t>(p)])] != p; }
+};
+
 // Vertices within `rings` rings of `mask` (the mask included).
 std::vector<char> dilate(const std::vector<char>& mask, const Neighbours& nb, int rings) {
   std::vector<char> out = mask;
@@ -156,23 +180,12 @@ VectorXi enforce_connected(const Eigen::Ref<const VectorXi>& labels, const Eigen
   VectorXi lab = labels;
   const Index n = lab.size(), K = cost.cols(), E = edges.rows();
   for (int pass = 0; pass < 20; ++pass) {
-    // pieces: connected components of the edges inside a label, numbered by first vertex
-    const VectorXi piece = connected_pieces(lab, edges);
-    const Index P = n ? piece.maxCoeff() + 1 : 0;
-    std::vector<Index> size(static_cast<size_t>(P), 0), piece_label(static_cast<size_t>(P), -1);
-    for (Index v = 0; v < n; ++v) {
-      ++size[static_cast<size_t>(piece[v])];
-      piece_label[static_cast<size_t>(piece[v])] = lab[v];
-    }
-    // each label's main piece: its largest, the lowest-numbered among equals
-    std::vector<Index> main_of(static_cast<size_t>(K), -1);
-    for (Index p = 0; p < P; ++p) {
-      Index& best = main_of[static_cast<size_t>(piece_label[static_cast<size_t>(p)])];
-      if (best < 0 || size[static_cast<size_t>(p)] > size[static_cast<size_t>(best)]) best = p;
-    }
+    const Pieces pieces(lab, edges, K);
+    const VectorXi& piece = pieces.piece;
+    const Index P = pieces.count;
     std::vector<Index> stray;
     for (Index p = 0; p < P; ++p)
-      if (main_of[static_cast<size_t>(piece_label[static_cast<size_t>(p)])] != p) stray.push_back(p);
+      if (pieces.stray(p)) stray.push_back(p);
     if (stray.empty()) return lab;
     std::vector<Index> row_of(static_cast<size_t>(P), -1);  // stray piece -> row
     for (size_t r = 0; r < stray.size(); ++r) row_of[static_cast<size_t>(stray[r])] = static_cast<Index>(r);
@@ -210,18 +223,9 @@ VectorXi enforce_connected(const Eigen::Ref<const VectorXi>& labels, const Eigen
   // piece at a time, the smallest first: each move joins a piece to a neighbouring one, so
   // the number of pieces falls and this ends.
   while (true) {
-    const VectorXi piece = connected_pieces(lab, edges);
-    const Index P = n ? piece.maxCoeff() + 1 : 0;
-    std::vector<Index> size(static_cast<size_t>(P), 0), piece_label(static_cast<size_t>(P), -1);
-    for (Index v = 0; v < n; ++v) {
-      ++size[static_cast<size_t>(piece[v])];
-      piece_label[static_cast<size_t>(piece[v])] = lab[v];
-    }
-    std::vector<Index> main_of(static_cast<size_t>(K), -1);
-    for (Index p = 0; p < P; ++p) {
-      Index& best = main_of[static_cast<size_t>(piece_label[static_cast<size_t>(p)])];
-      if (best < 0 || size[static_cast<size_t>(p)] > size[static_cast<size_t>(best)]) best = p;
-    }
+    const Pieces pieces(lab, edges, K);
+    const VectorXi& piece = pieces.piece;
+    const Index P = pieces.count;
     // stray pieces with a neighbouring label (a whole mesh component has none)
     std::vector<char> touches(static_cast<size_t>(P), 0);
     for (Index e = 0; e < E; ++e)
@@ -231,8 +235,8 @@ VectorXi enforce_connected(const Eigen::Ref<const VectorXi>& labels, const Eigen
       }
     Index pick = -1;
     for (Index p = 0; p < P; ++p)
-      if (main_of[static_cast<size_t>(piece_label[static_cast<size_t>(p)])] != p && touches[static_cast<size_t>(p)] &&
-          (pick < 0 || size[static_cast<size_t>(p)] < size[static_cast<size_t>(pick)]))
+      if (pieces.stray(p) && touches[static_cast<size_t>(p)] &&
+          (pick < 0 || pieces.size[static_cast<size_t>(p)] < pieces.size[static_cast<size_t>(pick)]))
         pick = p;
     if (pick < 0) return lab;
     Eigen::RowVectorXd summed = Eigen::RowVectorXd::Zero(K);

@@ -144,8 +144,8 @@ class Params:
         ``global-merge``: when no adjacent pair merges, two clusters that do not touch but
         pass the same test merge together with a cluster between them that is smaller
         than both, if one motion explains the three at most
-        ``rigidseg.sequence.BRIDGE_RATIO`` times worse than their own (a band of soft
-        skin between two parts that move together). ``false``: adjacent pairs only.
+        ``rigidseg.sequence.BRIDGE_RATIO`` (10) times worse than their own (a band of
+        soft skin between two parts that move together). ``false``: adjacent pairs only.
     fit_rings : int
         Rings of neighbours in each per-vertex rigid fit (1: the paper's one-ring).
         Wider fits average out registration noise on unconstrained sequences (the

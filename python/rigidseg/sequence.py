@@ -157,11 +157,13 @@ WORST_FRAME_FACTOR = 1.5
 
 #: merge_static, bridges: one rigid motion may explain two clusters that move together and
 #: the smaller band between them at most this factor worse than their own three motions.
-#: Bands of smooth skin between two static parts of the smooth wolf give 1.6-2.1 (the
-#: band deforms as a moving neighbour pulls on it); a rigid part that moves between two
-#: static ones gives orders of magnitude more (1e10 on the rigid wolf). 2.2 and 2.6 give
-#: the same results on every shared animation.
-BRIDGE_RATIO = 2.5
+#: A safety net against a rigid part moving between two still ones, which gives orders of
+#: magnitude more (1e10 on the rigid wolf; its own cost is zero); the bands of smooth skin
+#: merged on the shared animations give 1.6-6. Measured (time-varying FAE worst / mean):
+#: at 1.8 the smooth wolf keeps a band apart (21.4 / 6.8); 2.2-2.6 give 11.5 / 5.8 and
+#: cheburashka smooth 68.7 / 25.0; 3.5-100 the same and cheburashka 68.7 / 24.1; the
+#: rigid variants and the cylinder are unchanged over the whole range.
+BRIDGE_RATIO = 10.0
 
 
 def merge_static(reference: np.ndarray, targets: np.ndarray, labels: np.ndarray, edges: np.ndarray,
