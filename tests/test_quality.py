@@ -80,22 +80,13 @@ def test_rigid_characters_global_recovered(shared_data, name, poses):
     assert abs(k - k_opt) <= max(1, 0.2 * k_opt)
 
 
-def test_cylinder_smooth_time_varying_near_oracle(shared_data):
-    # issue 3: mean FAE <= oracle mean + 5 points, worst frame <= oracle worst + 10
-    # (measured 1.9% / 1.9% against 0.3% / 3.1%; the paper's streaming loop: 4.3% / 6.4%)
-    anim, gt = _skinned(shared_data, "cylinder", "poses-1", rigid=False)
-    seg = rigidseg.segment(anim.vertices, faces=anim.faces, mode="time-varying")
-    fae = ev.frame_assignment_errors(np.stack(seg.labels).astype(np.int64), gt.tv_labels)
-    oracle = ev.frame_assignment_errors(gt.oracle_tv, gt.tv_labels)
-    assert fae.mean() <= oracle.mean() + 0.05
-    assert fae.max() <= oracle.max() + 0.10
-
-
-def test_wolf_smooth_time_varying_near_oracle(shared_data):
-    # issue 3: mean FAE <= oracle mean + 5 points, worst frame <= oracle worst + 10
-    # (measured 5.8% / 11.6% against 3.3% / 7.9%; without the bridged merges of
+@pytest.mark.parametrize("name, poses", [("cylinder", "poses-1"), ("wolf", "poses-1")])
+def test_smooth_time_varying_near_oracle(shared_data, name, poses):
+    # issue 3: mean FAE <= oracle mean + 5 points, worst frame <= oracle worst + 10.
+    # Measured: cylinder 1.9% / 1.9% against 0.3% / 3.1% (the paper's streaming loop:
+    # 4.3% / 6.4%); wolf 5.8% / 11.5% against 3.3% / 7.9% (without the bridged merges of
     # rigidseg.sequence.merge_static, window_merge_bridges=False: 7.2% / 21.4%)
-    anim, gt = _skinned(shared_data, "wolf", "poses-1", rigid=False)
+    anim, gt = _skinned(shared_data, name, poses, rigid=False)
     seg = rigidseg.segment(anim.vertices, faces=anim.faces, mode="time-varying")
     fae = ev.frame_assignment_errors(np.stack(seg.labels).astype(np.int64), gt.tv_labels)
     oracle = ev.frame_assignment_errors(gt.oracle_tv, gt.tv_labels)

@@ -26,25 +26,6 @@ void check_inputs(const Eigen::Ref<const VectorXi>& labels, const Eigen::Ref<con
     throw std::invalid_argument(std::string(where) + ": an edge vertex is out of range");
 }
 
-// Compressed vertex adjacency of the (undirected) edges.
-struct Neighbours {
-  std::vector<Index> start, list;
-  Neighbours(const Eigen::Ref<const RowMatrixX2i>& edges, Index n) : start(static_cast<size_t>(n) + 1, 0) {
-    for (Index e = 0; e < edges.rows(); ++e) {
-      ++start[static_cast<size_t>(edges(e, 0)) + 1];
-      ++start[static_cast<size_t>(edges(e, 1)) + 1];
-    }
-    for (size_t v = 0; v < static_cast<size_t>(n); ++v) start[v + 1] += start[v];
-    list.resize(start.back());
-    std::vector<Index> fill(start.begin(), start.end() - 1);
-    for (Index e = 0; e < edges.rows(); ++e) {
-      const Index a = edges(e, 0), b = edges(e, 1);
-      list[static_cast<size_t>(fill[static_cast<size_t>(a)]++)] = b;
-      list[static_cast<size_t>(fill[static_cast<size_t>(b)]++)] = a;
-    }
-  }
-};
-
 // The connected pieces of each label (components of the edges inside a label, numbered
 // by first vertex), their sizes and labels, and each label's main piece: its largest,
 // the lowest-numbered among equals.
@@ -70,7 +51,7 @@ struct Pieces {
 };
 
 // Vertices within `rings` rings of `mask` (the mask included).
-std::vector<char> dilate(const std::vector<char>& mask, const Neighbours& nb, int rings) {
+std::vector<char> dilate(const std::vector<char>& mask, const Adjacency& adjacency, int rings) {
   std::vector<char> out = mask;
   std::vector<Index> front;
   for (size_t v = 0; v < out.size(); ++v)
@@ -78,8 +59,8 @@ std::vector<char> dilate(const std::vector<char>& mask, const Neighbours& nb, in
   for (int r = 0; r < rings && !front.empty(); ++r) {
     std::vector<Index> next;
     for (const Index v : front)
-      for (Index k = nb.start[static_cast<size_t>(v)]; k < nb.start[static_cast<size_t>(v) + 1]; ++k) {
-        const Index w = nb.list[static_cast<size_t>(k)];
+      for (Index k = adjacency.offsets[static_cast<size_t>(v)]; k < adjacency.offsets[static_cast<size_t>(v) + 1]; ++k) {
+        const Index w = adjacency.neighbors[static_cast<size_t>(k)];
         if (!out[static_cast<size_t>(w)]) {
           out[static_cast<size_t>(w)] = 1;
           next.push_back(w);
@@ -121,7 +102,7 @@ std::vector<Index> expand(const Eigen::Ref<const VectorXi>& lab, Index alpha, co
       if (lab[b] != alpha) c1[i] += lam;
     }
   // edges with both ends free: A = lam [l_u != l_v], B = C = lam, D = 0
-  std::vector<Index> tails, heads, caps;
+  std::vector<Index> tails, heads;
   std::vector<double> pair;
   for (Index e = 0; e < E; ++e) {
     const Index u = edges(e, 0), v = edges(e, 1);
@@ -291,14 +272,14 @@ VectorXi expansion_round(const Eigen::Ref<const VectorXi>& labels, const Eigen::
                                 "), got " + std::to_string(valid.size()));
   if (!(smoothness > 0.0)) throw std::invalid_argument("expansion_round: smoothness must be > 0");
   if (band < 0) throw std::invalid_argument("expansion_round: band must be >= 0");
-  const Neighbours nb(edges, n);
+  const Adjacency adjacency = vertex_adjacency(edges, n);
   VectorXi lab = labels;
   std::vector<char> inside(static_cast<size_t>(n));
   for (Index alpha = 0; alpha < K; ++alpha) {
     bool any = false;
     for (Index v = 0; v < n; ++v) any |= (inside[static_cast<size_t>(v)] = lab[v] == alpha);
     if (!any) continue;
-    std::vector<char> free = dilate(inside, nb, band);
+    std::vector<char> free = dilate(inside, adjacency, band);
     bool any_free = false;
     for (Index v = 0; v < n; ++v) {
       char& f = free[static_cast<size_t>(v)];

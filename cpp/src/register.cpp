@@ -467,7 +467,11 @@ RegisterResult register_meshes(const Eigen::Ref<const RowMatrixX3d>& xs,
         pred_n.row(v) = (s.R[p] * ns.row(v).transpose()).transpose();
       }
       std::unique_ptr<KdTree> source_tree;
-      if (!tgt_samples.empty()) source_tree = std::make_unique<KdTree>(pred);
+      if (!tgt_samples.empty()) {
+        // the target samples' nearest predicted source vertices: fixed for the iteration
+        source_tree = std::make_unique<KdTree>(pred);
+        source_tree->nearest(tgt_query, tgt_order, tgt_nearest, tgt_dist_sq);
+      }
       double move = 0.0;
       for (int gn = 0; gn < opt.gauss_newton_steps; ++gn) {
         if (gn > 0) {
@@ -485,7 +489,6 @@ RegisterResult register_meshes(const Eigen::Ref<const RowMatrixX3d>& xs,
 #pragma omp parallel for schedule(static)
         for (size_t i = 0; i < src_samples.size(); ++i) src_query.row(static_cast<Index>(i)) = pred.row(src_samples[i]);
         target_tree.nearest(src_query, src_order, src_nearest, src_dist_sq);
-        if (source_tree) source_tree->nearest(tgt_query, tgt_order, tgt_nearest, tgt_dist_sq);
         // 2. data pairs (correspondences are re-estimated once per ICP iteration; with
         // several Gauss-Newton steps they are re-used, only the predictions move)
 #pragma omp parallel

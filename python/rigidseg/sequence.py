@@ -222,7 +222,7 @@ def merge_static(reference: np.ndarray, targets: np.ndarray, labels: np.ndarray,
         if len(pairs) == 0:
             return labels, merges
         size = np.bincount(dense[dense >= 0], minlength=k).astype(np.float64)
-        union, parts, worst = window.pair_costs(dense, k, pairs, centers, size)
+        own, union, parts, worst = window.pair_costs(dense, k, pairs, centers, size)
         ok, per_vertex = _static(union, parts, worst, size[pairs[:, 0]] + size[pairs[:, 1]], ratio, floor,
                                  window.frames)
         group = None
@@ -231,7 +231,7 @@ def merge_static(reference: np.ndarray, targets: np.ndarray, labels: np.ndarray,
             p = int(cand[np.argmin(per_vertex[cand])])  # first minimum: deterministic
             group = [int(pairs[p, 0]), int(pairs[p, 1])]
         elif bridges:
-            group = _bridge(window, dense, k, pairs, centers, size, ratio, floor)
+            group = _bridge(window, dense, k, pairs, centers, size, own, ratio, floor)
         if group is None:
             return labels, merges
         keep = max(group, key=lambda c: (size[c], -c))
@@ -257,40 +257,45 @@ class _Window:
                                                         distance="residual", length_unit=1.0, local_frame=True))
                 for t in self.targets]
 
-    def pair_costs(self, dense, k, pairs, centers, size):
+    def pair_costs(self, dense, k, pairs, centers, size, own=None):
         """Per pair: the union's cost over the window, the sum of the two clusters' own,
-        and the worst frame's extra cost. One fit gives both costs: the residual of a
-        cluster paired with itself is its own (moments are additive, so the "union"
-        doubles them and fits the same motion). Frame by frame (each frame's motions are
-        fitted on their own, so the window's costs are the sums)."""
-        own_pairs = np.repeat(np.arange(k, dtype=np.int64)[:, None], 2, axis=1)
+        and the worst frame's extra cost; also the clusters' own cost in each frame,
+        ``(frames, k)``. One fit gives both costs: the residual of a cluster paired with
+        itself is its own (moments are additive, so the "union" doubles them and fits the
+        same motion). Frame by frame (each frame's motions are fitted on their own, so
+        the window's costs are the sums). ``own`` from an earlier call on the same labels
+        is reused: only the unions are fitted then.
+
+        Returns ``(own, union, parts, worst)``.
+        """
         n_union = size[pairs[:, 0]] + size[pairs[:, 1]]
+        if own is None:
+            own_pairs = np.repeat(np.arange(k, dtype=np.int64)[:, None], 2, axis=1)
+            fits = self._residuals(dense, k, np.concatenate([own_pairs, pairs]),
+                                   np.concatenate([np.zeros((k, 3)), centers]))
+            own = np.stack([size * msq[:k] for msq in fits])
+            unions = [msq[k:] for msq in fits]
+        else:
+            unions = self._residuals(dense, k, pairs, centers)
         union = np.zeros(len(pairs))
         parts = np.zeros(len(pairs))
         worst = np.zeros(len(pairs))
-        for msq in self._residuals(dense, k, np.concatenate([own_pairs, pairs]),
-                                   np.concatenate([np.zeros((k, 3)), centers])):
-            own_f = size * msq[:k]
-            union_f = n_union * msq[k:]
+        for own_f, msq in zip(own, unions):
+            union_f = n_union * msq
             parts_f = own_f[pairs[:, 0]] + own_f[pairs[:, 1]]
             union += union_f
             parts += parts_f
             worst = np.maximum(worst, union_f - parts_f)
-        return union, parts, worst
+        return own, union, parts, worst
 
-    def group_ratio(self, dense, k, group) -> float:
-        """One motion for the union of ``group`` against their own motions (costs over
-        the window)."""
-        merged = dense.copy()
-        for g in group[1:]:
-            merged[dense == g] = group[0]
-        own = np.repeat(np.arange(k, dtype=np.int64)[:, None], 2, axis=1)
-        zero = np.zeros((k, 3))
-        size = np.bincount(dense[dense >= 0], minlength=k).astype(np.float64)
+    def group_ratio(self, dense, k, group, size, own) -> float:
+        """One motion for the union of ``group`` against their own motions (``own``, the
+        clusters' per-frame costs from pair_costs), over the window."""
+        merged = np.where(np.isin(dense, group), group[0], dense)
         together = float(np.sum(size[group]))
-        parts = sum(float(np.dot(size[group], msq[group])) for msq in self._residuals(dense, k, own, zero))
-        union = sum(together * float(msq[group[0]]) for msq in self._residuals(merged, k, own, zero))
-        return union / max(parts, 1e-300)
+        union = sum(together * float(msq[0]) for msq in self._residuals(
+            merged, k, np.array([[group[0], group[0]]], dtype=np.int64), np.zeros((1, 3))))
+        return union / max(float(own[:, group].sum()), 1e-300)
 
 
 def _static(union, parts, worst, n_union, ratio, floor, frames):
@@ -301,7 +306,7 @@ def _static(union, parts, worst, n_union, ratio, floor, frames):
     return ok, extra / n_union
 
 
-def _bridge(window: _Window, dense, k, pairs, centers, size, ratio, floor) -> Optional[List[int]]:
+def _bridge(window: _Window, dense, k, pairs, centers, size, own, ratio, floor) -> Optional[List[int]]:
     """The bridged merge of merge_static: clusters (a, c), not adjacent, with a common
     neighbour b smaller than both, that pass the merge test, the one adding the least
     cost per vertex, if one motion explains a, b and c within BRIDGE_RATIO. Returns
@@ -313,12 +318,12 @@ def _bridge(window: _Window, dense, k, pairs, centers, size, ratio, floor) -> Op
     if not len(bridged):
         return None
     mid = 0.5 * (centers[via[:, 0]] + centers[via[:, 1]])
-    union, parts, worst = window.pair_costs(dense, k, bridged, mid, size)
+    _, union, parts, worst = window.pair_costs(dense, k, bridged, mid, size, own)
     ok, per_vertex = _static(union, parts, worst, size[bridged[:, 0]] + size[bridged[:, 1]], ratio, floor,
                              window.frames)
     for q in np.flatnonzero(ok)[np.argsort(per_vertex[ok], kind="stable")]:
         group = [int(bridged[q, 0]), int(bridged[q, 1]), int(via[q, 2])]
-        if window.group_ratio(dense, k, group) <= BRIDGE_RATIO:
+        if window.group_ratio(dense, k, group, size, own) <= BRIDGE_RATIO:
             return group
     return None
 
