@@ -47,6 +47,7 @@ add_library(rigidseg_core STATIC
   cpp/src/surface_fit.cpp
   cpp/src/min_cut.cpp
   cpp/src/graph_cut.cpp
+  cpp/src/blend_weights.cpp
 )
 add_library(rigidseg::core ALIAS rigidseg_core)
 set_target_properties(rigidseg_core PROPERTIES

@@ -56,10 +56,12 @@ def test_existing_output_refused_then_overwritten_and_params_rerun(frames_dir, t
 
 def test_boolean_switches_reach_the_params(frames_dir, tmp_path):
     out = tmp_path / "r"
-    r = run_cli("segment", frames_dir, "--out", out, "--no-window-merge-bridges", "--no-skip-rigid", "--quiet")
+    r = run_cli("segment", frames_dir, "--out", out, "--no-window-merge-bridges", "--no-skip-rigid",
+                "--sequence-assign", "rigid", "--quiet")
     assert r.returncode == 0, r.stderr
     params = json.loads((out / "summary.json").read_text())["params"]
     assert params["window_merge_bridges"] is False and params["skip_rigid"] is False
+    assert params["sequence_assign"] == "rigid"
     r = run_cli("segment", frames_dir, "--out", tmp_path / "d", "--quiet")
     assert json.loads((tmp_path / "d" / "summary.json").read_text())["params"]["window_merge_bridges"] is True
 
@@ -129,6 +131,8 @@ def test_differing_connectivity_and_window(tmp_path):
                    "unconstrained_boundaries", "icp")
     one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--sequence-refine", "magic"),
                    "sequence_refine")
+    one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--sequence-assign", "weights"),
+                   "sequence_assign", "weights")
     # argparse's own errors are one line too
     one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--prediction", "linear"),
                    "--prediction", "linear")

@@ -28,7 +28,10 @@ def _horse(shared_data):
 @pytest.mark.parametrize("k", [10, 20])
 def test_horse_refined_erms_beats_dem_bones(shared_data, k):
     v, f = _horse(shared_data)
-    seg = rigidseg.segment(v, faces=f, mode="global", num_clusters=k)
+    # the rigid assignment: ERMS measures rigid reconstruction, which the default skinning
+    # assignment trades for the largest-weight parts (at K = 10 the refined ERMS is then
+    # 5.54 instead of 5.25; at rigidseg's own K, 26, 1.76 instead of 1.70: bench_quality)
+    seg = rigidseg.segment(v, faces=f, mode="global", num_clusters=k, sequence_assign="rigid")
     labels = seg.labels[0].astype(np.int64)
     refined = bd.refine_labels(v, f, labels, method="graphcut", swaps=10)
     assert np.unique(refined).size == k
@@ -60,6 +63,28 @@ def test_cylinder_smooth_global_near_oracle(shared_data):
     assert fae <= oracle + 0.05
 
 
+def test_wolf_smooth_global_near_oracle(shared_data):
+    # issue 3: global FAE <= oracle + 5 points. Measured 7.6% against the oracle's 5.0%;
+    # with the rigid assignment (sequence_assign="rigid"), 12.2%.
+    anim, gt = _skinned(shared_data, "wolf", "poses-1", rigid=False)
+    fae = {}
+    for assign in ("skinning", "rigid"):
+        seg = rigidseg.segment(anim.vertices, faces=anim.faces, mode="global", sequence_assign=assign)
+        fae[assign] = ev.frame_assignment_error(seg.labels[0].astype(np.int64), gt.global_labels)
+    oracle = ev.frame_assignment_error(gt.oracle_global, gt.global_labels)
+    assert fae["skinning"] <= oracle + 0.05
+    assert fae["skinning"] < fae["rigid"] - 0.02
+
+
+@pytest.mark.xfail(reason="issue 3 target not reached: 26.1% against the oracle's 11.1% + 5 "
+                          "(the body's blend regions keep bones of their own)", strict=False)
+def test_cheburashka_smooth_global_near_oracle(shared_data):
+    anim, gt = _skinned(shared_data, "cheburashka", "poses-2", rigid=False)
+    seg = rigidseg.segment(anim.vertices, faces=anim.faces, mode="global")
+    fae = ev.frame_assignment_error(seg.labels[0].astype(np.int64), gt.global_labels)
+    assert fae <= ev.frame_assignment_error(gt.oracle_global, gt.global_labels) + 0.05
+
+
 def test_cylinder_rigid_time_varying_recovered(shared_data):
     anim, gt = _skinned(shared_data, "cylinder", "poses-1", rigid=True)
     seg = rigidseg.segment(anim.vertices, faces=anim.faces, mode="time-varying")
@@ -83,8 +108,9 @@ def test_rigid_characters_global_recovered(shared_data, name, poses):
 @pytest.mark.parametrize("name, poses", [("cylinder", "poses-1"), ("wolf", "poses-1")])
 def test_smooth_time_varying_near_oracle(shared_data, name, poses):
     # issue 3: mean FAE <= oracle mean + 5 points, worst frame <= oracle worst + 10.
-    # Measured: cylinder 1.9% / 1.9% against 0.3% / 3.1% (the paper's streaming loop:
-    # 4.3% / 6.4%); wolf 5.8% / 11.5% against 3.3% / 7.9% (without the bridged merges of
+    # Measured: cylinder 0.0% / 0.0% against 0.3% / 3.1% (the rigid assignment: 1.9% /
+    # 1.9%; the paper's streaming loop: 4.3% / 6.4%); wolf 4.1% / 9.2% against 3.3% / 7.9%
+    # (the rigid assignment 5.8% / 11.5%; without the bridged merges of
     # rigidseg.sequence.merge_static, window_merge_bridges=False: 7.2% / 21.4%)
     anim, gt = _skinned(shared_data, name, poses, rigid=False)
     seg = rigidseg.segment(anim.vertices, faces=anim.faces, mode="time-varying")

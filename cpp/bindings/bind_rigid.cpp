@@ -1,6 +1,7 @@
 #include <pybind11/eigen.h>
 
 #include "bindings.hpp"
+#include "rigidseg/blend_weights.hpp"
 #include "rigidseg/rigid.hpp"
 
 namespace py = pybind11;
@@ -29,6 +30,31 @@ void bind_rigid(py::module_& m) {
       },
       py::arg("source"), py::arg("targets"), py::arg("labels"), py::arg("num_clusters"), py::arg("weights"),
       "Per-cluster Kabsch moments -> (mass (K,), sum w p (K,3), sum w q (K,3F), cross (3K,3F)).");
+  m.def(
+      "blend_weights",
+      [](const Eigen::Ref<const RowMatrixX3d>& rest, const Eigen::Ref<const RowMatrixX3d>& targets,
+         const Eigen::Ref<const RowMatrixXd>& rotations, const Eigen::Ref<const RowMatrixX3d>& translations,
+         const Eigen::Ref<const VectorXi>& indptr, const Eigen::Ref<const VectorXi>& candidates, Index max_influences) {
+        py::gil_scoped_release release;
+        return blend_weights(rest, targets, rotations, translations, indptr, candidates, max_influences);
+      },
+      py::arg("rest"), py::arg("targets"), py::arg("rotations"), py::arg("translations"), py::arg("indptr"),
+      py::arg("candidates"), py::arg("max_influences"),
+      "Skinning weights over candidate bones (CSR) -> (n, K); see rigidseg/blend_weights.hpp.");
+  m.def(
+      "blend_bone_moments",
+      [](const Eigen::Ref<const RowMatrixX3d>& rest, const Eigen::Ref<const RowMatrixX3d>& targets,
+         const Eigen::Ref<const RowMatrixXd>& rotations, const Eigen::Ref<const RowMatrixX3d>& translations,
+         const Eigen::Ref<const RowMatrixXd>& weights) {
+        KabschMoments m;
+        {
+          py::gil_scoped_release release;
+          m = blend_bone_moments(rest, targets, rotations, translations, weights);
+        }
+        return py::make_tuple(m.mass, m.source_sum, m.target_sum, m.cross);
+      },
+      py::arg("rest"), py::arg("targets"), py::arg("rotations"), py::arg("translations"), py::arg("weights"),
+      "Kabsch moments of each bone's share of the blend -> as kabsch_moments; see rigidseg/blend_weights.hpp.");
   m.def("se3_log", &se3_log, py::arg("transform"), "SE(3) logarithm -> twist (omega, u), (6,).");
   m.def("se3_exp", &se3_exp, py::arg("twist"), "SE(3) exponential of a twist (omega, u).");
 }

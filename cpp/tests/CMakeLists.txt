@@ -12,6 +12,7 @@ rigidseg_cpp_test(test_mesh)
 rigidseg_cpp_test(test_register)
 rigidseg_cpp_test(test_min_cut)
 rigidseg_cpp_test(test_graph_cut)
+rigidseg_cpp_test(test_blend_weights)
 
 # The installed package works for a consumer: install into a scratch prefix, then
 # configure and build tests/consumer against it with find_package(rigidseg).

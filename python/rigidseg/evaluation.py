@@ -239,8 +239,17 @@ def best_rigid_motions(source: np.ndarray, target: np.ndarray, labels: np.ndarra
     w = np.zeros(0) if weights is None else np.ascontiguousarray(weights, dtype=np.float64)
     n_frames = q.shape[0]
     # one pass in C++ over the points, reading the frames as they lie (F, n, 3)
-    mass, source_sum, target_sum, cross = _core.kabsch_moments(
+    moments = _core.kabsch_moments(
         np.ascontiguousarray(p), np.ascontiguousarray(q).reshape(-1, 3), np.ascontiguousarray(labels), k, w)
+    return motions_from_moments(*moments, n_frames)
+
+
+def motions_from_moments(mass: np.ndarray, source_sum: np.ndarray, target_sum: np.ndarray, cross: np.ndarray,
+                         n_frames: int) -> Tuple[np.ndarray, np.ndarray]:
+    """Kabsch fits from additive moments (``_core.kabsch_moments`` and
+    ``_core.blend_bone_moments`` give them): ``(F, K, 3, 3)`` rotations and ``(F, K, 3)``
+    translations."""
+    k = mass.shape[0]
     mass_safe = np.where(mass > 0, mass, 1.0)
     cp = source_sum / mass_safe[:, None]                             # (K, 3)
     cq = target_sum.reshape(k, n_frames, 3).transpose(1, 0, 2) / mass_safe[None, :, None]

@@ -95,6 +95,15 @@ class Params:
         ``sequence_refine_frames`` frames, evenly spaced) explains them best:
         ``graphcut`` with a smoothness term and split-merge moves at a fixed count,
         ``naive`` without them, ``none`` (the paper) not at all.
+    sequence_assign : {"auto", "skinning", "rigid"}
+        Global mode, last step of the whole-sequence stage: ``skinning`` fits a skinning
+        decomposition started from the clusters (each vertex a blend of its cluster's and
+        the adjacent clusters' rigid motions) and gives every vertex to its largest-weight
+        cluster (:mod:`rigidseg.skin_assignment`), so bands of soft skin go to the part
+        that dominates them; ``rigid`` keeps the rigid-fit boundaries; ``auto`` (default)
+        is ``skinning`` for dynamic meshes and ``rigid`` for the tracked points of an
+        unconstrained sequence (whose blends near joints are the registration's
+        smoothing, not skin: measured no better there, and slower).
     sequence_refine_frames : int
         Most frames the whole-sequence stage reads (bounds its memory).
     sequence_refine_converged : float
@@ -186,6 +195,7 @@ class Params:
     boundary_factor: float = 0.5
     boundary: str = "motion"
     sequence_refine: str = "graphcut"
+    sequence_assign: str = "auto"
     sequence_refine_frames: int = 64
     sequence_refine_converged: float = 0.001
     unconstrained_refine_converged: float = 0.005
@@ -215,6 +225,7 @@ class Params:
         _int("max_clusters", self.max_clusters, 2)
         _int("kmeans_restarts", self.kmeans_restarts, 1)
         _choice("sequence_refine", self.sequence_refine, ("graphcut", "naive", "none"))
+        _choice("sequence_assign", self.sequence_assign, ("auto", "skinning", "rigid"))
         _int("sequence_refine_frames", self.sequence_refine_frames, 2)
         _int("seed", self.seed, 0)
         _int("split_passes", self.split_passes, 1)

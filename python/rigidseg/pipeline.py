@@ -261,19 +261,25 @@ def _segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[Progr
         global_ids = global_T = None
         if is_global:
             read = (lambda i: seq.read(i)[0]) if cache is None else cache.read
-            refine_on = params.sequence_refine != "none" or params.sequence_split_gain > 0
+            refine_on = (params.sequence_refine != "none" or params.sequence_split_gain > 0
+                         or params.sequence_assign != "rigid")
             if params.num_clusters is not None:
                 # K first (merge/split), then the whole-sequence refinement of the new
                 # boundaries, which may absorb a piece of a forced split: K once more.
                 with timer("num_clusters"):
                     _force_cluster_count(state, edges, V0, distance_sum / max(N - 1, 1), params,
                                          min_vertices, length_unit, mean_edge, N - 1, seq.keys[-1])
+            rigid_labels = None
             if refine_on:
                 with timer("sequence_refine"):
-                    _refine_over_sequence(state, read, N, F0, edges, loop, min_vertices)
-            decide_on = None
+                    rigid_labels = _refine_over_sequence(state, read, N, F0, edges, loop, min_vertices)
+            # per-window merges are decided on the clusters the rigid fits gave (their
+            # boundaries are the ones the motions fit; the skinning assignment's and the
+            # surface refinement's clusters are less rigid, so union/parts ratios shrink
+            # and parts merged early: the re-meshed figure's last window), then applied
+            decide_on = rigid_labels
             if surface_refine is not None:
-                decide_on = state.labels.copy()
+                decide_on = state.labels.copy() if decide_on is None else decide_on
                 with timer("surface_refine"):
                     refined = surface_refine(state.labels)
                 moved = int((refined != state.labels).sum())
@@ -425,9 +431,9 @@ def _merge_per_window(state: ClusterState, read, N: int, edges: np.ndarray, para
     when they stop.
 
     ``decide_on``: the labels whose motions decide the merges (default: the clusters
-    themselves). Surface-refined clusters of an unconstrained sequence are merged as the
-    clusters found on the tracked trajectories are: those are the boundaries the tracked
-    motions fit (deciding on the refined ones merged more parts: re-meshed horse worst
+    themselves). Clusters after the skinning assignment, and surface-refined clusters of
+    an unconstrained sequence, are merged as the rigid-fit clusters before them are:
+    those are the boundaries the motions fit (deciding on the refined ones merged more parts: re-meshed horse worst
     frame 29% -> 45%)."""
     from .sequence import merge_static
 
@@ -524,8 +530,22 @@ def _refine_over_sequence(state: ClusterState, read, N: int, faces: np.ndarray, 
                               new_id, log)
         if not np.array_equal(split, labels):
             labels = absorb_small(sub, refine(split, swaps=0), sub_edges, min_vertices, log)
+    rigid_labels = None
+    if params.sequence_assign != "rigid":  # "auto" reaches here for dynamic meshes only
+        from .skin_assignment import skinning_labels
+
+        rigid_labels = state.labels.copy()
+        rigid_labels[valid] = labels
+
+        ids, dense = np.unique(labels, return_inverse=True)
+        assigned = ids[skinning_labels(sub, dense.ravel(), sub_edges)]
+        moved = int((assigned != labels).sum())
+        if moved:
+            log({"type": "refine", "moved": moved, "reason": "skinning"})
+        labels = absorb_small(sub, assigned, sub_edges, min_vertices, log)
     state.labels = state.labels.copy()
     state.labels[valid] = labels
+    return rigid_labels
 
 
 def _force_cluster_count(state: ClusterState, edges: np.ndarray, V0: np.ndarray, mean_distance: np.ndarray,

@@ -220,7 +220,8 @@ def segment_tracked(seq: MeshSequence, params: Params, progress=None, *, matches
         # spectrum and keeps boundary vertices moving: the unconstrained threshold and
         # convergence fraction
         inner = params.replace(eigengap_threshold=params.unconstrained_eigengap_threshold, sequence="dynamic",
-                               sequence_refine_converged=params.unconstrained_refine_converged)
+                               sequence_refine_converged=params.unconstrained_refine_converged,
+                               sequence_assign="rigid" if params.sequence_assign == "auto" else params.sequence_assign)
         surface = None
         if params.unconstrained_boundaries == "surface":
             surface = lambda labels: _refine_on_surfaces(tracked, labels)  # noqa: E731

@@ -33,6 +33,9 @@ FLAGS = [
     ("--rigid-tolerance", "rigid_tolerance", float, "skip splitting clusters this rigid (mean edge lengths)"),
     ("--cut-contrast", "cut_contrast", float, "keep a split only across a motion discontinuity this strong (0: paper)"),
     ("--sequence-refine", "sequence_refine", str, "global mode: graphcut | naive | none (paper) whole-sequence boundary refinement"),
+    ("--sequence-assign", "sequence_assign", str,
+     "global mode: auto (default: skinning for dynamic meshes, rigid for unconstrained ones) | skinning (each "
+     "vertex to the cluster whose motion dominates its skinning blend) | rigid"),
     ("--sequence-split-gain", "sequence_split_gain", float, "global mode: cut a cluster whose rigid residual a cut divides by this (0: paper)"),
     ("--unconstrained-method", "unconstrained_method", str, "track (default: segment frame 0's tracked vertices) | transfer (the paper's frame-by-frame loop)"),
     ("--unconstrained-boundaries", "unconstrained_boundaries", str,

@@ -1,0 +1,193 @@
+#include "rigidseg/blend_weights.hpp"
+
+#include <Eigen/Cholesky>
+#include <algorithm>
+#include <numeric>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace rigidseg {
+
+Eigen::VectorXd nnls_normal(const Eigen::MatrixXd& gram, const Eigen::VectorXd& rhs) {
+  const Index c = rhs.size();
+  Eigen::VectorXd w = Eigen::VectorXd::Zero(c);
+  std::vector<bool> active(c, false);  // the passive set P of the literature: free weights
+  const double tol = 1e-12 * std::max(1.0, rhs.cwiseAbs().maxCoeff());
+  auto solve_on = [&](Eigen::VectorXd& s) {
+    std::vector<Index> p;
+    for (Index i = 0; i < c; ++i)
+      if (active[i]) p.push_back(i);
+    Eigen::MatrixXd g(p.size(), p.size());
+    Eigen::VectorXd h(p.size());
+    for (size_t a = 0; a < p.size(); ++a) {
+      h(a) = rhs(p[a]);
+      for (size_t b = 0; b < p.size(); ++b) g(a, b) = gram(p[a], p[b]);
+    }
+    const Eigen::VectorXd x = g.ldlt().solve(h);
+    s.setZero(c);
+    for (size_t a = 0; a < p.size(); ++a) s(p[a]) = x(a);
+  };
+  Eigen::VectorXd s(c);
+  for (Index outer = 0; outer < 3 * c + 3; ++outer) {
+    const Eigen::VectorXd grad = rhs - gram * w;
+    Index best = -1;
+    for (Index i = 0; i < c; ++i)
+      if (!active[i] && grad(i) > tol && (best < 0 || grad(i) > grad(best))) best = i;
+    if (best < 0) break;
+    active[best] = true;
+    for (Index inner = 0; inner < 3 * c + 3; ++inner) {
+      solve_on(s);
+      double alpha = 1.0;
+      bool feasible = true;
+      for (Index i = 0; i < c; ++i)
+        if (active[i] && s(i) <= 0.0) {
+          feasible = false;
+          const double d = w(i) - s(i);
+          if (d > 0) alpha = std::min(alpha, w(i) / d);
+        }
+      if (feasible) break;
+      w += alpha * (s - w);
+      for (Index i = 0; i < c; ++i)
+        if (active[i] && w(i) <= tol) {
+          active[i] = false;
+          w(i) = 0.0;
+        }
+    }
+    for (Index i = 0; i < c; ++i) s(i) = active[i] ? std::max(0.0, s(i)) : 0.0;
+    w = s;
+  }
+  return w;
+}
+
+namespace {
+
+// Weights of one vertex over the bones in cand: the penalized normal equations.
+Eigen::VectorXd vertex_weights(const Eigen::MatrixXd& pred, const Eigen::VectorXd& y) {
+  const Index c = pred.cols();
+  Eigen::MatrixXd gram = pred.transpose() * pred;
+  Eigen::VectorXd rhs = pred.transpose() * y;
+  const double scale = 1e6 * std::max(gram.trace() / static_cast<double>(c), 1e-300);  // (1e3 rms norm)^2
+  gram.array() += scale;
+  rhs.array() += scale;
+  return nnls_normal(gram, rhs);
+}
+
+}  // namespace
+
+RowMatrixXd blend_weights(const Eigen::Ref<const RowMatrixX3d>& rest, const Eigen::Ref<const RowMatrixX3d>& targets,
+                          const Eigen::Ref<const RowMatrixXd>& rotations,
+                          const Eigen::Ref<const RowMatrixX3d>& translations, const Eigen::Ref<const VectorXi>& indptr,
+                          const Eigen::Ref<const VectorXi>& candidates, Index max_influences) {
+  const Index n = rest.rows();
+  if (n == 0 || targets.rows() % n != 0)
+    throw std::invalid_argument("blend_weights: targets rows (" + std::to_string(targets.rows()) +
+                                ") must be a positive multiple of the vertex count (" + std::to_string(n) + ")");
+  const Index F = targets.rows() / n;
+  if (rotations.cols() != 9 || rotations.rows() != translations.rows() || F == 0 || rotations.rows() % F != 0)
+    throw std::invalid_argument("blend_weights: rotations must be (F*K, 9) and translations (F*K, 3) with F = " +
+                                std::to_string(F));
+  const Index K = rotations.rows() / F;
+  if (indptr.size() != n + 1 || indptr(0) != 0 || indptr(n) != candidates.size())
+    throw std::invalid_argument("blend_weights: indptr must have n+1 entries from 0 to the number of candidates");
+  for (Index i = 0; i < n; ++i)
+    if (indptr(i + 1) <= indptr(i))
+      throw std::invalid_argument("blend_weights: vertex " + std::to_string(i) + " has no candidate bone");
+  if (candidates.size() && (candidates.minCoeff() < 0 || candidates.maxCoeff() >= K))
+    throw std::invalid_argument("blend_weights: candidate bone out of range [0, " + std::to_string(K) + ")");
+  if (max_influences < 1) throw std::invalid_argument("blend_weights: max_influences must be at least 1");
+
+  RowMatrixXd out = RowMatrixXd::Zero(n, K);
+#pragma omp parallel for schedule(dynamic, 256)
+  for (Index v = 0; v < n; ++v) {
+    const Index begin = indptr(v), c = indptr(v + 1) - begin;
+    const Eigen::Vector3d p = rest.row(v).transpose();
+    Eigen::MatrixXd pred(3 * F, c);
+    Eigen::VectorXd y(3 * F);
+    for (Index f = 0; f < F; ++f) {
+      y.segment<3>(3 * f) = targets.row(f * n + v).transpose();
+      for (Index a = 0; a < c; ++a) {
+        const Index row = f * K + candidates(begin + a);
+        const Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> R(rotations.row(row).data());
+        pred.block<3, 1>(3 * f, a) = R * p + translations.row(row).transpose();
+      }
+    }
+    Eigen::VectorXd w = vertex_weights(pred, y);
+    if ((w.array() > 0).count() > max_influences) {
+      std::vector<Index> order(c);
+      std::iota(order.begin(), order.end(), Index(0));
+      std::stable_sort(order.begin(), order.end(), [&](Index a, Index b) { return w(a) > w(b); });
+      Eigen::MatrixXd kept(3 * F, max_influences);
+      for (Index a = 0; a < max_influences; ++a) kept.col(a) = pred.col(order[a]);
+      const Eigen::VectorXd wk = vertex_weights(kept, y);
+      w.setZero();
+      for (Index a = 0; a < max_influences; ++a) w(order[a]) = wk(a);
+    }
+    const double sum = w.sum();
+    for (Index a = 0; a < c; ++a) out(v, candidates(begin + a)) += sum > 0 ? w(a) / sum : 1.0 / c;
+  }
+  return out;
+}
+
+KabschMoments blend_bone_moments(const Eigen::Ref<const RowMatrixX3d>& rest,
+                                 const Eigen::Ref<const RowMatrixX3d>& targets,
+                                 const Eigen::Ref<const RowMatrixXd>& rotations,
+                                 const Eigen::Ref<const RowMatrixX3d>& translations,
+                                 const Eigen::Ref<const RowMatrixXd>& weights) {
+  const Index n = rest.rows(), K = weights.cols();
+  if (n == 0 || targets.rows() % n != 0 || weights.rows() != n)
+    throw std::invalid_argument("blend_bone_moments: targets must be (F*n, 3) and weights (n, K) for n = " +
+                                std::to_string(n));
+  const Index F = targets.rows() / n;
+  if (rotations.cols() != 9 || rotations.rows() != F * K || translations.rows() != F * K)
+    throw std::invalid_argument("blend_bone_moments: rotations must be (F*K, 9) and translations (F*K, 3), F = " +
+                                std::to_string(F) + ", K = " + std::to_string(K));
+  constexpr double kMin = 1e-6;
+  KabschMoments m;
+  m.mass = Eigen::VectorXd::Zero(K);
+  m.source_sum = RowMatrixX3d::Zero(K, 3);
+  m.target_sum.setZero(K, 3 * F);
+  m.cross.setZero(3 * K, 3 * F);
+  for (Index v = 0; v < n; ++v)
+    for (Index j = 0; j < K; ++j) {
+      const double w = weights(v, j);
+      if (w <= kMin) continue;
+      m.mass[j] += w * w;
+      for (int a = 0; a < 3; ++a) m.source_sum(j, a) += w * w * rest(v, a);
+    }
+  RowMatrixX3d centroid(K, 3);
+  for (Index j = 0; j < K; ++j) centroid.row(j) = m.source_sum.row(j) / (m.mass[j] > 0.0 ? m.mass[j] : 1.0);
+  std::vector<Index> bones;
+  Eigen::Matrix<double, Eigen::Dynamic, 3> pred;
+  for (Index v = 0; v < n; ++v) {
+    bones.clear();
+    for (Index j = 0; j < K; ++j)
+      if (weights(v, j) > kMin) bones.push_back(j);
+    if (bones.empty()) continue;
+    const Eigen::Vector3d p = rest.row(v).transpose();
+    pred.resize(static_cast<Index>(bones.size()), 3);
+    for (Index f = 0; f < F; ++f) {
+      Eigen::Vector3d blended = Eigen::Vector3d::Zero();
+      for (size_t b = 0; b < bones.size(); ++b) {
+        const Index row = f * K + bones[b];
+        const Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> R(rotations.row(row).data());
+        const Eigen::Vector3d x = R * p + translations.row(row).transpose();
+        pred.row(static_cast<Index>(b)) = x.transpose();
+        blended += weights(v, bones[b]) * x;
+      }
+      const Eigen::Vector3d rest_of = targets.row(f * n + v).transpose() - blended;
+      for (size_t b = 0; b < bones.size(); ++b) {
+        const Index j = bones[b];
+        const double w = weights(v, j), w2 = w * w;
+        const Eigen::Vector3d q = rest_of / w + pred.row(static_cast<Index>(b)).transpose();
+        for (int c = 0; c < 3; ++c) {
+          m.target_sum(j, 3 * f + c) += w2 * q[c];
+          for (int a = 0; a < 3; ++a) m.cross(3 * j + a, 3 * f + c) += (p[a] - centroid(j, a)) * w2 * q[c];
+        }
+      }
+    }
+  }
+  return m;
+}
+
+}  // namespace rigidseg
