@@ -66,18 +66,22 @@ def test_boundary_moves_to_the_largest_weight(cut):
     assert_connected(labels, f)
 
 
-def test_band_cluster_keeps_only_its_middle():
-    """A band with a cluster of its own is a bone of its own (its motion is the blend's):
-    the stage gives the band's outer parts to the two bones that dominate them, and the
-    band's bone keeps the middle, where it explains the blend best (the cheburashka's
-    body bands, see docs/method.md)."""
+def test_band_cluster_dissolves_into_the_two_bones():
+    """A band with a cluster of its own is a bone of its own (its motion is the blend's).
+    With candidates two clusters away the two bones that drive the band blend it, and
+    the band's bone is left with nothing: every vertex on its largest-weight bone. With
+    adjacent clusters only (rings=1) the two far bones are never candidates together,
+    and the band's bone keeps the band's middle (the smooth cheburashka's body band)."""
     frames, f, w_b = _two_bone_tube()
     x = frames[0][:, 0]
-    labels = skinning_labels(frames, _three_clusters(x), _edges(f, len(x)))
-    band = labels == labels[np.argmin(np.abs(x - 0.5))]
-    assert 0.4 < x[band].min() and x[band].max() < 0.6     # the middle stays
-    assert band.sum() < (_three_clusters(x) == 1).sum()    # the outer band parts left
+    start = _three_clusters(x)
+    labels = skinning_labels(frames, start, _edges(f, len(x)))
+    assert np.unique(labels).size == 2
+    assert np.mean((labels == labels[np.argmax(x)]) == (w_b > 0.5)) >= 0.97
     assert_connected(labels, f)
+    near = skinning_labels(frames, start, _edges(f, len(x)), rings=1)
+    band = near == 1
+    assert band.any() and 0.4 < x[band].min() and x[band].max() < 0.6
 
 
 def test_weights_are_a_partition_of_unity_close_to_the_truth():
@@ -142,3 +146,18 @@ def test_true_bones_are_a_fixed_point_of_the_bone_step():
     np.testing.assert_allclose(t, tra, atol=1e-9)
     r0, _ = _fit_bones(rest, frames.reshape(-1, 3), w, start_r, start_t)
     assert np.abs(r0 - rot).max() > 1e-3
+
+
+def test_parts_with_the_same_motion_keep_their_own_clusters():
+    """Both ends of a tube stay still while its middle turns: the two ends' bones carry
+    the same motion and are two clusters apart, so either could take the other's
+    vertices; a vertex its new bone's cluster does not reach keeps its own."""
+    v, f = _tube()
+    x = v[:, 0]
+    start = np.where(x < 1 / 3, 0, np.where(x < 2 / 3, 1, 2)).astype(np.int64)
+    frames = np.empty((10,) + v.shape)
+    for k in range(10):
+        rot = Rotation.from_rotvec([0.0, 0.0, 0.06 * k])
+        frames[k] = np.where((start == 1)[:, None], rot.apply(v - [0.5, 0, 0]) + [0.5, 0, 0], v)
+    labels = skinning_labels(frames, start, _edges(f, len(x)))
+    np.testing.assert_array_equal(labels, start)

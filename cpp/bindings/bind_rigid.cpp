@@ -7,6 +7,11 @@
 namespace py = pybind11;
 using namespace rigidseg;
 
+namespace {
+// Kabsch moments as the tuple rigidseg.evaluation.motions_from_moments takes.
+py::tuple moments_tuple(const KabschMoments& m) { return py::make_tuple(m.mass, m.source_sum, m.target_sum, m.cross); }
+}  // namespace
+
 namespace rigidseg::bindings {
 void bind_rigid(py::module_& m) {
   m.def(
@@ -26,7 +31,7 @@ void bind_rigid(py::module_& m) {
           py::gil_scoped_release release;
           m = kabsch_moments(source, targets, labels, num_clusters, weights);
         }
-        return py::make_tuple(m.mass, m.source_sum, m.target_sum, m.cross);
+        return moments_tuple(m);
       },
       py::arg("source"), py::arg("targets"), py::arg("labels"), py::arg("num_clusters"), py::arg("weights"),
       "Per-cluster Kabsch moments -> (mass (K,), sum w p (K,3), sum w q (K,3F), cross (3K,3F)).");
@@ -51,7 +56,7 @@ void bind_rigid(py::module_& m) {
           py::gil_scoped_release release;
           m = blend_bone_moments(rest, targets, rotations, translations, weights);
         }
-        return py::make_tuple(m.mass, m.source_sum, m.target_sum, m.cross);
+        return moments_tuple(m);
       },
       py::arg("rest"), py::arg("targets"), py::arg("rotations"), py::arg("translations"), py::arg("weights"),
       "Kabsch moments of each bone's share of the blend -> as kabsch_moments; see rigidseg/blend_weights.hpp.");

@@ -11,9 +11,9 @@ bone) counts those bands as the bone that dominates them.
 This stage estimates that directly: starting from the segmentation's clusters as bones,
 it alternates, as the skinning-decomposition literature does (Le and Deng, SSDR, 2012),
 
-1. the weights of every vertex over its cluster's bone and the adjacent clusters' bones
-   (non-negative, summing to one, at most ``max_influences``; C++
-   ``_core.blend_weights``), and
+1. the weights of every vertex over its cluster's bone and the bones of the clusters
+   within two steps of it (non-negative, summing to one, at most ``max_influences``;
+   C++ ``_core.blend_weights``), and
 2. every bone's rigid motion from frame 0, fitted to what the other bones leave of its
    vertices' positions (a weighted Kabsch fit, all bones at once),
 
@@ -37,13 +37,18 @@ from .evaluation import best_rigid_motions, motions_from_moments
 __all__ = ["skinning_weights", "skinning_labels"]
 
 
-def _cluster_neighbours(labels: np.ndarray, edges: np.ndarray, k: int) -> np.ndarray:
-    """``(k, k)`` bool: clusters that share a mesh edge, and each cluster with itself."""
+def _cluster_neighbours(labels: np.ndarray, edges: np.ndarray, k: int, rings: int = 1) -> np.ndarray:
+    """``(k, k)`` bool: clusters at most ``rings`` steps apart on the cluster adjacency
+    graph (1: those that share a mesh edge), and each cluster with itself."""
     adj = np.eye(k, dtype=bool)
     a, b = labels[edges[:, 0]], labels[edges[:, 1]]
     adj[a, b] = True
     adj[b, a] = True
-    return adj
+    step = adj.astype(np.int64)
+    out = step.copy()
+    for _ in range(rings - 1):
+        out = ((out @ step) > 0).astype(np.int64)
+    return out > 0
 
 
 def _candidates(dominant: np.ndarray, adj: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
@@ -79,8 +84,18 @@ def _fit_bones(rest: np.ndarray, targets: np.ndarray, weights: np.ndarray, rotat
     return rotations, translations
 
 
+#: Candidate bones of a vertex: clusters within this many steps of its dominant one.
+#: Two, because a band between a part and a joint's far side is often not adjacent to
+#: the bone that moves it: the smooth cheburashka's 909-vertex body band touches the
+#: body but not the shoulder, so with adjacent clusters only it keeps a bone of its own
+#: (FAE 26.1%); with two steps the body and the shoulder blend it (16.1%); three give
+#: 16.3% (wolf: 7.6%, 6.9%, 6.9%).
+CANDIDATE_RINGS = 2
+
+
 def skinning_weights(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, *, iterations: int = 10,
-                     max_influences: int = 4) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+                     max_influences: int = 4, rings: int = CANDIDATE_RINGS
+                     ) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Skinning decomposition started from a segmentation's clusters.
 
     Parameters
@@ -92,6 +107,9 @@ def skinning_weights(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, 
         Weight and bone steps, alternated.
     max_influences : int
         Bones per vertex at most.
+    rings : int
+        A vertex's candidate bones: the clusters within this many steps of its dominant
+        bone's cluster on the cluster adjacency graph (:data:`CANDIDATE_RINGS`).
 
     Returns
     -------
@@ -103,7 +121,7 @@ def skinning_weights(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, 
     k = int(labels.max()) + 1
     rest = frames[0]
     rotations, translations = best_rigid_motions(rest, frames, labels)
-    adj = _cluster_neighbours(labels, np.asarray(edges, dtype=np.int64), k)
+    adj = _cluster_neighbours(labels, np.asarray(edges, dtype=np.int64), k, rings)
     weights = np.zeros((n, k))
     weights[np.arange(n), labels] = 1.0
     targets = frames.reshape(-1, 3)
@@ -117,14 +135,20 @@ def skinning_weights(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, 
 
 
 def skinning_labels(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, *, iterations: int = 10,
-                    max_influences: int = 4) -> np.ndarray:
+                    max_influences: int = 4, rings: int = CANDIDATE_RINGS) -> np.ndarray:
     """Each vertex to its largest-weight bone of :func:`skinning_weights`, clusters made
     connected again (:func:`rigidseg.boundary.enforce_connected`, pieces to the adjacent
     bone that explains them best).
 
+    A vertex whose new bone's cluster does not reach it (it would land in a piece apart
+    from the one that holds most of that cluster's own vertices) keeps its cluster first: two bones can carry the
+    same motion (the pieces of one joint set, or parts that never move against each
+    other), and candidates two steps away would otherwise take over a whole part that
+    touches neither (the rigid cheburashka's 89-vertex part: FAE 0.8% -> 2.1%).
+
     Parameters
     ----------
-    frames, labels, edges, iterations, max_influences : as :func:`skinning_weights`.
+    frames, labels, edges, iterations, max_influences, rings : as :func:`skinning_weights`.
 
     Returns
     -------
@@ -133,7 +157,28 @@ def skinning_labels(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, *
     from .boundary import enforce_connected, motion_costs
 
     weights, rotations, translations = skinning_weights(frames, labels, edges, iterations=iterations,
-                                                        max_influences=max_influences)
+                                                        max_influences=max_influences, rings=rings)
     dominant = np.argmax(weights, axis=1).astype(np.int64)
+    start = np.asarray(labels, dtype=np.int64)
+    stray = ~_at_home(dominant, start, edges)
+    dominant[stray] = start[stray]
     cost = motion_costs(frames, rotations, translations)
     return enforce_connected(dominant, edges, cost)
+
+
+def _at_home(labels: np.ndarray, start: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """True for the vertices in their label's home piece: of the label's connected
+    pieces, the one holding most of the vertices that had the label at the start
+    (ties: the lowest piece id; a label with none of them: its largest piece)."""
+    pieces = np.asarray(_core.connected_pieces(labels, edges), dtype=np.int64)
+    n_pieces = int(pieces.max()) + 1
+    piece_label = np.zeros(n_pieces, dtype=np.int64)
+    piece_label[pieces] = labels
+    size = np.bincount(pieces, minlength=n_pieces)
+    kept = np.bincount(pieces[labels == start], minlength=n_pieces)
+    home = np.full(int(labels.max()) + 1, -1, dtype=np.int64)
+    # the first piece in this order wins its label
+    for p in np.lexsort((np.arange(n_pieces), -size, -kept)):
+        if home[piece_label[p]] < 0:
+            home[piece_label[p]] = p
+    return home[labels] == pieces
