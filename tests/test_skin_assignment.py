@@ -161,3 +161,12 @@ def test_parts_with_the_same_motion_keep_their_own_clusters():
         frames[k] = np.where((start == 1)[:, None], rot.apply(v - [0.5, 0, 0]) + [0.5, 0, 0], v)
     labels = skinning_labels(frames, start, _edges(f, len(x)))
     np.testing.assert_array_equal(labels, start)
+
+
+def test_a_still_mesh_keeps_its_clusters():
+    """Nothing moves: every bone explains every vertex exactly, and ties stay with the
+    vertex's own bone."""
+    v, f = _tube()
+    frames = np.repeat(v[None], 6, axis=0)
+    start = _three_clusters(v[:, 0])
+    np.testing.assert_array_equal(skinning_labels(frames, start, _edges(f, len(v))), start)

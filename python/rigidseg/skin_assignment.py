@@ -52,8 +52,11 @@ def _cluster_neighbours(labels: np.ndarray, edges: np.ndarray, k: int, rings: in
 
 
 def _candidates(dominant: np.ndarray, adj: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
-    """CSR candidate bones of every vertex: its dominant bone's row of ``adj``."""
-    rows = [np.flatnonzero(r) for r in adj]
+    """CSR candidate bones of every vertex: its dominant bone first, then the others of
+    the dominant bone's row of ``adj`` in increasing order. First, because the weight
+    solve breaks exact ties (bones with the same motion, e.g. still parts) towards the
+    earlier candidate: a vertex then stays with its own bone."""
+    rows = [np.concatenate([[d], np.flatnonzero(r)[np.flatnonzero(r) != d]]) for d, r in enumerate(adj)]
     counts = np.array([len(r) for r in rows], dtype=np.int64)[dominant]
     indptr = np.zeros(dominant.size + 1, dtype=np.int64)
     np.cumsum(counts, out=indptr[1:])
