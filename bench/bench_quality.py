@@ -208,6 +208,9 @@ def main(argv=None) -> int:
     ap.add_argument("--only", action="append", help="run only datasets whose name contains this (repeatable)")
     ap.add_argument("--no-baselines", action="store_true", help="skip Dem Bones and k-means")
     ap.add_argument("--no-rigid", action="store_true", help="skip the rigid-weight variants")
+    ap.add_argument("--all-poses", action="store_true",
+                    help="also every other poses-K folder of the characters (held out: not the ones the "
+                         "issue's oracle numbers are quoted for)")
     ap.add_argument("--params", default="{}", help="JSON object of Params overrides")
     ap.add_argument("--refine", default=json.dumps(DEFAULT_REFINE),
                     help="JSON options of rigidseg.boundary.refine_labels for the "
@@ -234,7 +237,13 @@ def main(argv=None) -> int:
     if wanted("horse-gallop"):
         v, f = read_horse(data / "horse-gallop")
         rows += bench_dataset("horse-gallop", "-", v, f, None, params, not args.no_baselines, log, refine)
-    for character, poses in SKINNED:
+    skinned = list(SKINNED)
+    if args.all_poses:
+        for character in sorted({c for c, _ in SKINNED}):
+            for folder in sorted((data / "skinned" / character).glob("poses-*")):
+                if (character, folder.name) not in skinned:
+                    skinned.append((character, folder.name))
+    for character, poses in skinned:
         name = f"{character}/{poses}"
         if not wanted(name):
             continue
