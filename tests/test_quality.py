@@ -139,3 +139,16 @@ def test_rigid_characters_time_varying_mean_within_2_percent(shared_data, name, 
     seg = rigidseg.segment(anim.vertices, faces=anim.faces, mode="time-varying")
     fae = ev.frame_assignment_errors(np.stack(seg.labels).astype(np.int64), gt.tv_labels)
     assert fae.mean() <= 0.02
+
+
+def test_one_cluster_left_is_retried_when_the_mesh_is_not_rigid(shared_data):
+    # The cheburashka's poses-3 with rigid weights: no window's eigengap score reaches the
+    # default threshold, and the whole-sequence split cannot start from one cluster (its
+    # first cut of the whole mesh divides the rigid cost by 1.2); the retry at
+    # retry_eigengap_threshold recovers the parts (measured 0.5%; without it 52.5%).
+    anim, gt = _skinned(shared_data, "cheburashka", "poses-3", rigid=True)
+    seg = rigidseg.segment(anim.vertices, faces=anim.faces, mode="global")
+    assert seg.events and seg.events[0]["type"] == "retry"
+    assert ev.frame_assignment_error(seg.labels[0].astype(np.int64), gt.global_labels) <= 0.02
+    off = rigidseg.segment(anim.vertices, faces=anim.faces, mode="global", retry_eigengap_threshold=0)
+    assert off.num_clusters[0] == 1

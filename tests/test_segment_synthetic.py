@@ -135,3 +135,17 @@ def test_timer_stages_nest_without_double_counting():
     assert abs(sum(t.seconds.values()) - wall) < 0.005
     assert 0.03 <= t.seconds["inner"] < 0.045          # its own sleep only
     assert 0.03 <= t.seconds["outer"] < 0.045          # 0.02 + 0.01, the inner stage excluded
+
+
+def test_a_rigidly_moving_mesh_is_not_retried():
+    """One rigid motion: one cluster, and no second segmentation at the retry threshold."""
+    from scipy.spatial.transform import Rotation
+
+    from rigidseg.synthetic import two_boxes
+
+    V, F, _ = two_boxes()
+    frames = np.stack([Rotation.from_rotvec([0.0, 0.1 * k, 0.05 * k]).apply(V[0]) + [0.02 * k, 0, 0]
+                       for k in range(len(V))])
+    seg = rigidseg.segment(frames, faces=F, mode="global")
+    assert seg.num_clusters[0] == 1
+    assert not [e for e in seg.events if e["type"] == "retry"]

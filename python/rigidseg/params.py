@@ -104,6 +104,10 @@ class Params:
         is ``skinning`` for dynamic meshes and ``rigid`` for the tracked points of an
         unconstrained sequence (whose blends near joints are the registration's
         smoothing, not skin: measured no better there, and slower).
+    retry_eigengap_threshold : float
+        A dynamic mesh that ends in one cluster although it does not move rigidly (its
+        best rigid motion misses some frame by more than ``rigid_tolerance``) is
+        segmented again with this eigengap threshold (0: never; the paper has no retry).
     sequence_refine_frames : int
         Most frames the whole-sequence stage reads (bounds its memory).
     sequence_refine_converged : float
@@ -196,6 +200,7 @@ class Params:
     boundary: str = "motion"
     sequence_refine: str = "graphcut"
     sequence_assign: str = "auto"
+    retry_eigengap_threshold: float = 2.0
     sequence_refine_frames: int = 64
     sequence_refine_converged: float = 0.001
     unconstrained_refine_converged: float = 0.005
@@ -237,6 +242,7 @@ class Params:
         for name in ("sequence_refine_converged", "unconstrained_refine_converged"):
             _number(name, getattr(self, name), lambda v: 0 <= v < 1, "a fraction in [0, 1)")
         _positive("unconstrained_eigengap_threshold", self.unconstrained_eigengap_threshold, allow_zero=True)
+        _positive("retry_eigengap_threshold", self.retry_eigengap_threshold, allow_zero=True)
         _number("window_merge_ratio", self.window_merge_ratio, lambda v: v >= 1, "a number >= 1")
         _number("boundary_factor", self.boundary_factor, lambda v: 0 < v <= 1, "a number in (0, 1]")
         _positive("eps", self.eps)

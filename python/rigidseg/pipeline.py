@@ -154,7 +154,17 @@ def segment(
     if params.sequence == "unconstrained":
         return _unconstrained(seq, params, progress, reason=None, **matching)
     try:
-        return _segment_dynamic(seq, params, progress)
+        seg = _segment_dynamic(seq, params, progress)
+        if _retry_one_cluster(seg, seq, params):
+            retried = params.replace(eigengap_threshold=params.retry_eigengap_threshold)
+            again = _segment_dynamic(seq, retried, None)
+            if max(again.num_clusters) > 1:
+                again.params = params
+                again.events.insert(0, {"frame": 0, "key": seq.keys[0], "type": "retry",
+                                        "reason": "one cluster, not rigid",
+                                        "eigengap_threshold": params.retry_eigengap_threshold})
+                return again
+        return seg
     except ConnectivityChanged as change:
         if params.sequence == "dynamic":
             raise InputError(
@@ -162,6 +172,25 @@ def segment(
                 "and faces in every frame (use --sequence unconstrained or auto)"
             ) from None
         return _unconstrained(seq, params, progress, reason=change, **matching)
+
+
+def _retry_one_cluster(seg: Segmentation, seq: MeshSequence, params: Params) -> bool:
+    """Whether a dynamic mesh left in one cluster moves non-rigidly, so that it is
+    segmented again at ``retry_eigengap_threshold``: the whole mesh's best rigid motion
+    from the first frame misses some frame's vertices by more than ``rigid_tolerance``
+    mean edge lengths rms. A mesh with several parts whose windows never reach the
+    eigengap threshold (the cheburashka's poses-1 and poses-3: 52.5% FAE) is split then;
+    a rigid mesh is not retried."""
+    if params.retry_eigengap_threshold <= 0 or max(seg.num_clusters) != 1:
+        return False
+    first, faces = seq.read(0)
+    first = np.ascontiguousarray(first, dtype=np.float64)
+    edges = np.asarray(_core.mesh_edges(np.ascontiguousarray(faces, dtype=np.int64), len(first)))
+    limit = params.rigid_tolerance * float(np.linalg.norm(first[edges[:, 0]] - first[edges[:, 1]], axis=1).mean())
+    for k in range(1, len(seq)):
+        if _core.fit_rigid(first, np.ascontiguousarray(seq.read(k)[0], dtype=np.float64))[1] > limit:
+            return True
+    return False
 
 
 def _unconstrained(seq: MeshSequence, params: Params, progress, reason, **matching) -> Segmentation:

@@ -37,6 +37,8 @@ FLAGS = [
      "global mode: auto (default: skinning for dynamic meshes, rigid for unconstrained ones) | skinning (each "
      "vertex to the cluster whose motion dominates its skinning blend) | rigid"),
     ("--sequence-split-gain", "sequence_split_gain", float, "global mode: cut a cluster whose rigid residual a cut divides by this (0: paper)"),
+    ("--retry-eigengap-threshold", "retry_eigengap_threshold", float,
+     "a non-rigid dynamic mesh left in one cluster is segmented again at this eigengap threshold (0: never)"),
     ("--unconstrained-method", "unconstrained_method", str, "track (default: segment frame 0's tracked vertices) | transfer (the paper's frame-by-frame loop)"),
     ("--unconstrained-boundaries", "unconstrained_boundaries", str,
      "track: surface (default: clusters aligned onto each frame's surface decide the boundaries) | tracked"),
