@@ -105,9 +105,9 @@ class Params:
         unconstrained sequence (whose blends near joints are the registration's
         smoothing, not skin: measured no better there, and slower).
     retry_eigengap_threshold : float
-        A dynamic mesh that ends in one cluster although it does not move rigidly (its
-        best rigid motion misses some frame by more than ``rigid_tolerance``) is
-        segmented again with this eigengap threshold (0: never; the paper has no retry).
+        A dynamic mesh that ends in one cluster although a window found it moving
+        non-rigidly (by more than ``rigid_tolerance``) is segmented again with this
+        eigengap threshold (0: never; the paper has no retry).
     sequence_refine_frames : int
         Most frames the whole-sequence stage reads (bounds its memory).
     sequence_refine_converged : float

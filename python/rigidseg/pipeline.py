@@ -154,17 +154,7 @@ def segment(
     if params.sequence == "unconstrained":
         return _unconstrained(seq, params, progress, reason=None, **matching)
     try:
-        seg = _segment_dynamic(seq, params, progress)
-        if _retry_one_cluster(seg, seq, params):
-            retried = params.replace(eigengap_threshold=params.retry_eigengap_threshold)
-            again = _segment_dynamic(seq, retried, None)
-            if max(again.num_clusters) > 1:
-                again.params = params
-                again.events.insert(0, {"frame": 0, "key": seq.keys[0], "type": "retry",
-                                        "reason": "one cluster, not rigid",
-                                        "eigengap_threshold": params.retry_eigengap_threshold})
-                return again
-        return seg
+        return _segment_dynamic(seq, params, progress, retry=True)
     except ConnectivityChanged as change:
         if params.sequence == "dynamic":
             raise InputError(
@@ -172,25 +162,6 @@ def segment(
                 "and faces in every frame (use --sequence unconstrained or auto)"
             ) from None
         return _unconstrained(seq, params, progress, reason=change, **matching)
-
-
-def _retry_one_cluster(seg: Segmentation, seq: MeshSequence, params: Params) -> bool:
-    """Whether a dynamic mesh left in one cluster moves non-rigidly, so that it is
-    segmented again at ``retry_eigengap_threshold``: the whole mesh's best rigid motion
-    from the first frame misses some frame's vertices by more than ``rigid_tolerance``
-    mean edge lengths rms. A mesh with several parts whose windows never reach the
-    eigengap threshold (the cheburashka's poses-1 and poses-3: 52.5% FAE) is split then;
-    a rigid mesh is not retried."""
-    if params.retry_eigengap_threshold <= 0 or max(seg.num_clusters) != 1:
-        return False
-    first, faces = seq.read(0)
-    first = np.ascontiguousarray(first, dtype=np.float64)
-    edges = np.asarray(_core.mesh_edges(np.ascontiguousarray(faces, dtype=np.int64), len(first)))
-    limit = params.rigid_tolerance * float(np.linalg.norm(first[edges[:, 0]] - first[edges[:, 1]], axis=1).mean())
-    for k in range(1, len(seq)):
-        if _core.fit_rigid(first, np.ascontiguousarray(seq.read(k)[0], dtype=np.float64))[1] > limit:
-            return True
-    return False
 
 
 def _unconstrained(seq: MeshSequence, params: Params, progress, reason, **matching) -> Segmentation:
@@ -206,9 +177,18 @@ def _unconstrained(seq: MeshSequence, params: Params, progress, reason, **matchi
 
 
 def _segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[ProgressCallback],
-                     surface_refine: Optional[Callable[[np.ndarray], np.ndarray]] = None) -> Segmentation:
+                     surface_refine: Optional[Callable[[np.ndarray], np.ndarray]] = None,
+                     retry: bool = False) -> Segmentation:
     """The dynamic pipeline. ``surface_refine`` (unconstrained ``track`` only) refines the
-    sequence-wide labels after the whole-sequence stage, before the per-window merges."""
+    sequence-wide labels after the whole-sequence stage, before the per-window merges.
+
+    ``retry`` (dynamic meshes): a result of one cluster that a window found moving
+    non-rigidly (a spectral split was tried on it at a residual over ``rigid_tolerance``
+    mean edge lengths and left it whole: ``ClusterState.confirmed``) is segmented again
+    at ``retry_eigengap_threshold``, and that result is kept if it has more clusters. A
+    mesh with several parts whose windows never reach the eigengap threshold (the
+    cheburashka's poses-1 and poses-3: 52.5% FAE) is split then; a rigid mesh is not
+    retried."""
     timer = Timer()
     N, w = len(seq), params.window
     frames = seq.iter_frames(prefetch=w + 1)
@@ -335,12 +315,21 @@ def _segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[Progr
 
     from . import __version__
 
-    return Segmentation(
+    result = Segmentation(
         keys=list(seq.keys), labels=labels_out, num_clusters=[int(len(np.unique(l[l >= 0]))) for l in labels_out],
         motions=motions_out, events=state.events, params=params, mode=params.mode, sequence="dynamic",
         source=seq.source, global_cluster_ids=global_ids, global_transforms=global_T,
         timings=timer.seconds, version=__version__,
     )
+    moved_non_rigidly = any(r > params.rigid_tolerance for r in state.confirmed.values())
+    if retry and params.retry_eigengap_threshold > 0 and max(result.num_clusters) == 1 and moved_non_rigidly:
+        again = _segment_dynamic(seq, params.replace(eigengap_threshold=params.retry_eigengap_threshold), None)
+        if max(again.num_clusters) > 1:
+            again.params = params
+            again.events.insert(0, {"frame": 0, "key": seq.keys[0], "type": "retry", "reason": "one cluster, not rigid",
+                                    "eigengap_threshold": params.retry_eigengap_threshold})
+            return again
+    return result
 
 
 def resolve_length_unit(params: Params, bbox_diagonal: float, mean_edge: float) -> float:
@@ -566,8 +555,8 @@ def _refine_over_sequence(state: ClusterState, read, N: int, faces: np.ndarray, 
         rigid_labels = state.labels.copy()
         rigid_labels[valid] = labels
 
-        ids, dense = np.unique(labels, return_inverse=True)
-        assigned = ids[skinning_labels(sub, dense.ravel(), sub_edges)]
+        ids, dense = dense_labels(labels)
+        assigned = ids[skinning_labels(sub, dense, sub_edges)]
         moved = int((assigned != labels).sum())
         if moved:
             log({"type": "refine", "moved": moved, "reason": "skinning"})

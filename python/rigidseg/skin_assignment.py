@@ -56,15 +56,16 @@ def _candidates(dominant: np.ndarray, adj: np.ndarray) -> Tuple[np.ndarray, np.n
     the dominant bone's row of ``adj`` in increasing order. First, because the weight
     solve breaks exact ties (bones with the same motion, e.g. still parts) towards the
     earlier candidate: a vertex then stays with its own bone."""
-    rows = [np.concatenate([[d], np.flatnonzero(r)[np.flatnonzero(r) != d]]) for d, r in enumerate(adj)]
-    counts = np.array([len(r) for r in rows], dtype=np.int64)[dominant]
-    indptr = np.zeros(dominant.size + 1, dtype=np.int64)
-    np.cumsum(counts, out=indptr[1:])
-    flat = np.concatenate(rows).astype(np.int64)
-    starts = np.concatenate([[0], np.cumsum([len(r) for r in rows])[:-1]]).astype(np.int64)
-    # vertex v's candidates are flat[starts[d] : starts[d] + len(rows[d])], d = dominant[v]
-    offsets = np.arange(indptr[-1]) - np.repeat(indptr[:-1], counts)
-    return indptr, flat[np.repeat(starts[dominant], counts) + offsets]
+    k = adj.shape[0]
+    table = np.full((k, k), -1, dtype=np.int64)  # row d: d, then its other candidates
+    for d in range(k):
+        others = np.flatnonzero(adj[d])
+        row = np.concatenate([[d], others[others != d]])
+        table[d, :row.size] = row
+    chosen = table[dominant]
+    counts = (chosen >= 0).sum(axis=1)
+    indptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    return indptr, chosen[chosen >= 0]  # row-major: each vertex's candidates in order
 
 
 def _fit_bones(rest: np.ndarray, targets: np.ndarray, weights: np.ndarray, rotations: np.ndarray,
