@@ -12,6 +12,10 @@ global cluster count K:
 * k-means on vertex trajectories (the ``(frames x 3)`` position vectors, seeded k-means++,
   best of 4 restarts).
 
+Time-varying rows of animations with ground truth come with a ``merge-ceiling`` row: the
+global clusters merged per frame by the truth (``merge_ceiling``), the best the per-window
+merges of ``time_varying_method = "global-merge"`` can reach with those clusters.
+
 Columns: FAE worst and mean (%), the motion oracle's FAE worst/mean (%), VAE mean (%),
 ARI (mean over frames), clusters against optimal, ERMS (global mode), seconds.
 
@@ -128,6 +132,21 @@ def _measure(vertices, labels, mode, gt):
                  oracle_global=gt.oracle_global, oracle_tv=gt.oracle_tv)
 
 
+def merge_ceiling(global_labels: np.ndarray, tv_truth) -> np.ndarray:
+    """The best time-varying labels any per-window merging of the global clusters can give
+    (time-varying mode's ``global-merge`` only merges them): in each frame every global
+    cluster joins the optimal cluster holding most of its vertices. Its FAE against the
+    optimal segmentation separates the merge decisions' error from the global clusters'."""
+    out = np.empty((len(tv_truth), global_labels.size), dtype=np.int64)
+    ids, dense = np.unique(global_labels, return_inverse=True)
+    for k, truth in enumerate(tv_truth):
+        truth = np.asarray(truth, dtype=np.int64)
+        votes = np.zeros((ids.size, int(truth.max()) + 1), dtype=np.int64)
+        np.add.at(votes, (dense, truth), 1)
+        out[k] = np.argmax(votes, axis=1)[dense]
+    return out
+
+
 def bench_dataset(name, variant, vertices, faces, gt, params, baselines, log, refine=None):
     """All rows of one dataset (gt None: no ground truth)."""
     from rigidseg.evaluation import score
@@ -138,9 +157,14 @@ def bench_dataset(name, variant, vertices, faces, gt, params, baselines, log, re
         labels, seconds = run_rigidseg(vertices, faces, mode, params)
         if mode == "global":
             k_global = int(np.unique(labels[0]).size)
+            global_labels = labels[0]
         rows.append(_row(name, variant, mode, "rigidseg", k_global if mode == "global" else None,
                          seconds, _measure(vertices, labels, mode, gt)))
         log(rows[-1])
+        if mode == "time-varying" and gt is not None and params.time_varying_method == "global-merge":
+            rows.append(_row(name, variant, mode, "merge-ceiling", None, 0.0,
+                             _measure(vertices, merge_ceiling(global_labels, gt.tv_labels), mode, gt)))
+            log(rows[-1])
         if refine is not None:
             t0 = time.perf_counter()
             refined = posthoc_refine(vertices, faces, labels, mode, params.window, refine)

@@ -15,8 +15,13 @@ Both modes, default parameters, each unconstrained method of ``--methods`` (``tr
 default, with its surface-refined boundaries and the velocity-predicted registration;
 ``track-independent``, the same with the pairs registered independently, the paper's
 registration; ``track-tracked``, the default on the tracked trajectories' boundaries
-only; ``transfer``, the paper's loop), the registrations computed once per dataset and
-set of options. Speed: whole time-varying pipeline (registration in the executor +
+only; ``track-rings2``, the default with 2-ring per-vertex fits,
+``unconstrained_fit_rings = 2``; ``transfer``, the paper's loop), the registrations
+computed once per dataset and set of options. Two more rows split the gap to the dynamic
+mesh into its causes, with motion from the re-meshing's truth instead of a registration
+(``run_ceiling``): ``exact-disp`` (the default method given the true displacements: what
+is left is chaining them along the sequence) and ``true-traj`` (frame 0's vertices with
+their true trajectories: perfect tracking; what is left is the re-meshed geometry). Speed: whole time-varying pipeline (registration in the executor +
 segmentation) on a 15k-vertex unconstrained sequence (horse frames re-triangulated at 15k
 vertices), frames per second, median of ``--repeats``, per method; ``--speed-frames``
 takes a comma-separated list of sequence lengths (the default 12,36: the whole-sequence
@@ -64,7 +69,11 @@ def summary(fae):
 
 MATCH_OPTIONS = {}  # --match-options: MatchOptions overrides for the unconstrained runs
 PARAMS = {}  # --params: Params overrides for the unconstrained runs
-METHODS = ["track", "track-independent", "track-tracked", "transfer"]  # --methods
+METHODS = ["track", "track-independent", "track-tracked", "track-rings2", "transfer", "exact-disp",
+           "true-traj"]  # --methods
+#: methods that take their motion from the re-meshing's truth instead of a registration:
+#: they split the gap to the dynamic mesh into its causes (see run_ceiling)
+CEILINGS = ("exact-disp", "true-traj")
 #: what each method name runs: ``track`` (default: surface-refined boundaries, pairs
 #: registered with the velocity prediction), the same with independent pairs (the
 #: paper's registration, ``prediction="none"``), the same on the tracked trajectories'
@@ -73,7 +82,11 @@ METHOD_PARAMS = {
     "track": {"unconstrained_method": "track", "unconstrained_boundaries": "surface"},
     "track-independent": {"unconstrained_method": "track", "unconstrained_boundaries": "surface"},
     "track-tracked": {"unconstrained_method": "track", "unconstrained_boundaries": "tracked"},
+    "track-rings2": {"unconstrained_method": "track", "unconstrained_boundaries": "surface",
+                     "unconstrained_fit_rings": 2},
     "transfer": {"unconstrained_method": "transfer"},
+    "exact-disp": {"unconstrained_method": "track", "unconstrained_boundaries": "surface"},
+    "true-traj": {},
 }
 #: MatchOptions of a method on top of --match-options
 METHOD_MATCH = {"track-independent": {"prediction": "none"}}
@@ -113,6 +126,51 @@ def run(seq, method=None, **kw):
     return seg, time.perf_counter() - t0
 
 
+def run_ceiling(method, frs, V, F, mode):
+    """The unconstrained pipeline with motion from the re-meshing's truth, to split the gap
+    between a re-meshed sequence and its dynamic mesh into its causes:
+
+    * ``exact-disp``: the default ``track`` method given each re-meshed vertex's true
+      displacement to frame k+1 (``--displacements``, no registration): what is left is the
+      chaining of displacements along the sequence and the transfer;
+    * ``true-traj``: frame 0's re-meshed vertices with their true positions in every frame
+      segmented as a dynamic mesh with the parameters the ``track`` method gives its
+      tracked points (``rigidseg.tracked.tracked_params``), each frame's vertex then
+      labelled from the nearest of those points: perfect tracking; what is left is the
+      re-meshed geometry itself and those parameters.
+
+    Returns (labels per frame, mean cluster count, seconds)."""
+    from scipy.spatial import cKDTree
+
+    import rigidseg
+    from rigidseg import remesh
+
+    t0 = time.perf_counter()
+    if method == "exact-disp":
+        disp = [remesh.true_positions(frs[k], V[k + 1], F) - frs[k].vertices for k in range(len(frs) - 1)]
+        seg = rigidseg.segment([(fr.vertices, fr.faces) for fr in frs], mode=mode, sequence="unconstrained",
+                               displacements=disp, **METHOD_PARAMS[method], **PARAMS)
+        labels = seg.labels
+    else:
+        from rigidseg.params import Params
+        from rigidseg.tracked import tracked_params
+
+        tracks = np.stack([remesh.true_positions(frs[0], V[k], F) for k in range(len(frs))])
+        inner = tracked_params(Params(mode=mode, **PARAMS))  # as the track method runs it
+        seg = rigidseg.segment(tracks, faces=frs[0].faces, params=inner)
+        labels = [np.asarray(seg.labels[k])[cKDTree(tracks[k]).query(fr.vertices)[1]] for k, fr in enumerate(frs)]
+    seconds = time.perf_counter() - t0
+    return labels, float(np.mean([len(np.unique(l)) for l in labels])), seconds
+
+
+def _run_method(method, unc, frs, V, F, mode, registrations):
+    """(labels per frame, mean cluster count, seconds) of one unconstrained method."""
+    if method in CEILINGS:
+        return run_ceiling(method, frs, V, F, mode)
+    seg, seconds = run(unc, method, mode=mode, matches=registrations(method))
+    return seg.labels, float(np.mean(seg.num_clusters)), seconds
+
+
 def bench_horse(data, frames_sel, log, seed=1):
     from rigidseg import remesh
     from rigidseg.io import load_sequence
@@ -130,14 +188,13 @@ def bench_horse(data, frames_sel, log, seed=1):
         dyn, t_dyn = run(V, faces=F, mode=mode)
         ref = [remesh.carry_labels(fr, dyn.labels[k], F) for k, fr in enumerate(frs)]
         for method in METHODS:
-            seg, t_unc = run(unc, method, mode=mode, matches=registrations(method))
-            fae = fae_frames(seg.labels, ref)
+            labels, clusters, t_unc = _run_method(method, unc, frs, V, F, mode, registrations)
+            fae = fae_frames(labels, ref)
             rows.append({"dataset": "horse-gallop", "mode": mode, "method": method, "seed": seed, "frames": len(frs),
                          "vertices": int(np.mean([len(v) for v, _ in unc])),
                          "dynamic": {"clusters": float(np.mean(dyn.num_clusters)), "seconds": t_dyn,
                                      "fae_worst": None, "fae_mean": None},
-                         "unconstrained": {"clusters": float(np.mean(seg.num_clusters)), "seconds": t_unc,
-                                           **summary(fae)},
+                         "unconstrained": {"clusters": clusters, "seconds": t_unc, **summary(fae)},
                          "note": "unconstrained FAE against the dynamic result (no ground truth); "
                                  "seconds exclude the registration"})
             log(format_rows(rows[-1:], header=False))
@@ -161,13 +218,13 @@ def bench_skinned(data, name, log, seed=2):
         dyn, t_dyn = run(anim.vertices, faces=anim.faces, mode=mode)
         carried = [remesh.carry_labels(fr, truth[k], anim.faces) for k, fr in enumerate(frs)]
         for method in METHODS:
-            seg, t_unc = run(unc, method, mode=mode, matches=registrations(method))
+            labels, clusters, t_unc = _run_method(method, unc, frs, anim.vertices, anim.faces, mode, registrations)
             rows.append({"dataset": name, "mode": mode, "method": method, "seed": seed, "frames": len(frs),
                          "vertices": int(np.mean([len(v) for v, _ in unc])),
                          "dynamic": {"clusters": float(np.mean(dyn.num_clusters)), "seconds": t_dyn,
                                      **summary(fae_frames(dyn.labels, truth))},
-                         "unconstrained": {"clusters": float(np.mean(seg.num_clusters)), "seconds": t_unc,
-                                           **summary(fae_frames(seg.labels, carried))},
+                         "unconstrained": {"clusters": clusters, "seconds": t_unc,
+                                           **summary(fae_frames(labels, carried))},
                          "note": "both against the optimal segmentation (carried through the re-meshing); "
                                  "seconds exclude the registration"})
             log(format_rows(rows[-1:], header=False))
@@ -185,7 +242,7 @@ def bench_speed(data, n_frames, size, repeats, log):
     log(f"speed: {len(frs)} frames of ~{size} vertices re-meshed in {time.perf_counter() - t0:.1f} s")
     unc = [(fr.vertices, fr.faces) for fr in frs]
     out = {}
-    for method in METHODS:
+    for method in [m for m in METHODS if m not in CEILINGS]:  # the ceilings need the truth
         secs, stages = [], []
         for _ in range(repeats):
             seg, t = run(unc, method, mode="time-varying")

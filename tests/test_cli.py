@@ -125,6 +125,8 @@ def test_differing_connectivity_and_window(tmp_path):
     one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--sequence-split-gain", "0.5"),
                    "sequence_split_gain", "0.5")
     one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--fit-rings", "0"), "fit_rings")
+    one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--unconstrained-fit-rings", "0"),
+                   "unconstrained_fit_rings")
     one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--unconstrained-method", "chain"),
                    "unconstrained_method", "chain")
     one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--unconstrained-boundaries", "icp"),

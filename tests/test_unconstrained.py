@@ -13,6 +13,7 @@ from rigidseg import _core, matching, remesh
 from rigidseg.clustering import ClusterState
 from rigidseg.errors import InputError
 from rigidseg.evaluation import frame_assignment_error
+from rigidseg.tracked import tracked_fit_rings
 from rigidseg.synthetic import articulated_figure
 from rigidseg.unconstrained import carry_labels
 
@@ -207,8 +208,8 @@ def test_figure_registered_reaches_fae_under_10_percent(figure_sequence, registe
     assert max(fae) < 0.10
 
 
-@pytest.mark.parametrize("mode", ["time-varying", "global"])
-def test_tracked_dynamic_mesh_with_exact_displacements_is_the_dynamic_result(mode):
+@pytest.mark.parametrize("mode,rings", [("time-varying", None), ("global", None), ("global", 2)])
+def test_tracked_dynamic_mesh_with_exact_displacements_is_the_dynamic_result(mode, rings):
     """``track``: the tracked points of a dynamic mesh given its own displacements are its
     vertices (the transport reproduces a vertex's displacement exactly), so the labels are
     the dynamic pipeline's, to the vertex, on the tracked boundaries. The surface
@@ -216,13 +217,23 @@ def test_tracked_dynamic_mesh_with_exact_displacements_is_the_dynamic_result(mod
     1200 here)."""
     fig = articulated_figure(num_vertices=1200, num_frames=10, seed=5)
     V, F = fig.vertices, fig.faces
-    threshold = rigidseg.Params().unconstrained_eigengap_threshold
-    dyn = rigidseg.segment(V, faces=F, mode=mode, eigengap_threshold=threshold)
+    # the dynamic pipeline with the parameters the tracked points get (rings: the
+    # unconstrained_fit_rings override, which the tracked fits must use)
+    p = rigidseg.Params(unconstrained_fit_rings=rings)
+    assert tracked_fit_rings(p) == (rings or p.fit_rings)
+    dyn = rigidseg.segment(V, faces=F, mode=mode, eigengap_threshold=p.unconstrained_eigengap_threshold,
+                           fit_rings=tracked_fit_rings(p))
     disp = list(V[1:] - V[:-1])
-    unc = rigidseg.segment(V, faces=F, mode=mode, displacements=disp, unconstrained_boundaries="tracked")
+    unc = rigidseg.segment(V, faces=F, mode=mode, displacements=disp, unconstrained_boundaries="tracked",
+                           unconstrained_fit_rings=rings)
     assert unc.sequence == "unconstrained" and unc.params.unconstrained_method == "track"
     for a, b in zip(dyn.labels, unc.labels):
         assert np.array_equal(a, b)
+    if rings is not None:
+        # and they change the result: the one-ring labels differ
+        one = rigidseg.segment(V, faces=F, mode=mode, eigengap_threshold=p.unconstrained_eigengap_threshold)
+        assert any(not np.array_equal(a, b) for a, b in zip(one.labels, unc.labels))
+        return
     surface = rigidseg.segment(V, faces=F, mode=mode, displacements=disp)
     assert surface.params.unconstrained_boundaries == "surface"
     for a, b in zip(dyn.labels, surface.labels):
@@ -473,3 +484,5 @@ def test_unconstrained_eigengap_threshold_governs_the_unconstrained_splits(figur
     assert dyn.num_clusters[0] >= 8                           # dynamic meshes use eigengap_threshold
     with pytest.raises(rigidseg.InputError, match="unconstrained_eigengap_threshold"):
         p.replace(unconstrained_eigengap_threshold=-1.0)
+    with pytest.raises(rigidseg.InputError, match="unconstrained_fit_rings"):
+        p.replace(unconstrained_fit_rings=0)

@@ -124,6 +124,17 @@ class Params:
         the spectrum: on re-meshed horse-gallop frames the eigengap score is 2.1-2.9 with
         the registration, 4.2-4.4 with exact correspondences, so at 3.0 the horse stays
         one cluster; at 2.0 it gets 18-19 (2.5 is not enough).
+    unconstrained_fit_rings : int or None
+        ``fit_rings`` of the ``track`` method (its tracked points and each frame's own
+        fits); None: ``fit_rings``. Wider fits average the registration noise out of the motion distances.
+        Mean FAE over three re-meshings (``bench/bench_unconstrained.py --seeds 1,2,3
+        --methods track --params '{"unconstrained_fit_rings": R}'``), global /
+        time-varying, at 1 / 2 / 3 rings: horse-gallop 23.7 / 18.6 / 22.2 (global), wolf
+        37.3 / 26.4 / 23.8 and 16.6 / 12.4 / 13.3, cylinder 28.5 / 32.8 / 17.8 and
+        29.6 / 28.9 / 19.6. But on the re-meshed procedural figure (rigid parts, sharp
+        joints) 2 rings cut its rigid torso in three (its registration bends it a little,
+        which wider fits see): 15 clusters for 10 parts and FAE 0.24 against 0.06, so the
+        default stays ``fit_rings`` (1); set 2 for soft-bodied captures.
     unconstrained_method : {"track", "transfer"}
         Unconstrained sequences: ``track`` follows frame 0's vertices through every
         registration and segments those trajectories as a dynamic mesh (every stage of
@@ -207,6 +218,7 @@ class Params:
     sequence_split_gain: float = 5.0
     fit_rings: int = 1
     unconstrained_eigengap_threshold: float = 2.0
+    unconstrained_fit_rings: Optional[int] = None
     unconstrained_method: str = "track"
     unconstrained_boundaries: str = "surface"
     time_varying_method: str = "global-merge"
@@ -235,6 +247,8 @@ class Params:
         _int("seed", self.seed, 0)
         _int("split_passes", self.split_passes, 1)
         _int("fit_rings", self.fit_rings, 1)
+        if self.unconstrained_fit_rings is not None:
+            _int("unconstrained_fit_rings", self.unconstrained_fit_rings, 1)
         _choice("time_varying_method", self.time_varying_method, ("global-merge", "stream"))
         _choice("unconstrained_method", self.unconstrained_method, ("track", "transfer"))
         _choice("unconstrained_boundaries", self.unconstrained_boundaries, ("surface", "tracked"))

@@ -47,7 +47,7 @@ from .params import Params
 from .segmentation import FrameMotion, Segmentation
 from .spill import TempSpill
 
-__all__ = ["segment_tracked"]
+__all__ = ["segment_tracked", "tracked_params"]
 
 
 class _ArraySpill(TempSpill):
@@ -181,6 +181,23 @@ def _refine_on_surfaces(tracked: _TrackedFrames, labels: np.ndarray) -> np.ndarr
     return refine_on_surfaces(np.asarray(tracked.tracked[0]), tracked.faces, labels, frames)
 
 
+def tracked_fit_rings(params: Params) -> int:
+    """Rings of the per-vertex fits of the ``track`` method."""
+    return params.fit_rings if params.unconstrained_fit_rings is None else params.unconstrained_fit_rings
+
+
+def tracked_params(params: Params) -> Params:
+    """The parameters of the dynamic pipeline run on the tracked points: registration noise
+    compresses the spectrum and keeps boundary vertices moving, hence the unconstrained
+    eigengap threshold and convergence fraction, and wider per-vertex fits that average
+    it out (``unconstrained_fit_rings``); ``sequence_assign="auto"`` keeps the
+    rigid assignment there (see ``Params.sequence_assign``)."""
+    return params.replace(eigengap_threshold=params.unconstrained_eigengap_threshold, sequence="dynamic",
+                          fit_rings=tracked_fit_rings(params),
+                          sequence_refine_converged=params.unconstrained_refine_converged,
+                          sequence_assign="rigid" if params.sequence_assign == "auto" else params.sequence_assign)
+
+
 def segment_tracked(seq: MeshSequence, params: Params, progress=None, *, matches=None, displacements=None,
                     executor: Optional[Executor] = None, match_options: Optional[MatchOptions] = None,
                     ahead: Optional[int] = None) -> Segmentation:
@@ -206,7 +223,7 @@ def segment_tracked(seq: MeshSequence, params: Params, progress=None, *, matches
 
     timer = Timer()
     N = len(seq)
-    store = _FrameStore(seq, timer, params.fit_rings)
+    store = _FrameStore(seq, timer, tracked_fit_rings(params))
     if not np.ptp(store.edges(0).vertices, axis=0).any():
         raise InputError(f"{seq.describe(0)}: the mesh is degenerate (all vertices coincide)")
     workers = os.cpu_count() or 1
@@ -216,12 +233,7 @@ def segment_tracked(seq: MeshSequence, params: Params, progress=None, *, matches
     tracked = None
     try:
         tracked = _TrackedFrames(seq, store, source, spill, timer, progress, surface_picks(N, params))
-        # the dynamic pipeline on the tracked points; registration noise compresses the
-        # spectrum and keeps boundary vertices moving: the unconstrained threshold and
-        # convergence fraction
-        inner = params.replace(eigengap_threshold=params.unconstrained_eigengap_threshold, sequence="dynamic",
-                               sequence_refine_converged=params.unconstrained_refine_converged,
-                               sequence_assign="rigid" if params.sequence_assign == "auto" else params.sequence_assign)
+        inner = tracked_params(params)
         surface = None
         if params.unconstrained_boundaries == "surface":
             surface = lambda labels: _refine_on_surfaces(tracked, labels)  # noqa: E731
