@@ -126,8 +126,8 @@ class Params:
         one cluster; at 2.0 it gets 18-19 (2.5 is not enough).
     unconstrained_fit_rings : int or None
         ``fit_rings`` of the ``track`` method (its tracked points and each frame's own
-        fits); None: ``fit_rings``. Wider fits average the registration noise out of the motion distances.
-        Mean FAE over three re-meshings (``bench/bench_unconstrained.py --seeds 1,2,3
+        fits); None: ``fit_rings``. Wider fits average the registration noise out of the
+        motion distances. Mean FAE over three re-meshings (``bench/bench_unconstrained.py --seeds 1,2,3
         --methods track --params '{"unconstrained_fit_rings": R}'``), global /
         time-varying, at 1 / 2 / 3 rings: horse-gallop 23.7 / 18.6 / 22.2 (global), wolf
         37.3 / 26.4 / 23.8 and 16.6 / 12.4 / 13.3, cylinder 28.5 / 32.8 / 17.8 and

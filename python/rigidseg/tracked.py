@@ -47,7 +47,7 @@ from .params import Params
 from .segmentation import FrameMotion, Segmentation
 from .spill import TempSpill
 
-__all__ = ["segment_tracked", "tracked_params"]
+__all__ = ["segment_tracked", "tracked_fit_rings", "tracked_params"]
 
 
 class _ArraySpill(TempSpill):

@@ -25,7 +25,7 @@ FLAGS = [
     ("--unconstrained-eigengap-threshold", "unconstrained_eigengap_threshold", float,
      "eigengap threshold of unconstrained sequences (default 2.0: registration noise compresses the spectrum)"),
     ("--unconstrained-fit-rings", "unconstrained_fit_rings", int,
-     "rings of each per-vertex rigid fit on tracked points (default 1; 2 averages registration noise on soft bodies)"),
+     "rings of each per-vertex rigid fit on tracked points (default: --fit-rings; 2 averages registration noise on soft bodies)"),
     ("--max-clusters", "max_clusters", int, "most parts one spectral split may create"),
     ("--num-clusters", "num_clusters", int, "global mode: end with exactly K clusters"),
     ("--distance", "distance", str, "log | frobenius | residual"),
