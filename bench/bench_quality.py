@@ -137,13 +137,16 @@ def merge_ceiling(global_labels: np.ndarray, tv_truth) -> np.ndarray:
     (time-varying mode's ``global-merge`` only merges them): in each frame every global
     cluster joins the optimal cluster holding most of its vertices. Its FAE against the
     optimal segmentation separates the merge decisions' error from the global clusters'."""
+    from rigidseg.clustering import dense_labels
+
     out = np.empty((len(tv_truth), global_labels.size), dtype=np.int64)
-    ids, dense = np.unique(global_labels, return_inverse=True)
+    ids, dense = dense_labels(global_labels)
+    on = dense >= 0  # vertices on no face keep -1
     for k, truth in enumerate(tv_truth):
         truth = np.asarray(truth, dtype=np.int64)
         votes = np.zeros((ids.size, int(truth.max()) + 1), dtype=np.int64)
-        np.add.at(votes, (dense, truth), 1)
-        out[k] = np.argmax(votes, axis=1)[dense]
+        np.add.at(votes, (dense[on], truth[on]), 1)
+        out[k] = np.where(on, np.argmax(votes, axis=1)[np.maximum(dense, 0)], -1)
     return out
 
 

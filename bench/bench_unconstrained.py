@@ -21,8 +21,9 @@ computed once per dataset and set of options. Two more rows split the gap to the
 mesh into its causes, with motion from the re-meshing's truth instead of a registration
 (``run_ceiling``): ``exact-disp`` (the default method given the true displacements: what
 is left is chaining them along the sequence) and ``true-traj`` (frame 0's vertices with
-their true trajectories: perfect tracking; what is left is the re-meshed geometry). Speed: whole time-varying pipeline (registration in the executor +
-segmentation) on a 15k-vertex unconstrained sequence (horse frames re-triangulated at 15k
+their true trajectories: perfect tracking; what is left is the re-meshed geometry).
+Speed: whole time-varying pipeline (registration in the executor + segmentation) on a
+15k-vertex unconstrained sequence (horse frames re-triangulated at 15k
 vertices), frames per second, median of ``--repeats``, per method; ``--speed-frames``
 takes a comma-separated list of sequence lengths (the default 12,36: the whole-sequence
 stage is a fixed cost, so short sequences run slower per frame).
@@ -118,7 +119,7 @@ def run(seq, method=None, **kw):
 
     if "faces" not in kw:  # unconstrained runs only
         options = {**MATCH_OPTIONS, **METHOD_MATCH.get(method, {})}
-        if options and "matches" not in kw:
+        if options and "matches" not in kw and "displacements" not in kw:
             kw["match_options"] = MatchOptions(**options)
         kw = {**kw, **METHOD_PARAMS.get(method, {}), **PARAMS}
     t0 = time.perf_counter()
@@ -148,8 +149,8 @@ def run_ceiling(method, frs, V, F, mode):
     t0 = time.perf_counter()
     if method == "exact-disp":
         disp = [remesh.true_positions(frs[k], V[k + 1], F) - frs[k].vertices for k in range(len(frs) - 1)]
-        seg = rigidseg.segment([(fr.vertices, fr.faces) for fr in frs], mode=mode, sequence="unconstrained",
-                               displacements=disp, **METHOD_PARAMS[method], **PARAMS)
+        seg, _ = run([(fr.vertices, fr.faces) for fr in frs], method, mode=mode, sequence="unconstrained",
+                     displacements=disp)
         labels = seg.labels
     else:
         from rigidseg.params import Params

@@ -208,17 +208,13 @@ def test_figure_registered_reaches_fae_under_10_percent(figure_sequence, registe
     assert max(fae) < 0.10
 
 
-@pytest.mark.parametrize("mode,rings", [("time-varying", None), ("global", None), ("global", 2)])
-def test_tracked_dynamic_mesh_with_exact_displacements_is_the_dynamic_result(mode, rings):
-    """``track``: the tracked points of a dynamic mesh given its own displacements are its
-    vertices (the transport reproduces a vertex's displacement exactly), so the labels are
-    the dynamic pipeline's, to the vertex, on the tracked boundaries. The surface
-    refinement (default) may move a few joint vertices that both motions fit equally (3 of
-    1200 here)."""
+def _tracked_against_dynamic(mode, rings):
+    """A dynamic mesh given its own displacements, segmented as unconstrained (``track``,
+    tracked boundaries) and as a dynamic mesh with the parameters the tracked points get
+    (``rings``: the ``unconstrained_fit_rings`` override, which the tracked fits must
+    use); the two label sequences must be equal."""
     fig = articulated_figure(num_vertices=1200, num_frames=10, seed=5)
     V, F = fig.vertices, fig.faces
-    # the dynamic pipeline with the parameters the tracked points get (rings: the
-    # unconstrained_fit_rings override, which the tracked fits must use)
     p = rigidseg.Params(unconstrained_fit_rings=rings)
     assert tracked_fit_rings(p) == (rings or p.fit_rings)
     dyn = rigidseg.segment(V, faces=F, mode=mode, eigengap_threshold=p.unconstrained_eigengap_threshold,
@@ -229,15 +225,29 @@ def test_tracked_dynamic_mesh_with_exact_displacements_is_the_dynamic_result(mod
     assert unc.sequence == "unconstrained" and unc.params.unconstrained_method == "track"
     for a, b in zip(dyn.labels, unc.labels):
         assert np.array_equal(a, b)
-    if rings is not None:
-        # and they change the result: the one-ring labels differ
-        one = rigidseg.segment(V, faces=F, mode=mode, eigengap_threshold=p.unconstrained_eigengap_threshold)
-        assert any(not np.array_equal(a, b) for a, b in zip(one.labels, unc.labels))
-        return
+    return V, F, disp, dyn, unc, p
+
+
+@pytest.mark.parametrize("mode", ["time-varying", "global"])
+def test_tracked_dynamic_mesh_with_exact_displacements_is_the_dynamic_result(mode):
+    """``track``: the tracked points of a dynamic mesh given its own displacements are its
+    vertices (the transport reproduces a vertex's displacement exactly), so the labels are
+    the dynamic pipeline's, to the vertex, on the tracked boundaries. The surface
+    refinement (default) may move a few joint vertices that both motions fit equally (3 of
+    1200 here)."""
+    V, F, disp, dyn, _, _ = _tracked_against_dynamic(mode, None)
     surface = rigidseg.segment(V, faces=F, mode=mode, displacements=disp)
     assert surface.params.unconstrained_boundaries == "surface"
     for a, b in zip(dyn.labels, surface.labels):
         assert (a != b).mean() <= 0.01
+
+
+def test_unconstrained_fit_rings_reach_the_tracked_fits():
+    """2-ring fits on the tracked points: the labels are the dynamic pipeline's at 2 rings,
+    and they differ from the one-ring labels (so the override is not ignored)."""
+    V, F, _, _, unc, p = _tracked_against_dynamic("global", 2)
+    one = rigidseg.segment(V, faces=F, mode="global", eigengap_threshold=p.unconstrained_eigengap_threshold)
+    assert any(not np.array_equal(a, b) for a, b in zip(one.labels, unc.labels))
 
 
 def test_transfer_dynamic_mesh_with_exact_displacements_matches_dynamic():

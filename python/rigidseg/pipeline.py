@@ -451,8 +451,8 @@ def _merge_per_window(state: ClusterState, read, N: int, edges: np.ndarray, para
     ``decide_on``: the labels whose motions decide the merges (default: the clusters
     themselves). Clusters after the skinning assignment, and surface-refined clusters of
     an unconstrained sequence, are merged as the rigid-fit clusters before them are:
-    those are the boundaries the motions fit (deciding on the refined ones merged more parts: re-meshed horse worst
-    frame 29% -> 45%)."""
+    those are the boundaries the motions fit (deciding on the refined ones merged more
+    parts: re-meshed horse worst frame 29% -> 45%)."""
     from .sequence import merge_static
 
     w = params.window

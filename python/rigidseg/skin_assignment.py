@@ -145,8 +145,8 @@ def skinning_labels(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, *
     bone that explains them best).
 
     A vertex whose new bone's cluster does not reach it (it would land in a piece apart
-    from the one that holds most of that cluster's own vertices) keeps its cluster first: two bones can carry the
-    same motion (the pieces of one joint set, or parts that never move against each
+    from the one that holds most of that cluster's own vertices) keeps its cluster
+    first: two bones can carry the same motion (the pieces of one joint set, or parts that never move against each
     other), and candidates two steps away would otherwise take over a whole part that
     touches neither (the rigid cheburashka's 89-vertex part: FAE 0.8% -> 2.1%).
 
