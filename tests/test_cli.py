@@ -124,6 +124,9 @@ def test_differing_connectivity_and_window(tmp_path):
     one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--num-clusters", "3"), "global mode")
     one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--sequence-split-gain", "0.5"),
                    "sequence_split_gain", "0.5")
+    one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--sequence-merge-gain", "0.5"),
+                   "sequence_merge_gain", "0.5")
+    one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--recheck-frames", "-2"), "recheck_frames")
     one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--fit-rings", "0"), "fit_rings")
     one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--unconstrained-fit-rings", "0"),
                    "unconstrained_fit_rings")

@@ -149,3 +149,29 @@ def test_a_rigidly_moving_mesh_is_not_retried():
     seg = rigidseg.segment(frames, faces=F, mode="global")
     assert seg.num_clusters[0] == 1
     assert not [e for e in seg.events if e["type"] == "retry"]
+
+
+def test_recheck_frames_expires_a_confirmation(figure, monkeypatch):
+    """A cluster left whole is tried again ``recheck_frames`` frames later even when its
+    residual did not grow; without it, only when it grows."""
+    from rigidseg import clustering
+
+    attempts = []
+
+    def never_split(ctx, mask, params, *args, **kw):          # leaves every cluster whole
+        attempts.append(ctx.frame)
+        vertices = np.flatnonzero(mask)
+        return {"num_pieces": 1, "labels": np.zeros(len(vertices), dtype=np.int64)}, vertices
+
+    monkeypatch.setattr(clustering, "spectral_split", never_split)
+    runs = {}
+    for every in (0, 3):
+        attempts.clear()
+        rigidseg.segment(figure.vertices, faces=figure.faces, mode="global", recheck_frames=every,
+                         recheck_growth=1e6, retry_eigengap_threshold=0.0)
+        runs[every] = list(attempts)
+    # growth 1e6: the residual never "grows", so the confirmation alone decides
+    assert len(runs[0]) == 1
+    frames = runs[3]
+    assert frames[0] == runs[0][0] and len(frames) > 2
+    assert all(b - a == 3 for a, b in zip(frames, frames[1:]))

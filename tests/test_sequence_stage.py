@@ -236,3 +236,51 @@ def test_window_merge_bridges_is_a_checked_parameter(figure):
     on = rigidseg.segment(figure.vertices, faces=figure.faces)
     off = rigidseg.segment(figure.vertices, faces=figure.faces, window_merge_bridges=False)
     np.testing.assert_array_equal(np.stack(on.labels), np.stack(off.labels))
+
+
+def _halves(figure, edges, part):
+    """Part ``part`` cut in two connected halves (breadth-first order from one vertex)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import breadth_first_order
+
+    inside = np.flatnonzero(figure.parts == part)
+    local = -np.ones(figure.parts.size, dtype=np.int64)
+    local[inside] = np.arange(inside.size)
+    e = edges[(local[edges[:, 0]] >= 0) & (local[edges[:, 1]] >= 0)]
+    g = coo_matrix((np.ones(len(e)), (local[e[:, 0]], local[e[:, 1]])), shape=(inside.size,) * 2)
+    order = breadth_first_order(g, 0, directed=False, return_predecessors=False)
+    return inside[order[: inside.size // 2]]
+
+
+def test_merge_by_fit_joins_the_halves_of_a_part(figure):
+    edges, (pa, _) = _adjacent_parts(figure)
+    labels = figure.parts.copy()
+    labels[_halves(figure, edges, pa)] = 77                            # one rigid part cut in two
+    events = []
+    out = sq.merge_by_fit(figure.vertices, labels, edges, 3.0, events.append)
+    assert frame_assignment_error(out, figure.parts) == 0.0
+    assert [(e["type"], e["reason"]) for e in events] == [("merge", "fit")]
+    assert events[0]["factor"] == pytest.approx(1.0, abs=1e-3)        # one rigid motion fits both halves exactly
+
+
+def test_merge_by_fit_keeps_parts_that_move_apart(figure):
+    edges, _ = _adjacent_parts(figure)
+    np.testing.assert_array_equal(sq.merge_by_fit(figure.vertices, figure.parts, edges, 3.0), figure.parts)
+    soft = articulated_figure(num_vertices=2500, num_frames=16, seed=5, blend=0.05)
+    # soft skin: every joint still costs one side far more than the gain under the union's motion
+    np.testing.assert_array_equal(sq.merge_by_fit(soft.vertices, soft.parts, edges, 3.0), soft.parts)
+    # and a soft part cut in two is joined again
+    pa = _adjacent_parts(figure)[1][0]
+    labels = soft.parts.copy()
+    labels[_halves(soft, edges, pa)] = 77
+    assert frame_assignment_error(sq.merge_by_fit(soft.vertices, labels, edges, 3.0), soft.parts) == 0.0
+
+
+def test_merge_gain_is_validated_and_reaches_the_stage(figure):
+    with pytest.raises(rigidseg.InputError, match="sequence_merge_gain"):
+        rigidseg.Params(mode="global", sequence_merge_gain=0.5).validate()
+    with pytest.raises(rigidseg.InputError, match="recheck_frames"):
+        rigidseg.Params(mode="global", recheck_frames=-1).validate()
+    seg = rigidseg.segment(figure.vertices, faces=figure.faces, mode="global", sequence_merge_gain=3.0,
+                           recheck_frames=4)
+    assert frame_assignment_error(np.asarray(seg.labels[0]), figure.parts) == 0.0

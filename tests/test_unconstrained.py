@@ -13,7 +13,7 @@ from rigidseg import _core, matching, remesh
 from rigidseg.clustering import ClusterState
 from rigidseg.errors import InputError
 from rigidseg.evaluation import frame_assignment_error
-from rigidseg.tracked import tracked_fit_rings
+from rigidseg.tracked import TRACKED_MERGE_GAIN, TRACKED_RECHECK_FRAMES, tracked_fit_rings, tracked_params
 from rigidseg.synthetic import articulated_figure
 from rigidseg.unconstrained import carry_labels
 
@@ -215,10 +215,9 @@ def _tracked_against_dynamic(mode, rings):
     use); the two label sequences must be equal."""
     fig = articulated_figure(num_vertices=1200, num_frames=10, seed=5)
     V, F = fig.vertices, fig.faces
-    p = rigidseg.Params(unconstrained_fit_rings=rings)
+    p = rigidseg.Params(mode=mode, unconstrained_fit_rings=rings)
     assert tracked_fit_rings(p) == (rings or p.fit_rings)
-    dyn = rigidseg.segment(V, faces=F, mode=mode, eigengap_threshold=p.unconstrained_eigengap_threshold,
-                           fit_rings=tracked_fit_rings(p))
+    dyn = rigidseg.segment(V, faces=F, params=tracked_params(p))
     disp = list(V[1:] - V[:-1])
     unc = rigidseg.segment(V, faces=F, mode=mode, displacements=disp, unconstrained_boundaries="tracked",
                            unconstrained_fit_rings=rings)
@@ -248,6 +247,16 @@ def test_unconstrained_fit_rings_reach_the_tracked_fits():
     V, F, _, _, unc, p = _tracked_against_dynamic("global", 2)
     one = rigidseg.segment(V, faces=F, mode="global", eigengap_threshold=p.unconstrained_eigengap_threshold)
     assert any(not np.array_equal(a, b) for a, b in zip(one.labels, unc.labels))
+
+
+def test_tracked_points_recheck_and_merge_unless_told_not_to():
+    """``recheck_frames`` and ``sequence_merge_gain`` at None are off on dynamic meshes and
+    on for the tracked points; explicit values are kept, 0 included."""
+    auto = tracked_params(rigidseg.Params())
+    assert (auto.recheck_frames, auto.sequence_merge_gain) == (TRACKED_RECHECK_FRAMES, TRACKED_MERGE_GAIN)
+    off = tracked_params(rigidseg.Params(recheck_frames=0, sequence_merge_gain=0.0))
+    assert (off.recheck_frames, off.sequence_merge_gain) == (0, 0.0)
+    assert tracked_params(rigidseg.Params(sequence_merge_gain=2.0)).sequence_merge_gain == 2.0
 
 
 def test_transfer_dynamic_mesh_with_exact_displacements_matches_dynamic():

@@ -73,12 +73,13 @@ class ClusterState:
 
     ``labels`` holds a cluster id per vertex (-1: not on any face); ``next_id`` is the
     next unused id (ids are never reused); ``confirmed`` remembers, per cluster id, the
-    residual at which a spectral split last left it whole.
+    residual at which a spectral split last left it whole, and ``confirmed_at`` the frame.
     """
 
     labels: np.ndarray
     next_id: int
     confirmed: Dict[int, float] = field(default_factory=dict)
+    confirmed_at: Dict[int, int] = field(default_factory=dict)
     events: List[dict] = field(default_factory=list)
 
     @classmethod
@@ -272,7 +273,12 @@ def _refine_pass(ctx: FrameContext, state: ClusterState, params: Params, only=No
                 continue
         if params.skip_rigid:
             before = state.confirmed.get(cid)
-            if before is not None and params.recheck_growth > 0 and residual <= params.recheck_growth * before:
+            # recheck_frames: a window where other parts move is new evidence at the same
+            # residual, so an old confirmation expires
+            every = params.recheck_frames or 0  # None (auto) is 0 here: tracked_params sets it
+            expired = every > 0 and ctx.frame - state.confirmed_at.get(cid, ctx.frame) >= every
+            if (before is not None and params.recheck_growth > 0 and residual <= params.recheck_growth * before
+                    and not expired):
                 continue
         result, vertices = spectral_split(ctx, state.labels == cid, params)
         if result["num_pieces"] > 1 and params.rigid_join:
@@ -280,6 +286,7 @@ def _refine_pass(ctx: FrameContext, state: ClusterState, params: Params, only=No
             result = dict(result, labels=labels, num_pieces=count)
         if result["num_pieces"] <= 1:
             state.confirmed[cid] = residual
+            state.confirmed_at[cid] = ctx.frame
             continue
         created.extend(apply_split(state, cid, vertices, result, ctx.frame, ctx.key))
     return created

@@ -70,6 +70,13 @@ class Params:
     recheck_growth : float
         A cluster confirmed whole is not re-split until its residual grows by this factor
         (0 disables the memory).
+    recheck_frames : int or None
+        A cluster confirmed whole is also tried again this many frames later, whether its
+        residual grew or not (0: only when it grows). Windows in which other parts move
+        bring new evidence at the same residual; on re-triangulated meshes, without it,
+        the wolf's body stays whole after two close misses (``docs/method.md``,
+        "Triangulation"). None: 0 on dynamic meshes, 10 on the tracked points of
+        unconstrained sequences (``rigidseg.tracked.TRACKED_RECHECK_FRAMES``).
     cut_contrast : float
         A split is kept only where it cuts a motion discontinuity: adjacent pieces whose
         shared edges' mean motion distance is under this multiple of the mean distance
@@ -180,6 +187,13 @@ class Params:
         Global mode: after the frame loop, a cluster is cut in two (2-motion k-means over
         the sequence) when the cut divides its rigid residual by at least this factor
         (``rigidseg.sequence``); 0 disables it (the paper's behaviour).
+    sequence_merge_gain : float or None
+        Global mode: after that split, adjacent clusters merge while one rigid motion
+        explains each of them within this factor of its own rigid residual over the
+        sequence (``rigidseg.sequence.merge_by_fit``), lowest factor first; 0 disables
+        it. Undoes splits of soft parts that no joint justifies. None: 0 on dynamic
+        meshes, 3 on the tracked points of unconstrained sequences
+        (``rigidseg.tracked.TRACKED_MERGE_GAIN``).
     kmeans_restarts : int
         Seeded k-means++ restarts per split.
     seed : int
@@ -204,6 +218,7 @@ class Params:
     skip_rigid: bool = True
     rigid_tolerance: float = 0.05
     recheck_growth: float = 1.2
+    recheck_frames: Optional[int] = None
     cut_contrast: float = 4.0
     rigid_join: bool = True
     split_passes: int = 1
@@ -216,6 +231,7 @@ class Params:
     sequence_refine_converged: float = 0.001
     unconstrained_refine_converged: float = 0.005
     sequence_split_gain: float = 5.0
+    sequence_merge_gain: Optional[float] = None
     fit_rings: int = 1
     unconstrained_eigengap_threshold: float = 2.0
     unconstrained_fit_rings: Optional[int] = None
@@ -268,6 +284,12 @@ class Params:
         if 0 < self.sequence_split_gain <= 1:
             raise InputError(f"sequence_split_gain must be 0 (off) or above 1, got {self.sequence_split_gain!r}")
         _positive("recheck_growth", self.recheck_growth, allow_zero=True)
+        if self.recheck_frames is not None:
+            _int("recheck_frames", self.recheck_frames, 0)
+        if self.sequence_merge_gain is not None:
+            _positive("sequence_merge_gain", self.sequence_merge_gain, allow_zero=True)
+            if 0 < self.sequence_merge_gain <= 1:
+                raise InputError(f"sequence_merge_gain must be 0 (off) or above 1, got {self.sequence_merge_gain!r}")
         _number("min_cluster_size", self.min_cluster_size, lambda v: 0 <= v < 0.5, "a fraction in [0, 0.5)")
         if self.num_clusters is not None:
             _int("num_clusters", self.num_clusters, 1)

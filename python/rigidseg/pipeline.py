@@ -271,6 +271,7 @@ def _segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[Progr
         if is_global:
             read = (lambda i: seq.read(i)[0]) if cache is None else cache.read
             refine_on = (params.sequence_refine != "none" or params.sequence_split_gain > 0
+                         or (params.sequence_merge_gain or 0) > 0
                          or params.sequence_assign != "rigid")
             if params.num_clusters is not None:
                 # K first (merge/split), then the whole-sequence refinement of the new
@@ -505,10 +506,11 @@ def _refine_over_sequence(state: ClusterState, read, N: int, faces: np.ndarray, 
                           params: Params, min_vertices: int) -> None:
     """Global mode's whole-sequence stage (``rigidseg.sequence``), on at most
     ``sequence_refine_frames`` evenly spaced frames: small clusters absorbed, clusters
-    split where a cut divides their rigid cost by ``sequence_split_gain``, then the
-    boundary refinement against the clusters' motions (``rigidseg.boundary``)."""
+    split where a cut divides their rigid cost by ``sequence_split_gain``, adjacent
+    clusters merged while one motion explains each within ``sequence_merge_gain``, then
+    the boundary refinement against the clusters' motions (``rigidseg.boundary``)."""
     from .boundary import refine_labels
-    from .sequence import absorb_small, split_by_gain
+    from .sequence import absorb_small, merge_by_fit, split_by_gain
 
     count = min(N, params.sequence_refine_frames)
     picks = np.unique(np.round(np.linspace(0, N - 1, count)).astype(int))
@@ -543,11 +545,18 @@ def _refine_over_sequence(state: ClusterState, read, N: int, faces: np.ndarray, 
     # Refine first: the split test needs clean boundaries (a ragged boundary leaves
     # vertices of the neighbour inside, and no cut of the cluster is then near rigid).
     labels = absorb_small(sub, refine(labels, swaps=10), sub_edges, min_vertices, log)
+    merge_gain = params.sequence_merge_gain or 0.0  # None (auto) is off here: tracked_params sets it
     if params.sequence_split_gain > 0:
         split = split_by_gain(sub, labels, sub_edges, min_vertices, params.sequence_split_gain,
                               new_id, log)
+        if merge_gain > 0:
+            split = merge_by_fit(sub, split, sub_edges, merge_gain, log)
         if not np.array_equal(split, labels):
             labels = absorb_small(sub, refine(split, swaps=0), sub_edges, min_vertices, log)
+    elif merge_gain > 0:
+        merged = merge_by_fit(sub, labels, sub_edges, merge_gain, log)
+        if not np.array_equal(merged, labels):
+            labels = absorb_small(sub, refine(merged, swaps=0), sub_edges, min_vertices, log)
     rigid_labels = None
     if params.sequence_assign != "rigid":  # "auto" reaches here for dynamic meshes only
         from .skin_assignment import skinning_labels

@@ -22,7 +22,10 @@ trajectory and its cluster's best rigid motion from frame 0.
    rigid halves, and the ratio is large: over 10^9 on rigid skinning and 14-15 on smooth
    skin. Cutting a part that is merely soft leaves two soft halves, and the ratio stays
    near 1.5-2.7 on every shared character. The default gain of 5 sits between the two.
-3. The boundary refinement of :mod:`rigidseg.boundary`, then absorption once more.
+3. **Merge** (off by default, ``sequence_merge_gain``): adjacent clusters join while one
+   rigid motion explains each of them within ``gain`` times its own cost, the split's
+   mirror for the soft parts that the frame loop cut without a joint.
+4. The boundary refinement of :mod:`rigidseg.boundary`, then absorption once more.
 """
 
 from __future__ import annotations
@@ -34,7 +37,7 @@ import numpy as np
 from .boundary import _cluster_cost, _split_two, cluster_motions, motion_costs
 from .clustering import cluster_adjacency, dense_labels
 
-__all__ = ["absorb_small", "split_by_gain", "merge_static"]
+__all__ = ["absorb_small", "split_by_gain", "merge_by_fit", "merge_static"]
 
 
 def _own_costs(frames: np.ndarray, dense: np.ndarray, k: int) -> Tuple[np.ndarray, np.ndarray]:
@@ -144,6 +147,78 @@ def split_by_gain(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, min
             rejected[cid] = key
         if not accepted:
             return labels
+
+
+def merge_by_fit(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, gain: float,
+                 log: Optional[Callable[[dict], None]] = None) -> np.ndarray:
+    """Merge adjacent clusters while one rigid motion explains each of them within ``gain``.
+
+    For an adjacent pair (a, b), the union's best rigid motion from frame 0 is fitted,
+    and each side's cost under it (the summed squared distance between its vertices'
+    trajectories and that motion) is divided by the side's cost under its own motion.
+    The pair's factor is the larger of the two, so a small part that moves against a
+    large soft neighbour is not swallowed: the union's motion is the neighbour's, and
+    the small part's factor is large. Two rigid parts that move apart give factors of
+    order 1e10 and more (their own costs are round-off); two halves of one rigid part
+    give 1; two pieces of one soft part 1.3-3 on the shared characters. The pair with the lowest factor under ``gain`` merges first (the
+    larger cluster's id is kept), then factors are fitted again, until none is under.
+
+    Parameters
+    ----------
+    frames : numpy.ndarray ``(F, n, 3)``; frame 0 is the reference.
+    labels : numpy.ndarray ``(n,)`` cluster ids.
+    edges : numpy.ndarray ``(E, 2)``.
+    gain : float (> 1)
+    log : callable, optional
+        Called with ``{"type": "merge", "cluster": kept, "with": gone, "reason": "fit",
+        "factor": f}``.
+
+    Returns
+    -------
+    numpy.ndarray ``(n,)`` labels (merged clusters are connected: only adjacent pairs merge).
+    """
+    labels = np.asarray(labels, dtype=np.int64).copy()
+    while True:
+        ids, dense = dense_labels(labels)
+        k = ids.size
+        if k < 2:
+            return labels
+        cost, _ = _own_costs(frames, dense, k)
+        own_cost = cost[np.arange(dense.size), dense]
+        # the closed-form costs cancel terms of the size of the squared coordinates: their
+        # round-off, per vertex over the frames, is the floor under which costs mean nothing
+        floor = 1e-12 * float(np.max(np.sum(frames * frames, axis=2))) * frames.shape[0]
+        a, b = dense[edges[:, 0]], dense[edges[:, 1]]
+        cut = a != b
+        pairs = np.unique(np.sort(np.stack([a[cut], b[cut]], axis=1), axis=1), axis=0)
+        best = None
+        for p, q in pairs:
+            members = np.flatnonzero((dense == p) | (dense == q))
+            sub = frames[:, members]
+            r, t = cluster_motions(sub, np.zeros(members.size, dtype=np.int64))
+            under = motion_costs(sub, r, t)[:, 0]
+            side = dense[members] == p
+            factor = max(_factor(under[side], own_cost[members[side]], floor),
+                         _factor(under[~side], own_cost[members[~side]], floor))
+            if factor < gain and (best is None or factor < best[0]):
+                best = (factor, int(p), int(q))
+        if best is None:
+            return labels
+        factor, p, q = best
+        size = np.bincount(dense, minlength=k)
+        keep, gone = (p, q) if (size[p], -p) >= (size[q], -q) else (q, p)
+        labels[dense == gone] = ids[keep]
+        if log:
+            log({"type": "merge", "cluster": int(ids[keep]), "with": int(ids[gone]), "reason": "fit",
+                 "factor": float(factor)})
+
+
+def _factor(under: np.ndarray, own: np.ndarray, floor: float) -> float:
+    """Cost under the union's motion over the side's own cost, both raised by the
+    round-off floor per vertex (so an exactly rigid union gives 1, not round-off over
+    round-off)."""
+    extra = floor * under.size
+    return (float(under.sum()) + extra) / (float(own.sum()) + extra)
 
 
 #: merge_static: the union's extra residual in any one frame of the window may exceed the

@@ -47,7 +47,7 @@ from .params import Params
 from .segmentation import FrameMotion, Segmentation
 from .spill import TempSpill
 
-__all__ = ["segment_tracked", "tracked_fit_rings", "tracked_params"]
+__all__ = ["segment_tracked", "tracked_fit_rings", "tracked_params", "TRACKED_RECHECK_FRAMES", "TRACKED_MERGE_GAIN"]
 
 
 class _ArraySpill(TempSpill):
@@ -181,6 +181,15 @@ def _refine_on_surfaces(tracked: _TrackedFrames, labels: np.ndarray) -> np.ndarr
     return refine_on_surfaces(np.asarray(tracked.tracked[0]), tracked.faces, labels, frames)
 
 
+#: ``recheck_frames`` and ``sequence_merge_gain`` of the tracked points when left at None.
+#: Measured (``bench/bench_unconstrained.py --seeds 1,2,3 --methods track``, mean FAE
+#: global / time-varying, off -> on): horse 23.7 / 23.5 -> 21.0 / 20.4, wolf 37.3 / 16.6
+#: -> 32.2 / 16.0, cylinder 28.5 / 29.6 -> 29.4 / 28.3; the same re-triangulations with
+#: exact motion (``bench/bench_triangulation.py``) show why: see docs/method.md.
+TRACKED_RECHECK_FRAMES = 10
+TRACKED_MERGE_GAIN = 3.0
+
+
 def tracked_fit_rings(params: Params) -> int:
     """Rings of the per-vertex fits of the ``track`` method."""
     return params.fit_rings if params.unconstrained_fit_rings is None else params.unconstrained_fit_rings
@@ -191,9 +200,16 @@ def tracked_params(params: Params) -> Params:
     compresses the spectrum and keeps boundary vertices moving, hence the unconstrained
     eigengap threshold and convergence fraction, and wider per-vertex fits that average
     it out (``unconstrained_fit_rings``); ``sequence_assign="auto"`` keeps the
-    rigid assignment there (see ``Params.sequence_assign``)."""
+    rigid assignment there (see ``Params.sequence_assign``); ``recheck_frames`` and
+    ``sequence_merge_gain`` left at None are on there (``TRACKED_RECHECK_FRAMES``,
+    ``TRACKED_MERGE_GAIN``): frame 0 of an unconstrained sequence is an arbitrary
+    triangulation of the surface."""
     return params.replace(eigengap_threshold=params.unconstrained_eigengap_threshold, sequence="dynamic",
                           fit_rings=tracked_fit_rings(params),
+                          recheck_frames=(TRACKED_RECHECK_FRAMES if params.recheck_frames is None
+                                          else params.recheck_frames),
+                          sequence_merge_gain=(TRACKED_MERGE_GAIN if params.sequence_merge_gain is None
+                                               else params.sequence_merge_gain),
                           sequence_refine_converged=params.unconstrained_refine_converged,
                           sequence_assign="rigid" if params.sequence_assign == "auto" else params.sequence_assign)
 

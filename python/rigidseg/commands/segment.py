@@ -39,6 +39,10 @@ FLAGS = [
      "global mode: auto (default: skinning for dynamic meshes, rigid for unconstrained ones) | skinning (each "
      "vertex to the cluster whose motion dominates its skinning blend) | rigid"),
     ("--sequence-split-gain", "sequence_split_gain", float, "global mode: cut a cluster whose rigid residual a cut divides by this (0: paper)"),
+    ("--sequence-merge-gain", "sequence_merge_gain", float,
+     "global mode: merge adjacent clusters while one rigid motion explains each within this factor of its own (0: off, default)"),
+    ("--recheck-frames", "recheck_frames", int,
+     "try a cluster left whole again after this many frames even if its residual did not grow (0: off, default)"),
     ("--retry-eigengap-threshold", "retry_eigengap_threshold", float,
      "a non-rigid dynamic mesh left in one cluster is segmented again at this eigengap threshold (0: never)"),
     ("--unconstrained-method", "unconstrained_method", str, "track (default: segment frame 0's tracked vertices) | transfer (the paper's frame-by-frame loop)"),
