@@ -191,7 +191,7 @@ def registered_global(figure_sequence):
 
 def test_figure_registered_is_connected_and_finds_the_parts(figure_sequence, registered_global):
     """With the registration (default parameters). Measured on this fixture: 10 clusters
-    and FAE 0.06 mean, 0.08 worst (``transfer``, the paper's loop: 13 clusters, 0.26 /
+    and FAE 0.07 mean, 0.08 worst (``transfer``, the paper's loop: 13 clusters, 0.26 /
     0.28); the registration smooths the motion across the joints."""
     s, seg = figure_sequence, registered_global
     for labels, (v, f) in zip(seg.labels, s["seq"]):
@@ -202,8 +202,9 @@ def test_figure_registered_is_connected_and_finds_the_parts(figure_sequence, reg
 
 def test_figure_registered_reaches_fae_under_10_percent(figure_sequence, registered_global):
     """Issue 4's target, with the registration and the default parameters: the surface
-    refinement (``unconstrained_boundaries = "surface"``) gives 10 clusters and FAE 0.06
-    mean / 0.08 worst; on the tracked boundaries alone it was 11 clusters, 0.19 / 0.22."""
+    refinement (``unconstrained_boundaries = "surface"``) gives 10 clusters and FAE 0.073
+    mean / 0.084 worst (0.058 / 0.074 before session 9's retries and merge on the tracked
+    points); on the tracked boundaries alone it was 11 clusters, 0.19 / 0.22."""
     fae = [frame_assignment_error(l, t) for l, t in zip(registered_global.labels, figure_sequence["truth"])]
     assert max(fae) < 0.10
 
