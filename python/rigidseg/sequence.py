@@ -160,8 +160,12 @@ def merge_by_fit(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, gain
     large soft neighbour is not swallowed: the union's motion is the neighbour's, and
     the small part's factor is large. Two rigid parts that move apart give factors of
     order 1e10 and more (their own costs are round-off); two halves of one rigid part
-    give 1; two pieces of one soft part 1.3-3 on the shared characters. The pair with the lowest factor under ``gain`` merges first (the
-    larger cluster's id is kept), then factors are fitted again, until none is under.
+    give 1. On smooth skin the factors overlap: merges of pieces of one optimal part
+    gave 1.6-2.9 on the shared characters and their re-triangulations, but merges of
+    parts the truth separates gave 1.8-2.8 too (``docs/method.md``, "Triangulation"),
+    which is why it is off by default on dynamic meshes. The pair with the lowest
+    factor under ``gain`` merges first (the larger cluster's id is kept), then factors
+    are fitted again, until none is under.
 
     Parameters
     ----------
