@@ -281,6 +281,7 @@ def test_merge_gain_is_validated_and_reaches_the_stage(figure):
         rigidseg.Params(mode="global", sequence_merge_gain=0.5).validate()
     with pytest.raises(rigidseg.InputError, match="recheck_frames"):
         rigidseg.Params(mode="global", recheck_frames=-1).validate()
-    seg = rigidseg.segment(figure.vertices, faces=figure.faces, mode="global", sequence_merge_gain=3.0,
-                           recheck_frames=4)
-    assert frame_assignment_error(np.asarray(seg.labels[0]), figure.parts) == 0.0
+    for split_gain in (5.0, 0.0):  # the merge runs with or without the split before it
+        seg = rigidseg.segment(figure.vertices, faces=figure.faces, mode="global", sequence_merge_gain=3.0,
+                               recheck_frames=4, sequence_split_gain=split_gain)
+        assert frame_assignment_error(np.asarray(seg.labels[0]), figure.parts) == 0.0

@@ -545,18 +545,15 @@ def _refine_over_sequence(state: ClusterState, read, N: int, faces: np.ndarray, 
     # Refine first: the split test needs clean boundaries (a ragged boundary leaves
     # vertices of the neighbour inside, and no cut of the cluster is then near rigid).
     labels = absorb_small(sub, refine(labels, swaps=10), sub_edges, min_vertices, log)
-    merge_gain = params.sequence_merge_gain or 0.0  # None (auto) is off here: tracked_params sets it
+    changed = labels
     if params.sequence_split_gain > 0:
-        split = split_by_gain(sub, labels, sub_edges, min_vertices, params.sequence_split_gain,
-                              new_id, log)
-        if merge_gain > 0:
-            split = merge_by_fit(sub, split, sub_edges, merge_gain, log)
-        if not np.array_equal(split, labels):
-            labels = absorb_small(sub, refine(split, swaps=0), sub_edges, min_vertices, log)
-    elif merge_gain > 0:
-        merged = merge_by_fit(sub, labels, sub_edges, merge_gain, log)
-        if not np.array_equal(merged, labels):
-            labels = absorb_small(sub, refine(merged, swaps=0), sub_edges, min_vertices, log)
+        changed = split_by_gain(sub, changed, sub_edges, min_vertices, params.sequence_split_gain,
+                                new_id, log)
+    merge_gain = params.sequence_merge_gain or 0.0  # None (auto) is off here: tracked_params sets it
+    if merge_gain > 0:
+        changed = merge_by_fit(sub, changed, sub_edges, merge_gain, log)
+    if not np.array_equal(changed, labels):
+        labels = absorb_small(sub, refine(changed, swaps=0), sub_edges, min_vertices, log)
     rigid_labels = None
     if params.sequence_assign != "rigid":  # "auto" reaches here for dynamic meshes only
         from .skin_assignment import skinning_labels
