@@ -15,6 +15,7 @@ copies' mean and worst. JSON with the machine info in ``results/triangulation.js
 
     python bench/bench_triangulation.py
     python bench/bench_triangulation.py --only wolf --copies 2
+    python bench/bench_triangulation.py --scales 0.6,1.6 --copies 2   # other resolutions
 """
 from __future__ import annotations
 
@@ -38,8 +39,9 @@ CONFIGS = {"default": {}, "recheck+merge": {"recheck_frames": 10, "sequence_merg
 CHARACTERS = [("cylinder", "poses-1"), ("cheburashka", "poses-2"), ("wolf", "poses-1")]
 
 
-def meshes(data: pathlib.Path, character: str, poses: str, rigid: bool, copies: int):
-    """[(name, frames, faces, optimal labels)]: the original mesh, then its copies."""
+def meshes(data: pathlib.Path, character: str, poses: str, rigid: bool, copies: int, scales=(1.0,)):
+    """[(name, frames, faces, optimal labels)]: the original mesh, then its copies (for
+    each vertex-count factor of ``scales``)."""
     from rigidseg import remesh
     from rigidseg.skinning import make_animation, read_character
     from rigidseg.truth import ground_truth
@@ -49,10 +51,13 @@ def meshes(data: pathlib.Path, character: str, poses: str, rigid: bool, copies: 
                                     anim.bones).global_labels)
     V = np.asarray(anim.vertices)
     out = [("original", V, anim.faces, truth)]
-    for c in range(copies):
-        frame = remesh.retriangulate(V[0], anim.faces, len(V[0]), seed=100 + c, oversample=3)
-        frames = np.stack([remesh.true_positions(frame, v) for v in V])
-        out.append((f"copy {c}", frames, frame.faces, remesh.carry_labels(frame, truth)))
+    for scale in scales:
+        for c in range(copies):
+            frame = remesh.retriangulate(V[0], anim.faces, int(round(scale * len(V[0]))), seed=100 + c,
+                                         oversample=3)
+            frames = np.stack([remesh.true_positions(frame, v) for v in V])
+            name = f"copy {c}" if scale == 1.0 else f"x{scale:g} {c}"
+            out.append((name, frames, frame.faces, remesh.carry_labels(frame, truth)))
     return out
 
 
@@ -72,7 +77,8 @@ def segment_one(job):
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data", default=os.environ.get("RIGIDSEG_DATA", str(HERE.parent.parent / "shared" / "data")))
-    ap.add_argument("--copies", type=int, default=4, help="re-triangulations per character")
+    ap.add_argument("--copies", type=int, default=4, help="re-triangulations per character and scale")
+    ap.add_argument("--scales", default="1", help="comma-separated vertex-count factors of the copies")
     ap.add_argument("--only", action="append", help="characters whose name contains this (repeatable)")
     ap.add_argument("--configs", default=json.dumps(CONFIGS), help="JSON object: name -> Params overrides")
     ap.add_argument("--workers", type=int, default=2, help="processes (one mesh each)")
@@ -83,6 +89,7 @@ def main(argv=None) -> int:
         print(f"bench_triangulation: data folder {data} not found (set RIGIDSEG_DATA)", file=sys.stderr)
         return 2
     configs = json.loads(args.configs)
+    scales = [float(x) for x in args.scales.split(",")]
     rows = []
     print(f"{'character':24s} {'weights':7s} {'mesh':9s} " + " ".join(f"{n:>18s}" for n in configs), flush=True)
     with ProcessPoolExecutor(args.workers) as pool:
@@ -90,7 +97,7 @@ def main(argv=None) -> int:
             if args.only and not any(o in character for o in args.only):
                 continue
             for rigid in (False, True):
-                for name, frames, faces, truth in meshes(data, character, poses, rigid, args.copies):
+                for name, frames, faces, truth in meshes(data, character, poses, rigid, args.copies, scales):
                     jobs = [(frames, faces, truth, over) for over in configs.values()]
                     results = list(pool.map(segment_one, jobs))
                     row = {"character": f"{character}/{poses}", "weights": "rigid" if rigid else "smooth",
@@ -104,14 +111,14 @@ def main(argv=None) -> int:
                                      for r in results), flush=True)
     print()
     print(summary_table(rows, list(configs)))
-    out = {"machine": machine_info(), "configs": configs, "copies": args.copies, "rows": rows}
+    out = {"machine": machine_info(), "configs": configs, "copies": args.copies, "scales": scales, "rows": rows}
     print(f"\nmachine: {out['machine']}\nwritten {write_json(args.json, out)}")
     return 0
 
 
 def summary_table(rows, names) -> str:
     """Per character, weights and parameter set: the original mesh's FAE, the copies'
-    mean and worst (%)."""
+    mean and worst (%, the copies of every scale pooled)."""
     lines = ["| character | weights | set | original | copies mean | copies worst |", "|---|---|---|---|---|---|"]
     keys = []
     for r in rows:
