@@ -246,7 +246,8 @@ def test_unconstrained_fit_rings_reach_the_tracked_fits():
     """2-ring fits on the tracked points: the labels are the dynamic pipeline's at 2 rings,
     and they differ from the one-ring labels (so the override is not ignored)."""
     V, F, _, _, unc, p = _tracked_against_dynamic("global", 2)
-    one = rigidseg.segment(V, faces=F, mode="global", eigengap_threshold=p.unconstrained_eigengap_threshold)
+    # the one-ring run differs from it in the rings only
+    one = rigidseg.segment(V, faces=F, params=tracked_params(p.replace(unconstrained_fit_rings=None)))
     assert any(not np.array_equal(a, b) for a, b in zip(one.labels, unc.labels))
 
 

@@ -182,28 +182,32 @@ def merge_by_fit(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, gain
     numpy.ndarray ``(n,)`` labels (merged clusters are connected: only adjacent pairs merge).
     """
     labels = np.asarray(labels, dtype=np.int64).copy()
+    # the closed-form costs cancel terms of the size of the squared coordinates: their
+    # round-off, per vertex over the frames, is the floor under which costs mean nothing
+    floor = 1e-12 * float(np.max(np.sum(frames * frames, axis=2))) * frames.shape[0]
+    factors: Dict[Tuple[int, int], float] = {}  # by cluster ids: a merge only changes the kept one's pairs
     while True:
         ids, dense = dense_labels(labels)
         k = ids.size
         if k < 2:
             return labels
-        cost, _ = _own_costs(frames, dense, k)
-        own_cost = cost[np.arange(dense.size), dense]
-        # the closed-form costs cancel terms of the size of the squared coordinates: their
-        # round-off, per vertex over the frames, is the floor under which costs mean nothing
-        floor = 1e-12 * float(np.max(np.sum(frames * frames, axis=2))) * frames.shape[0]
-        a, b = dense[edges[:, 0]], dense[edges[:, 1]]
-        cut = a != b
-        pairs = np.unique(np.sort(np.stack([a[cut], b[cut]], axis=1), axis=1), axis=0)
+        own_cost = None
+        pairs = cluster_adjacency(dense, edges, frames[0], k)[0]
         best = None
         for p, q in pairs:
-            members = np.flatnonzero((dense == p) | (dense == q))
-            sub = frames[:, members]
-            r, t = cluster_motions(sub, np.zeros(members.size, dtype=np.int64))
-            under = motion_costs(sub, r, t)[:, 0]
-            side = dense[members] == p
-            factor = max(_factor(under[side], own_cost[members[side]], floor),
-                         _factor(under[~side], own_cost[members[~side]], floor))
+            key = (int(ids[p]), int(ids[q]))
+            if key not in factors:
+                if own_cost is None:
+                    cost, _ = _own_costs(frames, dense, k)
+                    own_cost = cost[np.arange(dense.size), dense]
+                members = np.flatnonzero((dense == p) | (dense == q))
+                sub = frames[:, members]
+                r, t = cluster_motions(sub, np.zeros(members.size, dtype=np.int64))
+                under = motion_costs(sub, r, t)[:, 0]
+                side = dense[members] == p
+                factors[key] = max(_factor(under[side], own_cost[members[side]], floor),
+                                   _factor(under[~side], own_cost[members[~side]], floor))
+            factor = factors[key]
             if factor < gain and (best is None or factor < best[0]):
                 best = (factor, int(p), int(q))
         if best is None:
@@ -212,6 +216,7 @@ def merge_by_fit(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, gain
         size = np.bincount(dense, minlength=k)
         keep, gone = (p, q) if (size[p], -p) >= (size[q], -q) else (q, p)
         labels[dense == gone] = ids[keep]
+        factors = {key: f for key, f in factors.items() if not {int(ids[keep]), int(ids[gone])} & set(key)}
         if log:
             log({"type": "merge", "cluster": int(ids[keep]), "with": int(ids[gone]), "reason": "fit",
                  "factor": float(factor)})
