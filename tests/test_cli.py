@@ -127,6 +127,9 @@ def test_differing_connectivity_and_window(tmp_path):
     one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--sequence-merge-gain", "0.5"),
                    "sequence_merge_gain", "0.5")
     one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--recheck-frames", "-2"), "recheck_frames")
+    one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--window-merge-soft-ratio", "0.5"),
+                   "window_merge_soft_ratio", "0.5")
+    one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--window-merge-gate", "1"), "window_merge_gate")
     one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--fit-rings", "0"), "fit_rings")
     one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--unconstrained-fit-rings", "0"),
                    "unconstrained_fit_rings")

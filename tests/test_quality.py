@@ -1,8 +1,7 @@
 """Segmentation quality on the shared data (issue 3 targets), as regression guards.
 
 These run the whole pipeline on real sequences; they use ``shared_data`` (skipped
-without ``RIGIDSEG_DATA``). Targets that the default parameters do not reach yet are
-marked ``xfail`` (not strict) so that they report XPASS once they do.
+without ``RIGIDSEG_DATA``). Each asserts an issue-3 target with the default parameters.
 """
 
 import numpy as np
@@ -112,7 +111,7 @@ def test_smooth_time_varying_near_oracle(shared_data, name, poses):
     # Measured: cylinder 0.0% / 0.0% against 0.3% / 3.1% (the rigid assignment: 1.9% /
     # 1.9%; the paper's streaming loop: 4.3% / 6.4%); wolf 3.9% / 9.8% against 3.3% / 7.9%
     # (the rigid assignment 5.8% / 11.5%; without the bridged merges of
-    # rigidseg.sequence.merge_static, window_merge_bridges=False: 7.2% / 21.4%)
+    # rigidseg.window_merge.merge_static, window_merge_bridges=False: 7.2% / 21.4%)
     anim, gt = _skinned(shared_data, name, poses, rigid=False)
     seg = rigidseg.segment(anim.vertices, faces=anim.faces, mode="time-varying")
     fae = ev.frame_assignment_errors(np.stack(seg.labels).astype(np.int64), gt.tv_labels)
@@ -121,20 +120,24 @@ def test_smooth_time_varying_near_oracle(shared_data, name, poses):
     assert fae.max() <= oracle.max() + 0.10
 
 
-@pytest.mark.xfail(reason="issue 3 target not reached: cheburashka time-varying 16.4% mean / 48.1% "
-                          "worst against the oracle's 3.7% / 26.9% (+5 / +10)", strict=False)
 def test_cheburashka_smooth_time_varying_near_oracle(shared_data):
+    # issue 3's target on the softest character: measured 8.2% mean / 34.1% worst against
+    # the oracle's 3.7% / 26.9% (+5 / +10); without the soft test and the gate of
+    # rigidseg.window_merge.merge_static (window_merge_soft_ratio=0, window_merge_gate=0)
+    # 16.4% / 48.1%
     anim, gt = _skinned(shared_data, "cheburashka", "poses-2", rigid=False)
     seg = rigidseg.segment(anim.vertices, faces=anim.faces, mode="time-varying")
     fae = ev.frame_assignment_errors(np.stack(seg.labels).astype(np.int64), gt.tv_labels)
     oracle = ev.frame_assignment_errors(gt.oracle_tv, gt.tv_labels)
-    assert fae.mean() <= oracle.mean() + 0.05 and fae.max() <= oracle.max() + 0.10
+    assert fae.mean() <= oracle.mean() + 0.05
+    assert fae.max() <= oracle.max() + 0.10
 
 
 @pytest.mark.parametrize("name, poses", [("wolf", "poses-1"), ("cheburashka", "poses-2")])
 def test_rigid_characters_time_varying_mean_within_2_percent(shared_data, name, poses):
-    # issue 3: rigid weights, time-varying mean FAE <= 2% (measured 1.4% on wolf, 1.9% on
-    # cheburashka with time_varying_method="global-merge"; 2.9% and 3.1% streaming)
+    # issue 3: rigid weights, time-varying mean FAE <= 2% (measured 0.6% on wolf, 1.3% on
+    # cheburashka with time_varying_method="global-merge"; 1.9% without the gate of
+    # merge_static, window_merge_gate=0; 2.9% and 3.1% streaming)
     anim, gt = _skinned(shared_data, name, poses, rigid=True)
     seg = rigidseg.segment(anim.vertices, faces=anim.faces, mode="time-varying")
     fae = ev.frame_assignment_errors(np.stack(seg.labels).astype(np.int64), gt.tv_labels)

@@ -13,7 +13,8 @@ from rigidseg import _core, matching, remesh
 from rigidseg.clustering import ClusterState
 from rigidseg.errors import InputError
 from rigidseg.evaluation import frame_assignment_error
-from rigidseg.tracked import TRACKED_MERGE_GAIN, TRACKED_RECHECK_FRAMES, tracked_fit_rings, tracked_params
+from rigidseg.tracked import (TRACKED_MERGE_GAIN, TRACKED_RECHECK_FRAMES, TRACKED_WINDOW_SOFT_RATIO, tracked_fit_rings,
+                              tracked_params)
 from rigidseg.synthetic import articulated_figure
 from rigidseg.unconstrained import carry_labels
 
@@ -259,6 +260,9 @@ def test_tracked_points_recheck_and_merge_unless_told_not_to():
     off = tracked_params(rigidseg.Params(recheck_frames=0, sequence_merge_gain=0.0))
     assert (off.recheck_frames, off.sequence_merge_gain) == (0, 0.0)
     assert tracked_params(rigidseg.Params(sequence_merge_gain=2.0)).sequence_merge_gain == 2.0
+    # the window merges' soft test: on for dynamic meshes, off on the tracked points
+    assert auto.window_merge_soft_ratio == TRACKED_WINDOW_SOFT_RATIO == 0.0
+    assert tracked_params(rigidseg.Params(window_merge_soft_ratio=3.0)).window_merge_soft_ratio == 3.0
 
 
 def test_transfer_dynamic_mesh_with_exact_displacements_matches_dynamic():

@@ -177,6 +177,20 @@ class Params:
         than both, if one motion explains the three at most
         ``rigidseg.sequence.BRIDGE_RATIO`` (10) times worse than their own (a band of
         soft skin between two parts that move together). ``false``: adjacent pairs only.
+    window_merge_soft_ratio : float or None
+        ``global-merge``: two adjacent clusters that both deform on their own (soft skin)
+        merge up to this ratio if one motion adds at most ``rigidseg.window_merge.
+        SOFT_EXTRA`` (0.5) mean edge lengths to their residual
+        (``rigidseg.window_merge.merge_static``); 0: off. Smooth cheburashka time-varying
+        FAE mean / worst 16.4 / 48.1 -> 8.2 / 34.1 with the gate. None: 2.5
+        (``rigidseg.window_merge.SOFT_RATIO``) on dynamic meshes, 0 on the tracked points
+        of unconstrained sequences, whose registration noise makes every cluster look
+        soft (``rigidseg.tracked.TRACKED_WINDOW_SOFT_RATIO``).
+    window_merge_gate : float
+        ``global-merge``: every merge that the tolerance does not cover must also explain
+        each of the two clusters within this factor of its own motion's cost over the
+        window, so a large deforming cluster does not take in a small part that moves
+        against it; 0: off.
     fit_rings : int
         Rings of neighbours in each per-vertex rigid fit (1: the paper's one-ring).
         Wider fits average out registration noise on unconstrained sequences (the
@@ -241,6 +255,8 @@ class Params:
     window_merge_ratio: float = 1.25
     window_merge_tolerance: float = 0.1
     window_merge_bridges: bool = True
+    window_merge_soft_ratio: Optional[float] = None
+    window_merge_gate: float = 10.0
     kmeans_restarts: int = 4
     seed: int = 0
     frames: Optional[str] = None
@@ -299,6 +315,10 @@ class Params:
             raise InputError(f"skip_rigid must be true or false, got {self.skip_rigid!r}")
         if not isinstance(self.rigid_join, bool):
             raise InputError(f"rigid_join must be true or false, got {self.rigid_join!r}")
+        if self.window_merge_soft_ratio is not None:
+            _number("window_merge_soft_ratio", self.window_merge_soft_ratio, lambda v: v == 0 or v >= 1,
+                    "0 (off) or a number >= 1")
+        _number("window_merge_gate", self.window_merge_gate, lambda v: v == 0 or v > 1, "0 (off) or a number > 1")
         if not isinstance(self.window_merge_bridges, bool):
             raise InputError(f"window_merge_bridges must be true or false, got {self.window_merge_bridges!r}")
         if self.frames is not None:

@@ -444,7 +444,7 @@ def _merge_per_window(state: ClusterState, read, N: int, edges: np.ndarray, para
                       mean_edge: float, keys, decide_on: Optional[np.ndarray] = None
                       ) -> Tuple[List[np.ndarray], List[FrameMotion]]:
     """Time-varying labels from the global clusters: in each frame's window (k .. k+w-1)
-    the clusters that do not move against each other merge (``rigidseg.sequence.
+    the clusters that do not move against each other merge (``rigidseg.window_merge.
     merge_static``); the last frame keeps the previous frame's labels. Events record
     where the grouping changes: a merge when two clusters start moving together, a split
     when they stop.
@@ -454,9 +454,11 @@ def _merge_per_window(state: ClusterState, read, N: int, edges: np.ndarray, para
     an unconstrained sequence, are merged as the rigid-fit clusters before them are:
     those are the boundaries the motions fit (deciding on the refined ones merged more
     parts: re-meshed horse worst frame 29% -> 45%)."""
-    from .sequence import merge_static
+    from .window_merge import SOFT_RATIO, merge_static
 
     w = params.window
+    # None (auto) is on here: tracked_params sets the tracked points' own value
+    soft_ratio = SOFT_RATIO if params.window_merge_soft_ratio is None else params.window_merge_soft_ratio
     base = state.labels.copy()
     decide = base if decide_on is None else np.asarray(decide_on, dtype=np.int64)
     global_ids = np.union1d(dense_labels(decide)[0], dense_labels(base)[0])
@@ -474,7 +476,8 @@ def _merge_per_window(state: ClusterState, read, N: int, edges: np.ndarray, para
             targets = np.concatenate(list(window)[1:], axis=0)
             _, merges = merge_static(ref, targets, decide, edges, params.window_merge_ratio,
                                      params.window_merge_tolerance, mean_edge,
-                                     bridges=params.window_merge_bridges)
+                                     bridges=params.window_merge_bridges,
+                                     soft_ratio=soft_ratio, gate=params.window_merge_gate)
             owner = {int(c): int(c) for c in global_ids}  # global cluster -> this frame's cluster
             for keep, gone in merges:
                 for c, o in owner.items():

@@ -189,6 +189,13 @@ def _refine_on_surfaces(tracked: _TrackedFrames, labels: np.ndarray) -> np.ndarr
 TRACKED_RECHECK_FRAMES = 10
 TRACKED_MERGE_GAIN = 3.0
 
+#: ``window_merge_soft_ratio`` of the tracked points when left at None: off. Registration
+#: noise leaves every tracked cluster 0.15 mean edge lengths or more from rigid, so the
+#: soft test of the window merges sees soft skin everywhere. Measured (same bench,
+#: time-varying mean FAE, on -> off, the gate at 10 in both): cylinder 32.5 -> 28.3, wolf
+#: 16.4 -> 16.0, horse 21.1 -> 21.1.
+TRACKED_WINDOW_SOFT_RATIO = 0.0
+
 
 def tracked_fit_rings(params: Params) -> int:
     """Rings of the per-vertex fits of the ``track`` method."""
@@ -203,13 +210,16 @@ def tracked_params(params: Params) -> Params:
     rigid assignment there (see ``Params.sequence_assign``); ``recheck_frames`` and
     ``sequence_merge_gain`` left at None are on there (``TRACKED_RECHECK_FRAMES``,
     ``TRACKED_MERGE_GAIN``): frame 0 of an unconstrained sequence is an arbitrary
-    triangulation of the surface."""
+    triangulation of the surface; ``window_merge_soft_ratio`` left at None is off
+    (``TRACKED_WINDOW_SOFT_RATIO``)."""
     return params.replace(eigengap_threshold=params.unconstrained_eigengap_threshold, sequence="dynamic",
                           fit_rings=tracked_fit_rings(params),
                           recheck_frames=(TRACKED_RECHECK_FRAMES if params.recheck_frames is None
                                           else params.recheck_frames),
                           sequence_merge_gain=(TRACKED_MERGE_GAIN if params.sequence_merge_gain is None
                                                else params.sequence_merge_gain),
+                          window_merge_soft_ratio=(TRACKED_WINDOW_SOFT_RATIO if params.window_merge_soft_ratio is None
+                                                   else params.window_merge_soft_ratio),
                           sequence_refine_converged=params.unconstrained_refine_converged,
                           sequence_assign="rigid" if params.sequence_assign == "auto" else params.sequence_assign)
 
