@@ -184,8 +184,8 @@ class Params:
         (``rigidseg.window_merge.merge_static``); 0: off. Smooth cheburashka time-varying
         FAE mean / worst 16.4 / 48.1 -> 8.2 / 34.1 with the gate. None: 2.5
         (``rigidseg.window_merge.SOFT_RATIO``) on dynamic meshes, 0 on the tracked points
-        of unconstrained sequences, whose registration noise makes every cluster look
-        soft (``rigidseg.tracked.TRACKED_WINDOW_SOFT_RATIO``).
+        of unconstrained sequences, whose registration noise makes rigid parts look soft
+        (``rigidseg.tracked.TRACKED_WINDOW_SOFT_RATIO``).
     window_merge_gate : float
         ``global-merge``: every merge that the tolerance does not cover must also explain
         each of the two clusters within this factor of its own motion's cost over the

@@ -190,8 +190,9 @@ TRACKED_RECHECK_FRAMES = 10
 TRACKED_MERGE_GAIN = 3.0
 
 #: ``window_merge_soft_ratio`` of the tracked points when left at None: off. Registration
-#: noise leaves every tracked cluster 0.15 mean edge lengths or more from rigid, so the
-#: soft test of the window merges sees soft skin everywhere. Measured (same bench,
+#: noise makes rigid parts look soft to the soft test of the window merges: on the
+#: re-meshed rigid figure the tracked clusters' own residual is 0.14 mean edge lengths
+#: at the median (48% of them over its 0.15), against 0.00 as a dynamic mesh. Measured (same bench,
 #: time-varying mean FAE, on -> off, the gate at 10 in both): cylinder 32.5 -> 28.3, wolf
 #: 16.4 -> 16.0, horse 21.1 -> 21.1.
 TRACKED_WINDOW_SOFT_RATIO = 0.0
