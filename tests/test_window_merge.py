@@ -188,7 +188,7 @@ def _two_halves(deform, cut=0.5):
     costs = {"ratio": union[0] / parts[0],
              "extra": np.sqrt(max(union[0] - parts[0], 0.0) / (size.sum() * window.frames)) / mean_edge,
              "level": np.sqrt(own.sum(axis=0) / (size * window.frames)) / mean_edge,
-             "factor": window.side_factor(labels, 0, 1, (0.1 * mean_edge) ** 2)}
+             "factor": window.side_factor(labels, 0, 1, own, (0.1 * mean_edge) ** 2)}
     return v, targets, labels, edges, mean_edge, costs
 
 

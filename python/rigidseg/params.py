@@ -159,7 +159,7 @@ class Params:
     time_varying_method : {"global-merge", "stream"}
         Time-varying mode: ``global-merge`` segments the whole sequence as in global mode,
         then gives each frame the unions of those clusters that do not move against each
-        other over its window (``rigidseg.sequence.merge_static``); ``stream`` is the
+        other over its window (``rigidseg.window_merge.merge_static``); ``stream`` is the
         paper's frame-by-frame merge-then-refine (one pass over the frames, labels
         available as they come). Unconstrained sequences with ``unconstrained_method =
         "transfer"`` always stream.
@@ -170,12 +170,12 @@ class Params:
     window_merge_tolerance : float
         ... or at most this many mean edge lengths more (rms per vertex and frame over the
         window, and at most 1.5 times that in each frame:
-        ``rigidseg.sequence.WORST_FRAME_FACTOR``).
+        ``rigidseg.window_merge.WORST_FRAME_FACTOR``).
     window_merge_bridges : bool
         ``global-merge``: when no adjacent pair merges, two clusters that do not touch but
         pass the same test merge together with a cluster between them that is smaller
         than both, if one motion explains the three at most
-        ``rigidseg.sequence.BRIDGE_RATIO`` (10) times worse than their own (a band of
+        ``rigidseg.window_merge.BRIDGE_RATIO`` (10) times worse than their own (a band of
         soft skin between two parts that move together). ``false``: adjacent pairs only.
     window_merge_soft_ratio : float or None
         ``global-merge``: two adjacent clusters that both deform on their own (soft skin)

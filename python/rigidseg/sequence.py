@@ -37,7 +37,7 @@ import numpy as np
 from .boundary import _cluster_cost, _split_two, cluster_motions, motion_costs
 from .clustering import cluster_adjacency, dense_labels
 
-__all__ = ["absorb_small", "split_by_gain", "merge_by_fit"]
+__all__ = ["absorb_small", "split_by_gain", "merge_by_fit", "union_fit_factor"]
 
 
 def _own_costs(frames: np.ndarray, dense: np.ndarray, k: int) -> Tuple[np.ndarray, np.ndarray]:
@@ -191,22 +191,15 @@ def merge_by_fit(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, gain
         k = ids.size
         if k < 2:
             return labels
-        own_cost = None
+        own = None
         pairs = cluster_adjacency(dense, edges, frames[0], k)[0]
         best = None
         for p, q in pairs:
             key = (int(ids[p]), int(ids[q]))
             if key not in factors:
-                if own_cost is None:
-                    cost, _ = _own_costs(frames, dense, k)
-                    own_cost = cost[np.arange(dense.size), dense]
-                members = np.flatnonzero((dense == p) | (dense == q))
-                sub = frames[:, members]
-                r, t = cluster_motions(sub, np.zeros(members.size, dtype=np.int64))
-                under = motion_costs(sub, r, t)[:, 0]
-                side = dense[members] == p
-                factors[key] = max(_factor(under[side], own_cost[members[side]], floor),
-                                   _factor(under[~side], own_cost[members[~side]], floor))
+                if own is None:
+                    own = _own_costs(frames, dense, k)[1]
+                factors[key] = union_fit_factor(frames, dense, int(p), int(q), own[p], own[q], floor)
             factor = factors[key]
             if factor < gain and (best is None or factor < best[0]):
                 best = (factor, int(p), int(q))
@@ -222,9 +215,34 @@ def merge_by_fit(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, gain
                  "factor": float(factor)})
 
 
-def _factor(under: np.ndarray, own: np.ndarray, floor: float) -> float:
-    """Cost under the union's motion over the side's own cost, both raised by the
-    round-off floor per vertex (so an exactly rigid union gives 1, not round-off over
-    round-off)."""
-    extra = floor * under.size
-    return (float(under.sum()) + extra) / (float(own.sum()) + extra)
+def union_fit_factor(frames: np.ndarray, dense: np.ndarray, a: int, b: int, own_a: float, own_b: float,
+                     floor: float) -> float:
+    """The fit factor of an adjacent pair (a, b), shared by :func:`merge_by_fit` and the
+    gate of ``rigidseg.window_merge.merge_static``: the union's best rigid motion from
+    frame 0 is fitted, each side's cost under it is divided by its own cost (``own_a``,
+    ``own_b``: under its own motion), both raised by ``floor`` per vertex (so a side the
+    union's motion explains within the floor gives about 1, not noise over noise), and
+    the larger of the two is returned.
+
+    Parameters
+    ----------
+    frames : numpy.ndarray ``(F, n, 3)``; frame 0 is the reference.
+    dense : numpy.ndarray ``(n,)`` cluster indices (other values, e.g. -1, are ignored).
+    a, b : int
+    own_a, own_b : float
+    floor : float
+
+    Returns
+    -------
+    float
+    """
+    members = np.flatnonzero((dense == a) | (dense == b))
+    sub = frames[:, members]
+    r, t = cluster_motions(sub, np.zeros(members.size, dtype=np.int64))
+    under = motion_costs(sub, r, t)[:, 0]
+    side = dense[members] == a
+    factor = 0.0
+    for mask, own in ((side, own_a), (~side, own_b)):
+        extra = floor * float(np.count_nonzero(mask))
+        factor = max(factor, (float(under[mask].sum()) + extra) / (float(own) + extra))
+    return factor

@@ -47,7 +47,8 @@ from .params import Params
 from .segmentation import FrameMotion, Segmentation
 from .spill import TempSpill
 
-__all__ = ["segment_tracked", "tracked_fit_rings", "tracked_params", "TRACKED_RECHECK_FRAMES", "TRACKED_MERGE_GAIN"]
+__all__ = ["segment_tracked", "tracked_fit_rings", "tracked_params", "TRACKED_RECHECK_FRAMES", "TRACKED_MERGE_GAIN",
+           "TRACKED_WINDOW_SOFT_RATIO"]
 
 
 class _ArraySpill(TempSpill):

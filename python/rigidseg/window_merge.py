@@ -13,8 +13,8 @@ from typing import Dict, List, Optional, Tuple
 
 import numpy as np
 
-from .boundary import cluster_motions, motion_costs
 from .clustering import cluster_adjacency, dense_labels
+from .sequence import union_fit_factor
 
 __all__ = ["merge_static"]
 
@@ -161,7 +161,7 @@ def merge_static(reference: np.ndarray, targets: np.ndarray, labels: np.ndarray,
                 break
             key = (int(ids[a]), int(ids[b]))
             if key not in factors:
-                factors[key] = window.side_factor(dense, a, b, floor)
+                factors[key] = window.side_factor(dense, a, b, own, floor)
             if factors[key] <= limit[p]:
                 group = [a, b]
                 break
@@ -226,28 +226,13 @@ class _Window:
             worst = np.maximum(worst, union_f - parts_f)
         return own, union, parts, worst
 
-    def side_factor(self, dense, a, b, floor) -> float:
-        """The gate of merge_static: each side's cost under the union's motion over its
-        cost under its own, both raised by ``floor`` per vertex (once over the window);
-        the larger of the two."""
-        frames = self.stacked()
-        members = np.flatnonzero((dense == a) | (dense == b))
-        sub = frames[:, members]
-        zero = np.zeros(members.size, dtype=np.int64)
-        under = motion_costs(sub, *cluster_motions(sub, zero))[:, 0]
-        worst = 0.0
-        for side in (dense[members] == a, dense[members] != a):
-            alone = sub[:, side]
-            own = float(motion_costs(alone, *cluster_motions(alone, zero[:alone.shape[1]]))[:, 0].sum())
-            raised = floor * alone.shape[1]
-            worst = max(worst, (float(under[side].sum()) + raised) / (own + raised))
-        return worst
-
-    def stacked(self) -> np.ndarray:
-        """The window's frames, ``(frames + 1, n, 3)``, the reference first."""
-        if self._stacked is None:
+    def side_factor(self, dense, a, b, own, floor) -> float:
+        """The gate of merge_static: ``rigidseg.sequence.union_fit_factor`` over the
+        window's frames, the sides' own costs from ``own`` (pair_costs' per-frame costs),
+        both raised by ``floor`` per vertex (once over the window)."""
+        if self._stacked is None:  # only a merge the gate decides needs the frames stacked
             self._stacked = np.stack([self.reference] + self.targets)
-        return self._stacked
+        return union_fit_factor(self._stacked, dense, a, b, float(own[:, a].sum()), float(own[:, b].sum()), floor)
 
     def group_ratio(self, dense, k, group, size, own) -> float:
         """One motion for the union of ``group`` against their own motions (``own``, the
