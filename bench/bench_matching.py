@@ -44,6 +44,9 @@ def main():
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--out", default="bench_matching.json")
     ap.add_argument("--options", default="{}", help="JSON MatchOptions overrides for the rigidseg row")
+    ap.add_argument("--vertices", type=int, default=0,
+                    help="re-mesh every frame around this many vertices (frame k at 1.1x, k+1 at 0.9x); "
+                         "0: the original count (~8.5k)")
     a = ap.parse_args()
     options = json.loads(a.options)
     files = sorted(os.listdir(os.path.join(a.data, "horse-gallop")))
@@ -71,12 +74,13 @@ def main():
     for k in pairs:
         v0, f = read_obj(files[k])
         v1, _ = read_obj(files[k + 1])
-        A = remesh.retriangulate(v0, f, int(1.1 * len(v0)), seed=k)
-        B = remesh.retriangulate(v1, f, int(0.9 * len(v0)), seed=1000 + k)
+        n = a.vertices or len(v0)
+        A = remesh.retriangulate(v0, f, int(1.1 * n), seed=k)
+        B = remesh.retriangulate(v1, f, int(0.9 * n), seed=1000 + k)
         predicted = None
         if k > 0:  # the previous pair of a sequence, registered on its own, predicts this one
             vp, _ = read_obj(files[k - 1])
-            P = remesh.retriangulate(vp, f, len(v0), seed=2000 + k)
+            P = remesh.retriangulate(vp, f, n, seed=2000 + k)
             predicted = predicted_positions(A.vertices, match_pair(P.vertices, P.faces, A.vertices, A.faces,
                                                                      MatchOptions(threads=1, prediction="none")))
         truth = remesh.true_positions(A, v1, f)
@@ -97,6 +101,7 @@ def main():
                       "worst_pair_lost": float(max(np.mean(x > 3.0) for x in errs[name])),
                       "seconds_per_pair": float(np.median(secs[name]))}
     info = {"machine": machine_info(), "pairs": a.pairs, "repeats": a.repeats, "options": options,
+            "vertices": a.vertices or "original",
             "omp_num_threads": os.environ.get("OMP_NUM_THREADS")}
     write_json(a.out, {"info": info, "results": rows})
     print(json.dumps(info))

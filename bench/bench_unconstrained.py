@@ -17,11 +17,13 @@ default, with its surface-refined boundaries and the velocity-predicted registra
 registration; ``track-tracked``, the default on the tracked trajectories' boundaries
 only; ``track-rings2``, the default with 2-ring per-vertex fits,
 ``unconstrained_fit_rings = 2``; ``transfer``, the paper's loop), the registrations
-computed once per dataset and set of options. Two more rows split the gap to the dynamic
+computed once per dataset and set of options. Three more rows split the gap to the dynamic
 mesh into its causes, with motion from the re-meshing's truth instead of a registration
 (``run_ceiling``): ``exact-disp`` (the default method given the true displacements: what
-is left is chaining them along the sequence) and ``true-traj`` (frame 0's vertices with
-their true trajectories: perfect tracking; what is left is the re-meshed geometry).
+is left is chaining them along the sequence), ``true-traj`` (frame 0's vertices with
+their true trajectories: perfect tracking; what is left is the re-meshed geometry) and
+``remeshed-dynamic`` (the same trajectories with the dynamic meshes' parameters: what one
+re-triangulation alone costs the dynamic pipeline).
 Speed: whole time-varying pipeline (registration in the executor + segmentation) on a
 15k-vertex unconstrained sequence (horse frames re-triangulated at 15k
 vertices), frames per second, median of ``--repeats``, per method; ``--speed-frames``
@@ -71,10 +73,10 @@ def summary(fae):
 MATCH_OPTIONS = {}  # --match-options: MatchOptions overrides for the unconstrained runs
 PARAMS = {}  # --params: Params overrides for the unconstrained runs
 METHODS = ["track", "track-independent", "track-tracked", "track-rings2", "transfer", "exact-disp",
-           "true-traj"]  # --methods
+           "true-traj", "remeshed-dynamic"]  # --methods
 #: methods that take their motion from the re-meshing's truth instead of a registration:
 #: they split the gap to the dynamic mesh into its causes (see run_ceiling)
-CEILINGS = ("exact-disp", "true-traj")
+CEILINGS = ("exact-disp", "true-traj", "remeshed-dynamic")
 #: what each method name runs: ``track`` (default: surface-refined boundaries, pairs
 #: registered with the velocity prediction), the same with independent pairs (the
 #: paper's registration, ``prediction="none"``), the same on the tracked trajectories'
@@ -88,6 +90,7 @@ METHOD_PARAMS = {
     "transfer": {"unconstrained_method": "transfer"},
     "exact-disp": {"unconstrained_method": "track", "unconstrained_boundaries": "surface"},
     "true-traj": {},
+    "remeshed-dynamic": {},
 }
 #: MatchOptions of a method on top of --match-options
 METHOD_MATCH = {"track-independent": {"prediction": "none"}}
@@ -138,7 +141,11 @@ def run_ceiling(method, frs, V, F, mode):
       segmented as a dynamic mesh with the parameters the ``track`` method gives its
       tracked points (``rigidseg.tracked.tracked_params``), each frame's vertex then
       labelled from the nearest of those points: perfect tracking; what is left is the
-      re-meshed geometry itself and those parameters.
+      re-meshed geometry itself and those parameters;
+    * ``remeshed-dynamic``: the same trajectories segmented with the dynamic meshes' own
+      parameters: the dynamic pipeline on one re-triangulation of the animation, with exact
+      motion. Its distance to the dynamic row is what a triangulation alone costs the
+      segmentation, a floor for any unconstrained method.
 
     Returns (labels per frame, mean cluster count, seconds)."""
     from scipy.spatial import cKDTree
@@ -157,7 +164,9 @@ def run_ceiling(method, frs, V, F, mode):
         from rigidseg.tracked import tracked_params
 
         tracks = np.stack([remesh.true_positions(frs[0], V[k], F) for k in range(len(frs))])
-        inner = tracked_params(Params(mode=mode, **PARAMS))  # as the track method runs it
+        inner = Params(mode=mode, **PARAMS)
+        if method == "true-traj":
+            inner = tracked_params(inner)  # as the track method runs it
         seg = rigidseg.segment(tracks, faces=frs[0].faces, params=inner)
         labels = [np.asarray(seg.labels[k])[cKDTree(tracks[k]).query(fr.vertices)[1]] for k, fr in enumerate(frs)]
     seconds = time.perf_counter() - t0
