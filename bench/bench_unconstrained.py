@@ -145,7 +145,8 @@ def run_ceiling(method, frs, V, F, mode):
     * ``remeshed-dynamic``: the same trajectories segmented with the dynamic meshes' own
       parameters: the dynamic pipeline on one re-triangulation of the animation, with exact
       motion. Its distance to the dynamic row is what a triangulation alone costs the
-      segmentation, a floor for any unconstrained method.
+      segmentation at those parameters (a floor for an unconstrained method run with them;
+      other parameters move it, see ``true-traj``).
 
     Returns (labels per frame, mean cluster count, seconds)."""
     from scipy.spatial import cKDTree
