@@ -18,8 +18,9 @@ from .io import MeshSequence, load_sequence, read_mesh
 from .params import Params
 from .pipeline import segment
 from .segmentation import FrameMotion, Segmentation
+from . import batch  # a callable package: rigidseg.batch(inputs, out, ...) runs a batch
 
 __all__ = [
     "__version__", "InputError", "MeshSequence", "load_sequence", "read_mesh", "Params", "segment",
-    "Segmentation", "FrameMotion",
+    "Segmentation", "FrameMotion", "batch",
 ]

@@ -10,7 +10,7 @@ from typing import List, Optional
 from .errors import InputError
 
 # Subcommand modules, in the order `rigidseg --help` lists them.
-COMMANDS = ["segment", "demo", "animate", "evaluate", "view", "render", "export", "match", "remesh"]
+COMMANDS = ["segment", "demo", "animate", "evaluate", "view", "render", "export", "match", "remesh", "batch"]
 
 
 class _Parser(argparse.ArgumentParser):

@@ -48,7 +48,7 @@ PathLike = Union[str, Path]
 FacesLike = Union[None, PathLike, np.ndarray]
 
 #: File extensions handled here (lower case).
-EXTENSIONS = (".npz", ".npy", ".pc2", ".mdd", ".gltf", ".glb")
+EXTENSIONS = (".npz", ".npy", ".pc2", ".mdd", ".gltf", ".glb", ".anime")
 
 
 # --------------------------------------------------------------------------- dispatch
@@ -90,6 +90,10 @@ def dispatch(source, faces: FacesLike = None, fps: Optional[float] = None):
         return read_pc2(path, faces=faces)
     if ext == ".mdd":
         return read_mdd(path, faces=faces)
+    if ext == ".anime":
+        from .anime import read_anime  # DeformingThings4D
+
+        return read_anime(path)
     return read_gltf(path, fps=fps)
 
 
