@@ -454,8 +454,8 @@ def test_cli_auto_matches_and_displacements_round_trip(small_folder, tmp_path):
 
 
 def test_saved_truth_follows_the_vertices_the_reader_sees(figure_sequence, tmp_path):
-    """OpenMesh duplicates non-manifold vertices on reading; truth.npz must still give
-    one source point (and label) per vertex that `rigidseg segment` will label."""
+    """truth.npz gives one source point (and label) per vertex that `rigidseg segment`
+    will label: the reader keeps exactly the file's vertices, non-manifold ones included."""
     s = figure_sequence
     fig = s["fig"]
     remesh.save_remeshed(tmp_path, s["frames"], fig.faces, original_labels=fig.parts)
@@ -468,7 +468,7 @@ def test_saved_truth_follows_the_vertices_the_reader_sees(figure_sequence, tmp_p
         # every vertex, duplicates included, sits on its recorded source point
         src = np.einsum("vi,vij->vj", truth[f"bary_{k}"], fig.vertices[k][fig.faces[truth[f"face_{k}"]]])
         assert np.abs(src - v).max() < 1e-6
-    assert grown > 0  # the fixture has frames that read back with duplicates
+    assert grown == 0  # no vertex is added on reading (OpenMesh duplicated non-manifold ones)
 
 
 def test_cli_match_options_change_the_registration(small_folder, tmp_path):

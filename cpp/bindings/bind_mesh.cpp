@@ -44,16 +44,34 @@ void bind_mesh(py::module_& m) {
   m.def("connected_pieces", &connected_pieces, py::arg("labels"), py::arg("edges"),
         py::call_guard<py::gil_scoped_release>(),
         "Split a labelling into connected pieces; returns the piece index per vertex.");
-  m.def(
-      "read_mesh",
-      [](const std::string& path) {
-        MeshArrays mesh;
-        {
-          py::gil_scoped_release release;
-          mesh = read_mesh(path);
-        }
-        return py::make_tuple(std::move(mesh.vertices), std::move(mesh.faces));
-      },
-      py::arg("path"), "Read a mesh file with OpenMesh; returns (vertices (V,3), faces (F,3)).");
+  // MeshReadError reaches Python as _core.MeshReadError(ValueError) holding "location:
+  // reason" only (ASCII): the caller names the file with its own, decoded, path.
+  static PyObject* mesh_read_error =
+      PyErr_NewException("rigidseg._core.MeshReadError", PyExc_ValueError, nullptr);
+  m.attr("MeshReadError") = py::handle(mesh_read_error);
+  py::register_local_exception_translator([](std::exception_ptr p) {
+    try {
+      if (p) std::rethrow_exception(p);
+    } catch (const MeshReadError& e) {
+      const std::string text = e.location().empty() ? e.reason() : e.location() + ": " + e.reason();
+      PyErr_SetString(mesh_read_error, text.c_str());
+    }
+  });
+  auto read = [](MeshArrays (*reader)(const std::string&)) {
+    return [reader](const std::string& path) {
+      MeshArrays mesh;
+      {
+        py::gil_scoped_release release;
+        mesh = reader(path);
+      }
+      return py::make_tuple(std::move(mesh.vertices), std::move(mesh.faces));
+    };
+  };
+  m.def("read_mesh", read(&read_mesh), py::arg("path"),
+        "Read a mesh file (OBJ/OFF/PLY natively, STL/OM with OpenMesh); path as str or bytes "
+        "(os.fsencode). Returns (vertices (V,3) float64, faces (F,3) int64); raises MeshReadError.");
+  m.def("read_mesh_openmesh", read(&read_mesh_openmesh), py::arg("path"),
+        "Read a mesh file with OpenMesh (float32 coordinates, non-manifold vertices duplicated); "
+        "for STL/OM and for comparison. Returns (vertices, faces); raises MeshReadError.");
 }
 }  // namespace rigidseg::bindings
