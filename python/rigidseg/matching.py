@@ -407,6 +407,37 @@ def save_matches(directory: Union[str, Path], matches: Sequence[PairMatch]) -> P
     return path
 
 
+def _open_archive(path: Path):
+    """A checked .npz reader (no pickles, no member larger than the archive)."""
+    from .io import NpzArchive
+
+    return NpzArchive(path)
+
+
+def _num_pairs(z, path: Path) -> int:
+    if "num_pairs" not in z:
+        return sum(1 for x in z.files if x.startswith("registered_"))
+    n = z["num_pairs"]
+    if n.shape != () or not np.issubdtype(n.dtype, np.integer) or int(n) < 0:
+        raise InputError(f"{path}: num_pairs must be one non-negative integer")
+    return int(n)
+
+
+def check_archive(path: Union[str, Path], prefixes) -> None:
+    """Check the arrays of a matches or displacements file without loading their data:
+    a readable archive whose members named ``PREFIX<k>`` are real-number arrays. Raises
+    :class:`InputError` naming the file (what ``rigidseg segment`` checks before it
+    starts)."""
+    from .io import check_real
+
+    path = Path(path)
+    with _open_archive(path) as z:
+        for key in z.files:
+            if any(key.startswith(p) for p in prefixes):
+                shape, dtype = z.header(key)
+                check_real(np.empty(0, dtype), f"{path}: {key!r}")
+
+
 def load_matches(path: Union[str, Path], frames=None) -> List[PairMatch]:
     """Read ``matches.npz`` (a directory holding it, or the file itself).
 
@@ -418,9 +449,9 @@ def load_matches(path: Union[str, Path], frames=None) -> List[PairMatch]:
         path = path / MATCHES_FILE
     if not path.is_file():
         raise InputError(f"{path}: no such file (write it with `rigidseg match INPUT --out DIR`)")
-    with np.load(path) as z:
+    with _open_archive(path) as z:
         keys = set(z.files)
-        n = int(z["num_pairs"]) if "num_pairs" in keys else sum(1 for x in keys if x.startswith("registered_"))
+        n = _num_pairs(z, path)
         out = []
         for k in range(n):
             for name in (f"registered_{k}", f"forward_{k}", f"backward_{k}"):
@@ -451,7 +482,7 @@ def load_displacements(path: Union[str, Path]) -> List[np.ndarray]:
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{path}: no such file")
-    with np.load(path) as z:
+    with _open_archive(path) as z:
         keys = sorted((int(x[5:]), x) for x in z.files if x.startswith("disp_") and x[5:].isdigit())
         if not keys or [i for i, _ in keys] != list(range(len(keys))):
             raise InputError(f"{path}: needs arrays disp_0, disp_1, ... (found {sorted(z.files)[:5]})")

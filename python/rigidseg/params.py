@@ -6,7 +6,7 @@ import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Optional
+from typing import Any, Callable, Mapping, Optional
 
 from .errors import InputError
 
@@ -272,15 +272,15 @@ class Params:
         _choice("boundary", self.boundary, BOUNDARY_MODES)
         _int("window", self.window, 2)
         _int("max_clusters", self.max_clusters, 2)
-        _int("kmeans_restarts", self.kmeans_restarts, 1)
+        _int("kmeans_restarts", self.kmeans_restarts, 1, 1000)
         _choice("sequence_refine", self.sequence_refine, ("graphcut", "naive", "none"))
         _choice("sequence_assign", self.sequence_assign, ("auto", "skinning", "rigid"))
         _int("sequence_refine_frames", self.sequence_refine_frames, 2)
-        _int("seed", self.seed, 0)
+        _int("seed", self.seed, 0, 2**63 - 1)
         _int("split_passes", self.split_passes, 1)
-        _int("fit_rings", self.fit_rings, 1)
+        _int("fit_rings", self.fit_rings, 1, MAX_RINGS)
         if self.unconstrained_fit_rings is not None:
-            _int("unconstrained_fit_rings", self.unconstrained_fit_rings, 1)
+            _int("unconstrained_fit_rings", self.unconstrained_fit_rings, 1, MAX_RINGS)
         _choice("time_varying_method", self.time_varying_method, ("global-merge", "stream"))
         _choice("unconstrained_method", self.unconstrained_method, ("track", "transfer"))
         _choice("unconstrained_boundaries", self.unconstrained_boundaries, ("surface", "tracked"))
@@ -330,13 +330,15 @@ class Params:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_dict(cls, values: dict) -> "Params":
-        """Build from a dict; unknown keys are an error."""
+    def from_dict(cls, values: Mapping) -> "Params":
+        """Build from a dict (any mapping); unknown keys are an error."""
+        if not isinstance(values, Mapping):
+            raise InputError(f"parameters must be a mapping of names to values, got {type(values).__name__}")
         names = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(values) - names)
+        unknown = sorted(map(str, set(values) - names))
         if unknown:
             raise InputError(f"unknown parameter(s): {', '.join(unknown)}")
-        return cls(**values).validate()
+        return cls(**dict(values)).validate()
 
     @classmethod
     def from_summary(cls, path: "str | Path") -> "Params":
@@ -375,24 +377,47 @@ def parse_frames(text: str) -> slice:
     return slice(*values)
 
 
+#: Most rings in a per-vertex fit (the neighbourhoods, and their memory, grow with the square).
+MAX_RINGS = 10
+
+
 def _choice(name: str, value: Any, allowed: tuple) -> None:
-    if value not in allowed:
-        raise InputError(f"{name} must be one of {', '.join(allowed)}; got {value!r}")
+    if not isinstance(value, str) or value not in allowed:
+        raise InputError(f"{name} must be one of {', '.join(allowed)}; got {_shown(value)}")
 
 
-def _int(name: str, value: Any, minimum: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise InputError(f"{name} must be an integer >= {minimum}, got {value!r}")
+#: Largest value of an integer parameter (the C++ core takes 32-bit counts).
+MAX_INT = 2**31 - 1
+
+
+def _int(name: str, value: Any, minimum: int, maximum: int = MAX_INT) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or not minimum <= value <= maximum:
+        raise InputError(f"{name} must be an integer from {minimum} to {maximum}, got {_shown(value)}")
 
 
 def _number(name: str, value: Any, ok: Callable[[float], bool], what: str) -> None:
     """A finite number (not a bool) for which ``ok`` holds; ``what`` says which in the message."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or not ok(value):
-        raise InputError(f"{name} must be {what}, got {value!r}")
+    if not _finite(value) or not ok(value):
+        raise InputError(f"{name} must be {what}, got {_shown(value)}")
+
+
+def _finite(value: Any) -> bool:
+    """A real number that float64 holds and that is finite (not a bool)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:  # an int beyond float64
+        return False
+
+
+def _shown(value: Any) -> str:
+    """``value`` for a message, shortened (an int of 400 digits is not shown whole)."""
+    text = repr(value)
+    return text if len(text) <= 40 else f"{text[:12]}... ({len(text)} characters)"
 
 
 def _positive(name: str, value: Any, allow_zero: bool = False) -> None:
-    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-    ok = ok and (value >= 0 if allow_zero else value > 0)
+    ok = _finite(value) and (value >= 0 if allow_zero else value > 0)
     if not ok:
-        raise InputError(f"{name} must be a {'non-negative' if allow_zero else 'positive'} number, got {value!r}")
+        raise InputError(f"{name} must be a {'non-negative' if allow_zero else 'positive'} number, got {_shown(value)}")

@@ -135,15 +135,9 @@ def segment(
     >>> seg.num_clusters[0]
     2
     """
-    params = params or Params()
-    if mode is not None:
-        overrides["mode"] = mode
-    params = params.replace(**overrides) if overrides else params.validate()
+    params = _checked_params(params, mode, overrides)
     seq = load_sequence(source, faces=faces, frames=params.frames)
-    if len(seq) < 2:
-        raise InputError(f"{seq.source}: a sequence needs at least 2 frames, it has {len(seq)}")
-    if params.window > len(seq):
-        raise InputError(f"window {params.window} is larger than the sequence ({len(seq)} frames)")
+    _check_input(seq, params, matches, displacements)
     matching = {"matches": matches, "displacements": displacements, "executor": executor,
                 "match_options": match_options}
     if matches is not None or displacements is not None:
@@ -154,14 +148,111 @@ def segment(
     if params.sequence == "unconstrained":
         return _unconstrained(seq, params, progress, reason=None, **matching)
     try:
-        return _segment_dynamic(seq, params, progress, retry=True)
+        return _check_cluster_count(_segment_dynamic(seq, params, progress, retry=True), params)
     except ConnectivityChanged as change:
         if params.sequence == "dynamic":
             raise InputError(
                 f"{change.where}: {change.why}; a dynamic sequence needs the first frame's vertex count "
                 "and faces in every frame (use --sequence unconstrained or auto)"
             ) from None
+        _refuse_corrupt_frame(seq, change)
         return _unconstrained(seq, params, progress, reason=change, **matching)
+
+
+def _checked_params(params, mode: Optional[str], overrides: dict) -> Params:
+    """The run's parameters: ``params`` (a Params or any mapping) with ``mode`` and the
+    keyword overrides; an unknown keyword is named with the nearest parameter name."""
+    import dataclasses
+    import difflib
+    from collections.abc import Mapping
+
+    names = [f.name for f in dataclasses.fields(Params)]
+    for key in overrides:
+        if key not in names:
+            near = difflib.get_close_matches(key, names, n=1)
+            hint = f"; did you mean {near[0]!r}?" if near else ""
+            raise InputError(f"segment() got an unknown parameter {key!r}{hint} "
+                             "(the parameters are the fields of rigidseg.Params)")
+    if params is None:
+        params = Params()
+    elif isinstance(params, Mapping):
+        params = Params.from_dict(params)
+    elif not isinstance(params, Params):
+        raise InputError(f"params must be a rigidseg.Params or a mapping, got {type(params).__name__}")
+    if mode is not None:
+        overrides["mode"] = mode
+    return params.replace(**overrides) if overrides else params.validate()
+
+
+def _check_input(seq: MeshSequence, params: Params, matches, displacements) -> None:
+    """What can be checked before the computation: the frame count against the window,
+    the matches/displacements archives, and ``num_clusters`` against frame 0."""
+    if len(seq) < 2:
+        raise InputError(f"{seq.source}: a sequence needs at least 2 frames, it has {len(seq)}")
+    if params.window > len(seq):
+        for i in range(len(seq)):  # a broken frame is the better message
+            seq.read(i)
+        raise InputError(f"{seq.source}: window {params.window} is longer than the sequence's {len(seq)} frames; "
+                         f"give --window {len(seq)} or less (Python: window={len(seq)})")
+    from pathlib import Path
+
+    from .matching import MATCHES_FILE, check_archive
+
+    for value, prefixes in ((matches, ("registered_", "forward_", "backward_")), (displacements, ("disp_",))):
+        if isinstance(value, (str, Path)):
+            path = Path(value)
+            path = path / MATCHES_FILE if value is matches and path.is_dir() else path
+            if path.is_file():  # a missing file is named by its loader
+                check_archive(path, prefixes)
+    if params.num_clusters is not None:
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import connected_components
+
+        _, f = seq.read(0)
+        used = np.unique(f)
+        K = params.num_clusters
+        if K > len(used):
+            raise InputError(f"num_clusters {K}: {seq.describe(0)} has {len(used)} vertices on faces, so at most "
+                             f"{len(used)} clusters")
+        e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]]])
+        graph = coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(int(f.max()) + 1,) * 2)
+        pieces = connected_components(graph, directed=False)[1][used]
+        if K < len(np.unique(pieces)):
+            raise InputError(f"num_clusters {K}: {seq.describe(0)} has {len(np.unique(pieces))} separate pieces, "
+                             "each at least one cluster")
+
+
+def _check_cluster_count(seg: Segmentation, params: Params) -> Segmentation:
+    """``num_clusters`` promises exactly K clusters: a dynamic result with another count
+    (the mesh's clusters could not be split or merged further) is an error, not a result."""
+    K = params.num_clusters
+    if K is None or seg.sequence != "dynamic" or set(seg.num_clusters) == {K}:
+        return seg
+    got = max(seg.num_clusters)
+    why = "no cluster could be split further" if got < K else "the remaining clusters cannot merge"
+    raise InputError(f"num_clusters {K}: this mesh gave {got} clusters ({why}); ask for {got}")
+
+
+def _refuse_corrupt_frame(seq: MeshSequence, change: ConnectivityChanged) -> None:
+    """``sequence="auto"`` switches to unconstrained when frames differ, but not to hide a
+    corrupt frame: when all frames share one connectivity but a few (at most a tenth,
+    at least one) that each differ in their own way, the first of those is an error. A
+    second connectivity shared by several frames (a topology change) still switches."""
+    import hashlib
+    from collections import Counter
+
+    signatures = [(v.shape[0], f.shape[0], hashlib.sha1(f.tobytes()).hexdigest()) for v, f in seq.iter_frames()]
+    counts = Counter(signatures)
+    common, count = counts.most_common(1)[0]
+    odd = [i for i, s in enumerate(signatures) if s != common]
+    if count < 2 or not odd or len(odd) > max(1, len(signatures) // 10) or any(counts[signatures[i]] > 1 for i in odd):
+        return
+    odd = odd[0]
+    n, m, _ = signatures[odd]
+    what = f"{n} vertices" if n != common[0] else f"{m} faces" if m != common[1] else "other faces"
+    raise InputError(f"{seq.describe(odd)}: has {what}, while {count} of the {len(seq)} frames have {common[0]} "
+                     f"vertices and {common[1]} faces: a corrupt frame? (for frames that differ on purpose, "
+                     "use --sequence unconstrained)")
 
 
 def _unconstrained(seq: MeshSequence, params: Params, progress, reason, **matching) -> Segmentation:

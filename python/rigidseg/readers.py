@@ -33,8 +33,10 @@ Examples
 from __future__ import annotations
 
 import base64
+import contextlib
 import json
 import os
+import re
 import struct
 from pathlib import Path
 from typing import Dict, List, Optional, Union
@@ -42,7 +44,8 @@ from typing import Dict, List, Optional, Union
 import numpy as np
 
 from .errors import InputError
-from .io import MESH_EXTENSIONS, ArraySequence, Mesh, MeshSequence, check_mesh, read_mesh
+from .io import (MESH_EXTENSIONS, ArraySequence, Mesh, MeshSequence, NpzArchive, check_faces, check_mesh,
+                 check_real, read_mesh)
 
 PathLike = Union[str, Path]
 FacesLike = Union[None, PathLike, np.ndarray]
@@ -143,14 +146,16 @@ class CachedSequence(MeshSequence):
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray, source: str, times=None):
         self.vertices = vertices
-        self.faces = np.ascontiguousarray(faces, dtype=np.int64)
+        self.faces = check_faces(faces, vertices.shape[1], source)
         self.source = source
         stem = Path(source).stem
         self.keys = [f"{stem}-{i:05d}" for i in range(vertices.shape[0])]
         self.times = None if times is None else np.asarray(times, dtype=np.float64)
 
     def read(self, index: int) -> Mesh:
-        return check_mesh(np.asarray(self.vertices[index], dtype=np.float64), self.faces, self.describe(index))
+        with np.errstate(invalid="ignore"):  # a signalling NaN in float32 data: check_mesh names it
+            vertices = np.asarray(self.vertices[index], dtype=np.float64)
+        return check_mesh(vertices, self.faces, self.describe(index))
 
     def describe(self, index: int) -> str:
         return f"{self.source} frame {index}"
@@ -158,8 +163,10 @@ class CachedSequence(MeshSequence):
 
 def _check_file(path: PathLike) -> Path:
     path = Path(path)
-    if not path.is_file():
+    if not path.exists():
         raise InputError(f"{path}: no such file")
+    if not path.is_file():
+        raise InputError(f"{path}: not a regular file")
     return path
 
 
@@ -181,10 +188,7 @@ def _faces_for(path: Path, faces: FacesLike, num_vertices: int) -> np.ndarray:
             raise InputError(f"{mesh_path}: has {v.shape[0]} vertices, {path} has {num_vertices} points "
                              "per frame; the mesh must be the cache's mesh, in the same vertex order")
         return f
-    f = np.asarray(faces)
-    if f.ndim != 2 or f.shape[1] != 3:
-        raise InputError(f"faces should have shape (F, 3), shape is {f.shape}")
-    return f
+    return check_faces(faces, num_vertices, str(path))
 
 
 def _check_frames_array(v: np.ndarray, where: str) -> None:
@@ -192,8 +196,7 @@ def _check_frames_array(v: np.ndarray, where: str) -> None:
         raise InputError(f"{where}: vertices should have shape (frames, V, 3), shape is {v.shape}")
     if v.shape[0] == 0 or v.shape[1] == 0:
         raise InputError(f"{where}: no frames or no vertices (shape {v.shape})")
-    if not np.issubdtype(v.dtype, np.number):
-        raise InputError(f"{where}: vertices must be numbers, dtype is {v.dtype}")
+    check_real(v, f"{where}: vertices")
 
 
 def read_npz(path: PathLike, faces: FacesLike = None) -> CachedSequence:
@@ -206,21 +209,19 @@ def read_npz(path: PathLike, faces: FacesLike = None) -> CachedSequence:
         Used when the file holds no ``faces`` array.
     """
     path = _check_file(path)
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            names = set(z.files)
-            vname = next((n for n in ("vertices", "frames", "positions") if n in names), None)
-            if vname is None:
-                raise InputError(f"{path}: no 'vertices' array (frames, V, 3); it holds {', '.join(sorted(names)) or 'nothing'}")
-            vertices = z[vname]
-            fname = next((n for n in ("faces", "triangles") if n in names), None)
-            stored_faces = z[fname] if fname else None
-    except InputError:
-        raise
-    except (OSError, ValueError, EOFError) as exc:
-        raise InputError(f"{path}: not a readable .npz file ({exc})") from None
+    with NpzArchive(path) as z:
+        names = set(z.files)
+        vname = next((n for n in ("vertices", "frames", "positions") if n in names), None)
+        if vname is None:
+            raise InputError(f"{path}: no 'vertices' array (frames, V, 3); it holds {', '.join(sorted(names)) or 'nothing'}")
+        vertices = z[vname]
+        fname = next((n for n in ("faces", "triangles") if n in names), None)
+        stored_faces = z[fname] if fname else None
     _check_frames_array(vertices, str(path))
-    f = stored_faces if stored_faces is not None and faces is None else _faces_for(path, faces, vertices.shape[1])
+    if stored_faces is not None and faces is None:
+        f = check_faces(stored_faces, vertices.shape[1], f"{path}: {fname}")
+    else:
+        f = _faces_for(path, faces, vertices.shape[1])
     return CachedSequence(vertices, f, str(path.resolve()))
 
 
@@ -229,7 +230,7 @@ def read_npy(path: PathLike, faces: FacesLike = None) -> CachedSequence:
     path = _check_file(path)
     try:
         vertices = np.load(path, mmap_mode="r", allow_pickle=False)
-    except (OSError, ValueError, EOFError) as exc:
+    except (OSError, ValueError, EOFError, OverflowError) as exc:
         raise InputError(f"{path}: not a readable .npy file ({exc})") from None
     _check_frames_array(vertices, str(path))
     return CachedSequence(vertices, _faces_for(path, faces, vertices.shape[1]), str(path.resolve()))
@@ -329,26 +330,56 @@ def from_mesh_objects(meshes) -> ArraySequence:
 _COMPONENT = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16, 5125: np.uint32, 5126: np.float32}
 _NCOMP = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
 _NORM = {np.int8: 127.0, np.uint8: 255.0, np.int16: 32767.0, np.uint16: 65535.0}
+_TRS_SIZE = {"translation": 3, "rotation": 4, "scale": 3}
+#: Most frames a glTF animation is sampled into (``fps=`` times its duration).
+MAX_GLTF_FRAMES = 1_000_000
+
+
+@contextlib.contextmanager
+def _gltf_errors(path):
+    """A glTF document is arbitrary JSON: whatever structural fault the explicit checks do
+    not name becomes a one-line InputError naming the file, never a traceback."""
+    try:
+        yield
+    except InputError:
+        raise
+    except (KeyError, IndexError, TypeError, ValueError, AttributeError, ZeroDivisionError, OverflowError) as exc:
+        raise InputError(f"{path}: malformed glTF ({type(exc).__name__}: {exc})") from None
+
+
+def _is_int(value) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
 
 
 class GltfFile:
     """A parsed glTF 2.0 file (``.gltf`` with external or data-URI buffers, or ``.glb``)
-    with accessor decoding and node/animation evaluation."""
+    with accessor decoding and node/animation evaluation.
+
+    Every index, count and length of the document is checked before it is used: a
+    reference to an item that does not exist, a node hierarchy with a cycle, an accessor
+    reaching past its data, or a buffer ``uri`` that is not a ``data:`` URI or a relative
+    path inside the file's folder raises :class:`InputError` naming the file.
+    """
 
     def __init__(self, path: PathLike):
         self.path = _check_file(path)
         data = self.path.read_bytes()
+        self.size = len(data)
         self.bin: Optional[bytes] = None
         if data[:4] == b"glTF":
             self.doc = self._parse_glb(data)
         else:
             try:
                 self.doc = json.loads(data.decode("utf-8"))
-            except (UnicodeDecodeError, ValueError) as exc:
+            except (UnicodeDecodeError, ValueError, RecursionError) as exc:
                 raise InputError(f"{self.path}: neither a GLB file nor glTF JSON ({exc})") from None
-        if not isinstance(self.doc, dict) or not str(self.doc.get("asset", {}).get("version", "")).startswith("2"):
+        asset = self.doc.get("asset") if isinstance(self.doc, dict) else None
+        if not isinstance(asset, dict) or not str(asset.get("version", "")).startswith("2"):
             raise InputError(f"{self.path}: not a glTF 2.0 file (asset.version is not 2.x)")
         self._buffers: Dict[int, bytes] = {}
+        self._accessors: Dict[int, np.ndarray] = {}
+        self._budget: Optional[int] = None
+        self.parent = self._check_nodes()
 
     def _parse_glb(self, data: bytes) -> dict:
         if len(data) < 20:
@@ -361,11 +392,13 @@ class GltfFile:
         offset, doc = 12, None
         while offset + 8 <= length:
             clen, ctype = struct.unpack("<II", data[offset:offset + 8])
+            if offset + 8 + clen > length:
+                raise InputError(f"{self.path}: truncated GLB: a chunk of {clen} bytes reaches past the end")
             chunk = data[offset + 8:offset + 8 + clen]
             if ctype == 0x4E4F534A:  # JSON
                 try:
                     doc = json.loads(chunk.decode("utf-8"))
-                except (UnicodeDecodeError, ValueError) as exc:
+                except (UnicodeDecodeError, ValueError, RecursionError) as exc:
                     raise InputError(f"{self.path}: the GLB JSON chunk is not valid JSON ({exc})") from None
             elif ctype == 0x004E4942 and self.bin is None:  # BIN
                 self.bin = chunk
@@ -374,82 +407,250 @@ class GltfFile:
             raise InputError(f"{self.path}: the GLB file has no JSON chunk")
         return doc
 
+    # -- document structure
+    def items(self, kind: str) -> list:
+        """The top-level array ``kind`` (``"nodes"``, ``"accessors"``, ...), checked to be a list."""
+        value = self.doc.get(kind, [])
+        if not isinstance(value, list):
+            raise InputError(f"{self.path}: '{kind}' must be an array")
+        return value
+
+    def item(self, kind: str, index, what: str) -> dict:
+        """``doc[kind][index]``: ``index`` must be an integer naming an existing object."""
+        items = self.items(kind)
+        if not _is_int(index) or not 0 <= index < len(items):
+            raise InputError(f"{self.path}: {what} {index!r} does not exist (the file has {len(items)} {kind})")
+        if not isinstance(items[index], dict):
+            raise InputError(f"{self.path}: {kind} {index} is not an object")
+        return items[index]
+
+    def _count(self, obj: dict, key: str, what: str, default=None) -> int:
+        value = obj.get(key, default)
+        if not _is_int(value) or value < 0:
+            raise InputError(f"{self.path}: {what} {key} must be a non-negative integer, it is {value!r:.40}")
+        return value
+
+    def numbers(self, value, size: int, what: str) -> np.ndarray:
+        """``value`` as ``size`` finite float64 numbers."""
+        ok = isinstance(value, list) and len(value) == size
+        ok = ok and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in value)
+        out = np.array(value, dtype=np.float64) if ok else None
+        if out is None or not np.isfinite(out).all():
+            raise InputError(f"{self.path}: {what} must be {size} finite numbers, it is {value!r:.60}")
+        return out
+
+    def _check_nodes(self) -> List[int]:
+        """Each node's parent (-1 for roots); a node listed by two parents, by itself or
+        by its own descendant is an error."""
+        nodes = self.items("nodes")
+        parent = [-1] * len(nodes)
+        for i in range(len(nodes)):
+            node = self.item("nodes", i, "node")
+            children = node.get("children", [])
+            if not isinstance(children, list):
+                raise InputError(f"{self.path}: node {i}'s children must be an array")
+            for c in children:
+                self.item("nodes", c, f"node {i}'s child")
+                if c == i:
+                    raise InputError(f"{self.path}: node {i} lists itself as a child")
+                if parent[c] >= 0:
+                    raise InputError(f"{self.path}: node {c} is a child of two nodes ({parent[c]} and {i})")
+                parent[c] = i
+        state = [0] * len(nodes)  # 0: not seen, 1: on the chain being followed, 2: done
+        for i in range(len(nodes)):
+            chain, j = [], i
+            while j >= 0 and state[j] == 0:
+                state[j] = 1
+                chain.append(j)
+                j = parent[j]
+            if j >= 0 and state[j] == 1:
+                raise InputError(f"{self.path}: the node hierarchy has a cycle (node {j} is its own ancestor)")
+            for k in chain:
+                state[k] = 2
+        return parent
+
     # -- data
-    def buffer(self, index: int) -> bytes:
-        if index not in self._buffers:
-            try:
-                buf = self.doc["buffers"][index]
-            except (KeyError, IndexError):
-                raise InputError(f"{self.path}: buffer {index} does not exist") from None
+    def _external(self, index: int, uri: str) -> Path:
+        """The file of a buffer uri: a relative path that resolves inside this file's folder."""
+        from urllib.parse import unquote
+
+        where = f"{self.path}: buffer {index}"
+        if re.match(r"^[A-Za-z][A-Za-z0-9+.\-]*:", uri):
+            raise InputError(f"{where}: uri {uri[:60]!r} is not allowed (only data: URIs and relative paths "
+                             "inside the file's folder)")
+        name = unquote(uri)
+        if "\0" in name or name.startswith(("/", "\\")):
+            raise InputError(f"{where}: uri {uri[:60]!r} is an absolute path (only relative paths inside the "
+                             "file's folder are read)")
+        base = self.path.parent.resolve()
+        file = (base / name).resolve()
+        if base not in file.parents:
+            raise InputError(f"{where}: uri {uri[:60]!r} leads outside the file's folder (only relative paths "
+                             "inside it are read)")
+        if not file.is_file():
+            raise InputError(f"{where}: refers to {file}, which does not exist")
+        return file
+
+    def buffer(self, index) -> bytes:
+        if not _is_int(index) or index not in self._buffers:
+            buf = self.item("buffers", index, "buffer")
+            length = self._count(buf, "byteLength", f"buffer {index}", default=0)
             uri = buf.get("uri")
             if uri is None:
                 if self.bin is None:
                     raise InputError(f"{self.path}: buffer {index} has no uri and there is no GLB binary chunk")
                 raw = self.bin
+            elif not isinstance(uri, str):
+                raise InputError(f"{self.path}: buffer {index}'s uri must be a string")
             elif uri.startswith("data:"):
                 try:
                     raw = base64.b64decode(uri.split(",", 1)[1])
                 except (IndexError, ValueError):
                     raise InputError(f"{self.path}: buffer {index} has a malformed data URI") from None
             else:
-                from urllib.parse import unquote
-
-                file = self.path.parent / unquote(uri)
-                if not file.is_file():
-                    raise InputError(f"{self.path}: buffer {index} refers to {file}, which does not exist")
-                raw = file.read_bytes()
-            if len(raw) < buf.get("byteLength", 0):
-                raise InputError(f"{self.path}: buffer {index} is shorter than its byteLength")
+                with open(self._external(index, uri), "rb") as fh:
+                    raw = fh.read(length) if length else fh.read()
+            if len(raw) < length:
+                raise InputError(f"{self.path}: buffer {index} holds {len(raw)} bytes, shorter than its "
+                                 f"byteLength {length}")
             self._buffers[index] = raw
         return self._buffers[index]
 
-    def accessor(self, index: int) -> np.ndarray:
+    def _data_budget(self) -> int:
+        """Bytes of data the file can describe: its own size and its buffers'."""
+        if self._budget is None:
+            total = self.size
+            for i, buf in enumerate(self.items("buffers")):
+                length = buf.get("byteLength", 0) if isinstance(buf, dict) else 0
+                total += length if _is_int(length) and length > 0 else 0
+            self._budget = total
+        return self._budget
+
+    def _view(self, view_index, offset: int, nbytes: int, what: str):
+        """(buffer bytes, start) of ``nbytes`` at ``offset`` in a bufferView, checked."""
+        view = self.item("bufferViews", view_index, f"{what}'s bufferView")
+        raw = self.buffer(view.get("buffer"))
+        start = self._count(view, "byteOffset", f"bufferView {view_index}", default=0)
+        length = self._count(view, "byteLength", f"bufferView {view_index}")
+        if start + length > len(raw):
+            raise InputError(f"{self.path}: bufferView {view_index} reaches past the end of its buffer")
+        if offset + nbytes > length:
+            raise InputError(f"{self.path}: {what} reaches past the end of its bufferView {view_index}")
+        return raw, start + offset, view
+
+    def accessor(self, index) -> np.ndarray:
         """Decoded accessor ``index``: float64 (or int64 for integer data), shape (count, n)."""
-        try:
-            acc = self.doc["accessors"][index]
-        except (KeyError, IndexError, TypeError):
-            raise InputError(f"{self.path}: accessor {index} does not exist") from None
+        if _is_int(index) and index in self._accessors:
+            return self._accessors[index]
+        acc = self.item("accessors", index, "accessor")
+        where = f"accessor {index}"
         dtype = _COMPONENT.get(acc.get("componentType"))
         ncomp = _NCOMP.get(acc.get("type"))
         if dtype is None or ncomp is None:
-            raise InputError(f"{self.path}: accessor {index} has an unknown componentType/type")
-        count = int(acc["count"])
+            raise InputError(f"{self.path}: {where} has an unknown componentType/type")
+        count = self._count(acc, "count", where)
+        item = np.dtype(dtype).itemsize
+        element = item * ncomp
         if "bufferView" in acc:
-            view = self.doc["bufferViews"][acc["bufferView"]]
-            raw = self.buffer(view["buffer"])
-            start = view.get("byteOffset", 0) + acc.get("byteOffset", 0)
-            item = np.dtype(dtype).itemsize
-            stride = view.get("byteStride") or item * ncomp
-            end = start + stride * (count - 1) + item * ncomp if count else start
-            if end > view.get("byteOffset", 0) + view["byteLength"] or end > len(raw):
-                raise InputError(f"{self.path}: accessor {index} reaches past the end of its buffer")
+            offset = self._count(acc, "byteOffset", where, default=0)
+            view = self.item("bufferViews", acc["bufferView"], f"{where}'s bufferView")
+            stride = view.get("byteStride") or element
+            if not _is_int(stride) or stride < element:
+                raise InputError(f"{self.path}: bufferView {acc['bufferView']}'s byteStride {stride!r} is smaller "
+                                 f"than the {element}-byte elements of {where}")
+            nbytes = stride * (count - 1) + element if count else 0
+            raw, start, _ = self._view(acc["bufferView"], offset, nbytes, where)
             if count == 0:
                 out = np.zeros((0, ncomp), dtype=dtype)
             else:
                 out = np.ndarray((count, ncomp), dtype=np.dtype(dtype).newbyteorder("<"),
                                  buffer=raw, offset=start, strides=(stride, item))
         else:
+            if count * element > self._data_budget():
+                raise InputError(f"{self.path}: {where} declares {count} elements and no data, more than the "
+                                 f"{self._data_budget()} bytes of the file describe")
             out = np.zeros((count, ncomp), dtype=dtype)
         out = np.array(out)
         if "sparse" in acc:
             sp = acc["sparse"]
-            n = int(sp["count"])
-            idx_view = self.doc["bufferViews"][sp["indices"]["bufferView"]]
-            idx_dtype = np.dtype(_COMPONENT[sp["indices"]["componentType"]]).newbyteorder("<")
-            idx = np.frombuffer(self.buffer(idx_view["buffer"]), dtype=idx_dtype, count=n,
-                                offset=idx_view.get("byteOffset", 0) + sp["indices"].get("byteOffset", 0))
-            val_view = self.doc["bufferViews"][sp["values"]["bufferView"]]
-            vals = np.frombuffer(self.buffer(val_view["buffer"]), dtype=np.dtype(dtype).newbyteorder("<"),
-                                 count=n * ncomp,
-                                 offset=val_view.get("byteOffset", 0) + sp["values"].get("byteOffset", 0))
-            out[idx.astype(np.int64)] = vals.reshape(n, ncomp)
+            if not isinstance(sp, dict) or not isinstance(sp.get("indices"), dict) or not isinstance(sp.get("values"), dict):
+                raise InputError(f"{self.path}: {where}'s sparse must hold indices and values objects")
+            n = self._count(sp, "count", f"{where}'s sparse")
+            if n > count:
+                raise InputError(f"{self.path}: {where}'s sparse count {n} exceeds its count {count}")
+            ind, val = sp["indices"], sp["values"]
+            idx_type = _COMPONENT.get(ind.get("componentType"))
+            if idx_type not in (np.uint8, np.uint16, np.uint32):
+                raise InputError(f"{self.path}: {where}'s sparse indices must be unsigned integers")
+            idx_dtype = np.dtype(idx_type).newbyteorder("<")
+            raw, start, _ = self._view(ind.get("bufferView"), self._count(ind, "byteOffset", where, 0),
+                                       n * idx_dtype.itemsize, f"{where}'s sparse indices")
+            idx = np.frombuffer(raw, dtype=idx_dtype, count=n, offset=start).astype(np.int64)
+            raw, start, _ = self._view(val.get("bufferView"), self._count(val, "byteOffset", where, 0),
+                                       n * element, f"{where}'s sparse values")
+            vals = np.frombuffer(raw, dtype=np.dtype(dtype).newbyteorder("<"), count=n * ncomp, offset=start)
+            if n and idx.max() >= count:
+                raise InputError(f"{self.path}: {where}'s sparse index {int(idx.max())} is out of range ({count})")
+            out[idx] = vals.reshape(n, ncomp)
         if np.issubdtype(out.dtype, np.integer):
             if acc.get("normalized"):
-                return np.maximum(out.astype(np.float64) / _NORM[dtype], -1.0)
-            return out.astype(np.int64)
-        return out.astype(np.float64)
+                if dtype not in _NORM:
+                    raise InputError(f"{self.path}: {where} is normalized, which only 8- and 16-bit integers may be")
+                out = np.maximum(out.astype(np.float64) / _NORM[dtype], -1.0)
+            else:
+                out = out.astype(np.int64)
+        else:
+            out = out.astype(np.float64)
+        self._accessors[index] = out
+        return out
 
     # -- animation
+    def check_animation(self, animation: int) -> None:
+        """Check an animation's samplers and channels once, before it is evaluated."""
+        anim = self.item("animations", animation, "animation")
+        samplers, channels = anim.get("samplers", []), anim.get("channels", [])
+        if not isinstance(samplers, list) or not isinstance(channels, list):
+            raise InputError(f"{self.path}: animation {animation}'s samplers and channels must be arrays")
+        for k, sampler in enumerate(samplers):
+            where = f"animation {animation} sampler {k}"
+            if not isinstance(sampler, dict):
+                raise InputError(f"{self.path}: {where} is not an object")
+            times = self.accessor(sampler.get("input"))
+            if times.ndim != 2 or times.shape[1] != 1 or len(times) == 0:
+                raise InputError(f"{self.path}: {where}'s input must be one or more SCALAR times")
+            if not np.isfinite(times).all() or (np.diff(times[:, 0]) < 0).any():
+                raise InputError(f"{self.path}: {where}'s times must be finite and increasing")
+            interp = sampler.get("interpolation", "LINEAR")
+            if interp not in ("LINEAR", "STEP", "CUBICSPLINE"):
+                raise InputError(f"{self.path}: {where} has an unknown interpolation {interp!r:.40}")
+            values = self.accessor(sampler.get("output"))
+            per_key = 3 * len(times) if interp == "CUBICSPLINE" else len(times)
+            if values.size == 0 or values.size % per_key:
+                raise InputError(f"{self.path}: {where}'s output holds {values.size} values, not a multiple of "
+                                 f"its {per_key} keyframe entries")
+        nodes = self.items("nodes")
+        for k, ch in enumerate(channels):
+            where = f"animation {animation} channel {k}"
+            if not isinstance(ch, dict) or not isinstance(ch.get("target"), dict):
+                raise InputError(f"{self.path}: {where} must be an object with a target")
+            sampler = self.item_of(samplers, ch.get("sampler"), f"{where}'s sampler")
+            node, path = ch["target"].get("node"), ch["target"].get("path")
+            if node is None:
+                continue
+            self.item("nodes", node, f"{where}'s node")
+            if path in _TRS_SIZE:
+                values = self.accessor(sampler["output"])
+                if values.shape[1] != _TRS_SIZE[path]:
+                    raise InputError(f"{self.path}: {where} animates {path} with {values.shape[1]} components, "
+                                     f"not {_TRS_SIZE[path]}")
+                if "matrix" in nodes[node]:
+                    raise InputError(f"{self.path}: {where} animates node {node}, which has a matrix")
+
+    def item_of(self, items: list, index, what: str) -> dict:
+        if not _is_int(index) or not 0 <= index < len(items) or not isinstance(items[index], dict):
+            raise InputError(f"{self.path}: {what} {index!r} does not exist")
+        return items[index]
+
     def _sample(self, sampler: dict, t: float, path: str) -> np.ndarray:
         times = self.accessor(sampler["input"])[:, 0]
         values = self.accessor(sampler["output"])
@@ -485,63 +686,55 @@ class GltfFile:
         return (1 - s) * a + s * b
 
     def keyframe_times(self, animation: int) -> np.ndarray:
-        anim = self.doc["animations"][animation]
-        times = [self.accessor(s["input"])[:, 0] for s in anim["samplers"]]
+        anim = self.item("animations", animation, "animation")
+        times = [self.accessor(s["input"])[:, 0] for s in anim.get("samplers", [])]
         return np.unique(np.concatenate(times)) if times else np.zeros(0)
 
     def pose(self, animation: Optional[int], t: float):
         """Per node: local TRS and morph weights at time ``t``."""
-        nodes = self.doc.get("nodes", [])
+        nodes = self.items("nodes")
         trs = []
         weights: Dict[int, np.ndarray] = {}
         for i, node in enumerate(nodes):
             if "matrix" in node:
-                trs.append(np.array(node["matrix"], dtype=np.float64).reshape(4, 4).T)
+                trs.append(self.numbers(node["matrix"], 16, f"node {i}'s matrix").reshape(4, 4).T)
             else:
-                trs.append([np.array(node.get("translation", [0, 0, 0]), dtype=np.float64),
-                            np.array(node.get("rotation", [0, 0, 0, 1]), dtype=np.float64),
-                            np.array(node.get("scale", [1, 1, 1]), dtype=np.float64)])
+                trs.append([self.numbers(node.get("translation", [0, 0, 0]), 3, f"node {i}'s translation"),
+                            self.numbers(node.get("rotation", [0, 0, 0, 1]), 4, f"node {i}'s rotation"),
+                            self.numbers(node.get("scale", [1, 1, 1]), 3, f"node {i}'s scale")])
             if "weights" in node:
-                weights[i] = np.array(node["weights"], dtype=np.float64)
+                w = node["weights"]
+                weights[i] = self.numbers(w, len(w) if isinstance(w, list) else -1, f"node {i}'s weights")
         if animation is not None:
             anim = self.doc["animations"][animation]
-            for ch in anim["channels"]:
+            for ch in anim.get("channels", []):
                 target = ch["target"]
-                node, path = target.get("node"), target["path"]
+                node, path = target.get("node"), target.get("path")
                 if node is None:
                     continue
                 value = self._sample(anim["samplers"][ch["sampler"]], t, path)
                 if path == "weights":
                     weights[node] = value
-                elif path in ("translation", "rotation", "scale") and isinstance(trs[node], list):
+                elif path in _TRS_SIZE and isinstance(trs[node], list):
                     trs[node][("translation", "rotation", "scale").index(path)] = value
         local = [m if isinstance(m, np.ndarray) else _trs_matrix(*m) for m in trs]
         return local, weights
 
     def world_matrices(self, local: List[np.ndarray]) -> List[np.ndarray]:
-        nodes = self.doc.get("nodes", [])
-        parent = [-1] * len(nodes)
-        for i, node in enumerate(nodes):
-            for c in node.get("children", []):
-                parent[c] = i
-        world: List[Optional[np.ndarray]] = [None] * len(nodes)
+        world: List[Optional[np.ndarray]] = [None] * len(local)
 
         def get(i: int) -> np.ndarray:
-            if world[i] is None:
-                chain = []
-                j = i
-                while j >= 0 and world[j] is None:
-                    chain.append(j)
-                    j = parent[j]
-                    if len(chain) > len(nodes):
-                        raise InputError(f"{self.path}: the node hierarchy has a cycle")
-                m = np.eye(4) if j < 0 else world[j]
-                for k in reversed(chain):
-                    m = m @ local[k]
-                    world[k] = m
+            chain, j = [], i
+            while j >= 0 and world[j] is None:  # the hierarchy has no cycle (_check_nodes)
+                chain.append(j)
+                j = self.parent[j]
+            m = np.eye(4) if j < 0 else world[j]
+            for k in reversed(chain):
+                m = m @ local[k]
+                world[k] = m
             return world[i]
 
-        return [get(i) for i in range(len(nodes))]
+        return [get(i) for i in range(len(local))]
 
 
 def _trs_matrix(t: np.ndarray, q: np.ndarray, s: np.ndarray) -> np.ndarray:
@@ -589,62 +782,118 @@ class GltfSequence(MeshSequence):
         self.source = str(gltf.path.resolve())
         stem = gltf.path.stem
         self.keys = [f"{stem}-{i:05d}" for i in range(len(self.times))]
-        self._prims = self._primitives()
+        with _gltf_errors(gltf.path):
+            self._prims = self._primitives()
         offsets = np.cumsum([0] + [len(p["position"]) for p in self._prims])
         self.faces = np.concatenate([p["indices"] + o for p, o in zip(self._prims, offsets[:-1])])
 
+    def _roots(self) -> List[int]:
+        gltf = self.gltf
+        scenes = gltf.items("scenes")
+        if not scenes:
+            return [i for i, p in enumerate(gltf.parent) if p < 0]
+        scene = gltf.item("scenes", gltf.doc.get("scene", 0), "scene")
+        roots = scene.get("nodes", [])
+        if not isinstance(roots, list):
+            raise InputError(f"{gltf.path}: the scene's nodes must be an array")
+        for r in roots:
+            gltf.item("nodes", r, "scene node")
+            if gltf.parent[r] >= 0:
+                raise InputError(f"{gltf.path}: scene node {r} is not a root (it is node {gltf.parent[r]}'s child)")
+        if len(set(roots)) != len(roots):
+            raise InputError(f"{gltf.path}: the scene lists a node twice")
+        return roots
+
     def _primitives(self) -> list:
-        doc, path = self.gltf.doc, self.gltf.path
-        scenes = doc.get("scenes", [])
-        if scenes:
-            roots = scenes[doc.get("scene", 0)].get("nodes", [])
-        else:
-            roots = list(range(len(doc.get("nodes", []))))
-        order, stack = [], list(reversed(roots))
-        while stack:
+        gltf, path = self.gltf, self.gltf.path
+        order, stack = [], list(reversed(self._roots()))
+        while stack:  # the hierarchy is a forest (_check_nodes): every node is met once
             i = stack.pop()
             order.append(i)
-            stack.extend(reversed(doc["nodes"][i].get("children", [])))
+            stack.extend(reversed(gltf.doc["nodes"][i].get("children", [])))
         prims = []
         for node_index in order:
-            node = doc["nodes"][node_index]
+            node = gltf.doc["nodes"][node_index]
             if "mesh" not in node:
                 continue
-            mesh = doc["meshes"][node["mesh"]]
-            for p_index, prim in enumerate(mesh["primitives"]):
-                where = f"{path}: mesh {mesh.get('name', node['mesh'])} primitive {p_index}"
+            mesh = gltf.item("meshes", node["mesh"], f"node {node_index}'s mesh")
+            primitives = mesh.get("primitives", [])
+            if not isinstance(primitives, list):
+                raise InputError(f"{path}: mesh {node['mesh']}'s primitives must be an array")
+            for p_index, prim in enumerate(primitives):
+                where = f"{path}: mesh {str(mesh.get('name', node['mesh']))[:40]} primitive {p_index}"
+                if not isinstance(prim, dict) or not isinstance(prim.get("attributes"), dict):
+                    raise InputError(f"{where}: must be an object with attributes")
                 mode = prim.get("mode", 4)
                 if mode != 4:
-                    raise InputError(f"{where}: mode {mode} is not triangles (only mode 4 is supported)")
+                    raise InputError(f"{where}: mode {mode!r:.20} is not triangles (only mode 4 is supported)")
                 attrs = prim["attributes"]
                 if "POSITION" not in attrs:
                     raise InputError(f"{where}: has no POSITION attribute")
-                position = self.gltf.accessor(attrs["POSITION"])
+                position = gltf.accessor(attrs["POSITION"])
+                if position.shape[1] != 3:
+                    raise InputError(f"{where}: POSITION must be VEC3")
                 if "indices" in prim:
-                    indices = self.gltf.accessor(prim["indices"]).reshape(-1)
+                    indices = gltf.accessor(prim["indices"]).reshape(-1)
+                    if not np.issubdtype(indices.dtype, np.integer):
+                        raise InputError(f"{where}: indices must be integers")
                 else:
                     indices = np.arange(len(position))
                 if len(indices) % 3:
                     raise InputError(f"{where}: {len(indices)} indices is not a multiple of 3")
-                targets = [self.gltf.accessor(t["POSITION"]) if "POSITION" in t else np.zeros_like(position)
-                           for t in prim.get("targets", [])]
+                if len(indices) and indices.max() >= len(position):
+                    raise InputError(f"{where}: index {int(indices.max())} is out of range "
+                                     f"({len(position)} positions)")
+                targets_in = prim.get("targets", [])
+                if not isinstance(targets_in, list) or not all(isinstance(t, dict) for t in targets_in):
+                    raise InputError(f"{where}: targets must be an array of objects")
+                targets = [gltf.accessor(t["POSITION"]) if "POSITION" in t else np.zeros_like(position)
+                           for t in targets_in]
+                if any(t.shape != position.shape for t in targets):
+                    raise InputError(f"{where}: a morph target's POSITION does not match POSITION's shape")
+                default = mesh.get("weights", [0.0] * len(targets))
                 item = {"node": node_index, "mesh": node["mesh"], "position": position,
                         "indices": indices.reshape(-1, 3).astype(np.int64), "targets": targets,
-                        "default_weights": np.array(mesh.get("weights", [0.0] * len(targets)), dtype=np.float64)}
+                        "default_weights": gltf.numbers(default, len(default) if isinstance(default, list) else -1,
+                                                        f"mesh {node['mesh']}'s weights")}
                 if "skin" in node:
-                    if "JOINTS_0" not in attrs or "WEIGHTS_0" not in attrs:
-                        raise InputError(f"{where}: skinned, but has no JOINTS_0/WEIGHTS_0")
-                    joints = [self.gltf.accessor(attrs[f"JOINTS_{k}"]) for k in range(8) if f"JOINTS_{k}" in attrs]
-                    wts = [self.gltf.accessor(attrs[f"WEIGHTS_{k}"]) for k in range(8) if f"WEIGHTS_{k}" in attrs]
-                    item["joints"] = np.concatenate(joints, axis=1)
-                    item["weights"] = np.concatenate(wts, axis=1)
-                    item["skin"] = node["skin"]
+                    item.update(self._skin(node, attrs, len(position), where))
                 prims.append(item)
         if not prims:
             raise InputError(f"{path}: the scene has no mesh")
         return prims
 
+    def _skin(self, node: dict, attrs: dict, num_vertices: int, where: str) -> dict:
+        gltf = self.gltf
+        skin = gltf.item("skins", node["skin"], "skin")
+        joints = skin.get("joints")
+        if not isinstance(joints, list) or not joints:
+            raise InputError(f"{where}: skin {node['skin']} must list its joints")
+        for j in joints:
+            gltf.item("nodes", j, f"skin {node['skin']}'s joint")
+        if "JOINTS_0" not in attrs or "WEIGHTS_0" not in attrs:
+            raise InputError(f"{where}: skinned, but has no JOINTS_0/WEIGHTS_0")
+        ids = [gltf.accessor(attrs[f"JOINTS_{k}"]) for k in range(8) if f"JOINTS_{k}" in attrs]
+        wts = [gltf.accessor(attrs[f"WEIGHTS_{k}"]) for k in range(8) if f"WEIGHTS_{k}" in attrs]
+        if any(a.shape != (num_vertices, 4) for a in ids + wts) or len(ids) != len(wts):
+            raise InputError(f"{where}: JOINTS_n and WEIGHTS_n must be VEC4 pairs, one per vertex")
+        ids, wts = np.concatenate(ids, axis=1), np.concatenate(wts, axis=1)
+        if ids.min() < 0 or ids.max() >= len(joints):
+            raise InputError(f"{where}: JOINTS_0 refers to joint {int(ids.max())}, the skin has {len(joints)}")
+        if "inverseBindMatrices" in skin:
+            ibm = gltf.accessor(skin["inverseBindMatrices"])
+            if ibm.shape != (len(joints), 16):
+                raise InputError(f"{where}: skin {node['skin']}'s inverseBindMatrices must be one MAT4 per joint")
+            ibm = ibm.reshape(-1, 4, 4).transpose(0, 2, 1)
+        else:
+            ibm = np.broadcast_to(np.eye(4), (len(joints), 4, 4))
+        return {"joints": ids, "weights": wts, "skin": node["skin"], "joint_nodes": joints, "ibm": ibm}
+
     def read(self, index: int) -> Mesh:
+        with _gltf_errors(self.gltf.path):
+            return self._read(index)
+
+    def _read(self, index: int) -> Mesh:
         t = float(self.times[index])
         local, node_weights = self.gltf.pose(self.animation, t)
         world = self.gltf.world_matrices(local)
@@ -657,16 +906,7 @@ class GltfSequence(MeshSequence):
                     if wk:
                         v += wk * target
             if "skin" in p:
-                skin = self.gltf.doc["skins"][p["skin"]]
-                joints = skin["joints"]
-                if "inverseBindMatrices" in skin:
-                    ibm = self.gltf.accessor(skin["inverseBindMatrices"]).reshape(-1, 4, 4).transpose(0, 2, 1)
-                else:
-                    ibm = np.broadcast_to(np.eye(4), (len(joints), 4, 4))
-                jm = np.stack([world[j] for j in joints]) @ ibm               # (J, 4, 4)
-                if p["joints"].max() >= len(joints):
-                    raise InputError(f"{self.gltf.path}: JOINTS_0 refers to joint {int(p['joints'].max())}, "
-                                     f"the skin has {len(joints)}")
+                jm = np.stack([world[j] for j in p["joint_nodes"]]) @ p["ibm"]        # (J, 4, 4)
                 blend = np.einsum("vk,vkij->vij", p["weights"], jm[p["joints"]])  # (V, 4, 4)
                 v = np.einsum("vij,vj->vi", blend[:, :3, :3], v) + blend[:, :3, 3]
             else:
@@ -692,25 +932,31 @@ def read_gltf(path: PathLike, fps: Optional[float] = None, animation: Union[int,
     animation : int or str
         The animation (index or name).
     """
-    if fps is not None and not (fps > 0 and np.isfinite(fps)):
+    if fps is not None and not (isinstance(fps, (int, float)) and fps > 0 and np.isfinite(fps)):
         raise InputError(f"fps must be a positive number, got {fps!r}")
     gltf = GltfFile(path)
-    anims = gltf.doc.get("animations", [])
-    if not anims:
-        raise InputError(f"{gltf.path}: has no animation (a static glTF is one frame, not a sequence)")
-    if isinstance(animation, str):
-        names = [a.get("name") for a in anims]
-        if animation not in names:
-            raise InputError(f"{gltf.path}: no animation named {animation!r} (it has {names})")
-        animation = names.index(animation)
-    if not (0 <= int(animation) < len(anims)):
-        raise InputError(f"{gltf.path}: animation {animation} does not exist (it has {len(anims)})")
-    keys = gltf.keyframe_times(int(animation))
-    if len(keys) == 0:
-        raise InputError(f"{gltf.path}: animation {animation} has no keyframes")
-    if fps is None:
-        times = keys
-    else:
-        n = int(np.floor((keys[-1] - keys[0]) * fps + 1e-9)) + 1
-        times = keys[0] + np.arange(n) / fps
-    return GltfSequence(gltf, int(animation), times)
+    with _gltf_errors(gltf.path):
+        anims = gltf.items("animations")
+        if not anims:
+            raise InputError(f"{gltf.path}: has no animation (a static glTF is one frame, not a sequence)")
+        if isinstance(animation, str):
+            names = [a.get("name") if isinstance(a, dict) else None for a in anims]
+            if animation not in names:
+                raise InputError(f"{gltf.path}: no animation named {animation!r} (it has {names})")
+            animation = names.index(animation)
+        if not (_is_int(animation) and 0 <= animation < len(anims)):
+            raise InputError(f"{gltf.path}: animation {animation} does not exist (it has {len(anims)})")
+        gltf.check_animation(animation)
+        keys = gltf.keyframe_times(animation)
+        if len(keys) == 0:
+            raise InputError(f"{gltf.path}: animation {animation} has no keyframes")
+        if fps is None:
+            times = keys
+        else:
+            span = (keys[-1] - keys[0]) * fps
+            if span >= MAX_GLTF_FRAMES:
+                raise InputError(f"{gltf.path}: the animation lasts {keys[-1] - keys[0]:.4g} s: at fps {fps:g} that "
+                                 f"is more than {MAX_GLTF_FRAMES:,} frames")
+            n = int(np.floor(span + 1e-9)) + 1
+            times = keys[0] + np.arange(n) / fps
+        return GltfSequence(gltf, animation, times)

@@ -429,5 +429,5 @@ def load_truth(directory) -> dict:
     path = os.path.join(directory, "truth.npz")
     if not os.path.isfile(path):
         raise InputError(f"{path}: no such file (write it with `rigidseg remesh`)")
-    with np.load(path) as z:
+    with np.load(path, allow_pickle=False) as z:
         return {k: z[k] for k in z.files}

@@ -28,6 +28,7 @@ from __future__ import annotations
 import base64
 import html
 import json
+import re
 from pathlib import Path
 from typing import Dict, Optional, Tuple, Union
 
@@ -135,6 +136,8 @@ def view_data(seg, sequence, truth=None, max_faces: int = MAX_FACES, max_frames:
     if shown[-1] != n - 1 and len(shown) < max_frames:
         shown.append(n - 1)
     ids = sorted({int(c) for lab in seg.labels for c in np.unique(lab)})
+    if len(ids) > 65535:
+        raise InputError(f"{len(ids)} cluster ids: the viewer shows at most 65535")
     palette_index = {c: i for i, c in enumerate(ids)}
     lut_ids = np.array(ids, dtype=np.int64)
     colors = cluster_colors(lut_ids)
@@ -210,11 +213,17 @@ def build_view(seg, sequence, truth=None, max_faces: int = MAX_FACES, max_frames
         The up axis of the initial view.
     """
     data = view_data(seg, sequence, truth=truth, max_faces=max_faces, max_frames=max_frames, up=up, title=title)
-    payload = json.dumps(data, separators=(",", ":")).replace("</", "<\\/")
-    return (_TEMPLATE.replace("__TITLE__", html.escape(str(data["title"])))
-            .replace("__ERRORS_JS__", _ERRORS_JS)
-            .replace("__DATA__", payload)
-            .replace("__VIEWER_JS__", _VIEWER_JS))
+    try:
+        payload = json.dumps(data, separators=(",", ":"), allow_nan=False)
+    except ValueError:
+        raise InputError("the result holds NaN or infinite values, which the page cannot show") from None
+    # no '<', '>' or '&' inside the <script> element: a name such as '<!--<script>' cannot
+    # end or re-open it (JSON.parse reads the \u escapes back)
+    payload = payload.replace("<", "\\u003c").replace(">", "\\u003e").replace("&", "\\u0026")
+    parts = {"TITLE": html.escape(str(data["title"])), "ERRORS_JS": _ERRORS_JS, "DATA": payload,
+             "VIEWER_JS": _VIEWER_JS}
+    # one pass over the template: substituted text is never searched for another token
+    return re.sub(r"__(TITLE|ERRORS_JS|DATA|VIEWER_JS)__", lambda m: parts[m.group(1)], _TEMPLATE)
 
 
 def write_view(seg, sequence, out: Union[str, Path], **options) -> Path:

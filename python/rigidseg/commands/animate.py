@@ -54,16 +54,14 @@ def run(args) -> int:
 
     import numpy as np
 
-    from ..atomic import atomic_dir
+    from ..atomic import atomic_dir, check_output
     from ..errors import InputError
     from ..skinning import make_animation, read_character
     from ..truth import ground_truth
 
     if args.steps < 1:
         raise InputError(f"--steps must be >= 1, got {args.steps}")
-    out = Path(args.out)
-    if out.exists() and not args.overwrite:
-        raise InputError(f"{out}: already exists (use --overwrite to replace it)")
+    out = check_output(args.out, overwrite=args.overwrite)  # before the computation
     character = read_character(args.character)
     anim = make_animation(character, args.poses, rigid=args.rigid, steps=args.steps)
     gt = ground_truth(anim.vertices, anim.transforms, anim.faces, anim.smooth_weights,

@@ -37,15 +37,11 @@ def load_truth(path):
     import numpy as np
 
     from ..errors import InputError
+    from ..io import NpzArchive
 
     path = Path(path)
-    if not path.is_file():
-        raise InputError(f"{path}: no such file")
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            data = {k: z[k] for k in z.files}
-    except (OSError, ValueError) as exc:
-        raise InputError(f"{path}: not a readable .npz file ({exc})") from None
+    with NpzArchive(path) as z:
+        data = {k: z[k] for k in z.files}
     for key in ("global_labels", "tv_labels"):
         if key not in data:
             raise InputError(f"{path}: no '{key}' array (write it with 'rigidseg animate')")
@@ -53,6 +49,13 @@ def load_truth(path):
     if g.ndim != 1 or tv.ndim != 2 or tv.shape[1] != g.shape[0]:
         raise InputError(f"{path}: global_labels must be (vertices,) and tv_labels (frames, vertices), "
                          f"shapes are {g.shape} and {tv.shape}")
+    for key in ("global_labels", "tv_labels", "oracle_global", "oracle_tv"):
+        if key in data and not np.issubdtype(data[key].dtype, np.integer):
+            raise InputError(f"{path}: '{key}' must hold integer labels, dtype is {data[key].dtype}")
+    if "oracle_global" in data and data["oracle_global"].shape != g.shape:
+        raise InputError(f"{path}: oracle_global should have shape {g.shape}, shape is {data['oracle_global'].shape}")
+    if "oracle_tv" in data and data["oracle_tv"].shape != tv.shape:
+        raise InputError(f"{path}: oracle_tv should have shape {tv.shape}, shape is {data['oracle_tv'].shape}")
     return data
 
 
@@ -76,11 +79,13 @@ def run(args) -> int:
 
     import numpy as np
 
-    from ..atomic import atomic_file
+    from ..atomic import atomic_file, check_output
     from ..errors import InputError
     from ..evaluation import score
     from ..segmentation import Segmentation
 
+    if args.json_out:
+        check_output(args.json_out, overwrite=True, folder=False)
     seg = Segmentation.load(args.result)
     truth = load_truth(args.truth)
     idx = _frame_indices(seg.keys, truth, args.truth)

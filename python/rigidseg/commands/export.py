@@ -39,12 +39,18 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
+    from ..atomic import check_output
     from ..errors import InputError
     from ..exports import write_gltf, write_labels, write_motions, write_ply_frames
     from ..segmentation import Segmentation
 
     if not (args.motions or args.labels or args.gltf or args.ply):
         raise InputError("nothing to export: give --motions, --labels, --gltf and/or --ply")
+    for target in (args.motions, args.labels, args.gltf):
+        if target:
+            check_output(target, overwrite=True, folder=False)
+    if args.ply:
+        check_output(args.ply, overwrite=True)
     seg = Segmentation.load(args.result)
     if args.gltf and not (seg.mode == "global" and seg.sequence == "dynamic"):
         raise InputError(f"--gltf needs a global segmentation of a dynamic mesh (rigidseg segment "

@@ -39,9 +39,11 @@ def run(args) -> int:
     import os
     from concurrent.futures import ThreadPoolExecutor
 
+    from ..atomic import check_output, disk_errors
     from ..io import load_sequence
     from ..matching import MatchOptions, iter_matches, save_matches
 
+    check_output(args.out, overwrite=True)  # before the registrations, not after them
     seq = load_sequence(args.input, frames=args.frames)
     opts = MatchOptions(threads=1)
     if args.rigidity_weight is not None:
@@ -56,9 +58,9 @@ def run(args) -> int:
         opts.prediction = args.prediction
     opts.validate()
     workers = args.workers or (os.cpu_count() or 1)
-    with ThreadPoolExecutor(workers) as ex:
+    with disk_errors(), ThreadPoolExecutor(workers) as ex:
         matches = list(iter_matches(seq, opts, executor=ex, ahead=workers))
-    path = save_matches(args.out, matches)
+        path = save_matches(args.out, matches)
     if not args.quiet:
         secs = sum(m.seconds for m in matches)
         print(f"{path}: {len(matches)} pairs, {secs:.1f} s of registration")

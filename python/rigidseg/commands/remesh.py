@@ -29,6 +29,7 @@ def add_parser(sub) -> None:
 def run(args) -> int:
     import numpy as np
 
+    from ..atomic import check_output
     from ..errors import InputError
     from ..io import load_sequence
     from ..remesh import remesh_sequence, save_remeshed
@@ -37,6 +38,7 @@ def run(args) -> int:
         lo, hi = (float(x) for x in args.resolution.split(","))
     except ValueError:
         raise InputError(f"--resolution must be LOW,HIGH, got {args.resolution!r}") from None
+    check_output(args.out, overwrite=True)  # before the re-meshing
     seq = load_sequence(args.input, frames=args.frames)
     frames = [seq.read(i) for i in range(len(seq))]
     faces = frames[0][1]

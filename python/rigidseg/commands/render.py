@@ -56,6 +56,9 @@ def run(args) -> int:
     from ..render import parse_frame_list, render_result
     from ..segmentation import Segmentation
 
+    from ..atomic import check_output
+
+    check_output(args.out, overwrite=True)  # an existing folder is added to
     seg = Segmentation.load(args.result)
     n = len(seg)
     written = []

@@ -100,17 +100,20 @@ def params_from_args(args) -> Params:
 
 
 def run(args) -> int:
+    from pathlib import Path
+
+    from ..atomic import check_output, disk_errors
     from ..errors import InputError
     from ..io import load_sequence
     from ..pipeline import segment
     from .progress import ProgressBar
-    from pathlib import Path
 
     params = params_from_args(args)
-    out = Path(args.out)
-    if out.exists() and not args.overwrite:
-        raise InputError(f"{out}: already exists (use --overwrite to replace it)")
+    out = check_output(args.out, overwrite=args.overwrite)  # before the computation, not after it
     sequence = load_sequence(args.input)
+    source = Path(sequence.source)
+    if source.is_absolute() and (out.resolve() == source or out.resolve() in source.parents):
+        raise InputError(f"{out}: is the input or holds it; the result would replace the input frames")
     if args.matches and args.displacements:
         raise InputError("give either --matches or --displacements, not both")
     match_options = None
@@ -118,10 +121,11 @@ def run(args) -> int:
         from ..matching import MatchOptions
 
         match_options = MatchOptions(prediction=args.prediction)
-    seg = segment(sequence, params=params, progress=ProgressBar(enabled=args.progress),
-                  matches=args.matches, displacements=args.displacements, match_options=match_options)
-    seg.save(out, overwrite=args.overwrite, export_meshes=args.export_meshes,
-             sequence=sequence.select(params.frames))
+    with disk_errors():
+        seg = segment(sequence, params=params, progress=ProgressBar(enabled=args.progress),
+                      matches=args.matches, displacements=args.displacements, match_options=match_options)
+        seg.save(out, overwrite=args.overwrite, export_meshes=args.export_meshes,
+                 sequence=sequence.select(params.frames))
     if not args.quiet:
         counts = seg.num_clusters
         total = sum(seg.timings.values())

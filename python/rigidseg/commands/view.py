@@ -60,20 +60,24 @@ def load_truth_arg(path):
     from ..errors import InputError
 
     try:
-        return np.load(path, allow_pickle=False)
-    except (OSError, ValueError) as exc:
+        labels = np.load(path, allow_pickle=False)
+    except (OSError, ValueError, EOFError) as exc:
         raise InputError(f"{path}: not a readable .npy label array ({exc})") from None
+    if not np.issubdtype(labels.dtype, np.integer):
+        raise InputError(f"{path}: labels must be integers, dtype is {labels.dtype}")
+    return labels
 
 
 def run(args) -> int:
     from pathlib import Path
 
+    from ..atomic import check_output
     from ..segmentation import Segmentation
     from ..view import write_view
 
     seg = Segmentation.load(args.result)
+    out = check_output(Path(args.out) if args.out else Path(args.result) / "view.html", overwrite=True, folder=False)
     sequence = open_frames(seg, args)
-    out = Path(args.out) if args.out else Path(args.result) / "view.html"
     write_view(seg, sequence, out, truth=load_truth_arg(args.truth), max_faces=args.max_faces,
                max_frames=args.max_frames, up=args.up, title=args.title)
     if not args.quiet:
