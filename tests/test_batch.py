@@ -171,6 +171,9 @@ def test_killed_batch_resumes_computing_each_sequence_once(clean, dataset, clust
     proc.send_signal(signal.SIGKILL)
     assert proc.wait() == -signal.SIGKILL
     assert len(_events(out, "done")) < len(GOOD)  # killed mid-way, not after the end
+    # the index the killed batch left lists every sequence, finished or not
+    left = _statuses(read_index(out))
+    assert sorted(left) == sorted(GOOD + list(FAILED)) and set(left.values()) <= {"done", "failed", "pending"}
     index = rigidseg.batch(dataset, out, client=client, progress=False)
     statuses = _statuses(index)
     assert {n: statuses[n] for n in FAILED} == {n: "failed" for n in FAILED}

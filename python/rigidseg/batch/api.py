@@ -24,8 +24,9 @@ from .task import TaskSpec, failed_record, reused_row
 log = logging.getLogger("rigidseg.batch")
 
 PathLike = Union[str, Path]
-#: Seconds between two writes of the index while tasks finish (and once at the end).
-INDEX_INTERVAL = 2.0
+#: Seconds between two writes of the index while tasks finish (and once at the end): the
+#: records are what a rerun trusts, the index only has to follow them closely.
+INDEX_INTERVAL = 5.0
 
 
 def batch(inputs: Union[PathLike, Sequence[PathLike]], out: PathLike, params: Union[None, Params, dict, PathLike] = None,

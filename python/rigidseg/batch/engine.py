@@ -23,8 +23,23 @@ from .layout import Layout
 from .records import read_record, read_running, running_names, write_record
 from .task import TaskSpec, failed_record, one_line
 
-#: Dask settings of the local pool, while it runs.
-LOCAL_POOL_CONFIG = {"distributed.scheduler.allowed-failures": 0, "distributed.deploy.lost-worker-timeout": "600s"}
+#: Dask settings of the local pool, while it runs: the client, not the scheduler, retries a
+#: task whose worker died; a worker being replaced on a loaded machine is waited for, not
+#: abandoned; glibc keeps its adaptive allocation thresholds (Dask's worker environment
+#: sets MALLOC_TRIM_THRESHOLD_, which turns them off: every large array is then a fresh
+#: mmap, 20% more CPU time in page faults on the sample dataset); and the diagnostics
+#: nobody looks at here (the statistical profiler, the event-loop tick and system
+#: monitors, at 10-500 ms) are slowed, which takes an idle process from about 3.5% to
+#: 0.5% of a core.
+LOCAL_POOL_CONFIG = {
+    "distributed.scheduler.allowed-failures": 0,
+    "distributed.deploy.lost-worker-timeout": "600s",
+    "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "2s",
+    "distributed.worker.memory.monitor-interval": "1s",
+}
 #: Resubmissions of a task killed with its worker before it started.
 _MAX_UNSTARTED_RESUBMITS = 3
 _POLL_SECONDS = 0.25
@@ -114,8 +129,6 @@ def open_client(client=None, scheduler: Optional[str] = None, dask_config: Optio
             n = workers or local_cores()
             if n < 1:
                 raise InputError(f"workers must be >= 1, got {n}")
-            # the client resubmits a task once when its worker dies, not the scheduler; a
-            # worker being replaced on a loaded machine is waited for, not abandoned
             stack.enter_context(dask.config.set(LOCAL_POOL_CONFIG))
             cluster = stack.enter_context(distributed.LocalCluster(
                 n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
@@ -189,8 +202,8 @@ def run_specs(client, specs: List[TaskSpec], task: Callable[[TaskSpec], dict], o
         if key in live:
             item = live.pop(key)
             _finish(item, KilledWorker, on_row, fail, submit, layout)
-        _observe_starts(live, layout)
         if timeout is not None:
+            _observe_starts(live, layout)
             _enforce_timeout(client, live, timeout, fail)
 
 

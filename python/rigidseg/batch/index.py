@@ -39,12 +39,20 @@ COLUMNS: Dict[str, str] = {
 
 
 def to_frame(rows: Iterable[dict]):
-    """The rows as a pandas DataFrame with the index's columns and dtypes."""
+    """The rows as a pandas DataFrame with the index's columns and dtypes (built column
+    by column: converting an object frame costs several times more, at every write)."""
+    import numpy as np
     import pandas as pd
 
     rows = list(rows)
-    frame = pd.DataFrame([{c: r.get(c) for c in COLUMNS} for r in rows], columns=list(COLUMNS))
-    return frame.astype(COLUMNS)
+    data = {}
+    for column, dtype in COLUMNS.items():
+        values = [r.get(column) for r in rows]
+        if dtype == "float64":
+            data[column] = np.array([np.nan if v is None else v for v in values], dtype=np.float64)
+        else:
+            data[column] = pd.array(values, dtype=dtype)
+    return pd.DataFrame(data)
 
 
 def write_index(layout: Layout, frame) -> List[Path]:

@@ -47,7 +47,8 @@ SEQUENCES: List[SampleSequence] = [
 CORRUPT = ["broken.anime", "bad-frame.npz"]
 
 
-def write_sample_dataset(folder: Union[str, Path], count: int = 12, corrupt: bool = True) -> Path:
+def write_sample_dataset(folder: Union[str, Path], count: int = 12, corrupt: bool = True,
+                         scale: float = 1.0) -> Path:
     """Write the sample dataset into ``folder`` (created) and return it.
 
     Parameters
@@ -57,6 +58,8 @@ def write_sample_dataset(folder: Union[str, Path], count: int = 12, corrupt: boo
         Sequences in all (at most 12); with ``corrupt`` the last two are the corrupt ones.
     corrupt : bool
         Include the two corrupt takes.
+    scale : float
+        Multiplies every good sequence's vertex count (a benchmark's larger tasks).
 
     Examples
     --------
@@ -72,7 +75,8 @@ def write_sample_dataset(folder: Union[str, Path], count: int = 12, corrupt: boo
     if not 0 <= good <= len(SEQUENCES):
         raise ValueError(f"count must leave 0 to {len(SEQUENCES)} good sequences, got {count}")
     for s in SEQUENCES[:good]:
-        fig = articulated_figure(num_vertices=s.vertices, num_frames=s.frames, seed=s.seed, blend=s.blend)
+        fig = articulated_figure(num_vertices=int(s.vertices * scale), num_frames=s.frames, seed=s.seed,
+                                 blend=s.blend)
         _write(folder / s.path, s.layout, fig.vertices, fig.faces, fig.parts if s.truth else None)
     if corrupt:
         fig = articulated_figure(num_vertices=300, num_frames=8, seed=11)
