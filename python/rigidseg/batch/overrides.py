@@ -3,6 +3,7 @@ values of the right type."""
 from __future__ import annotations
 
 import dataclasses
+import functools
 import typing
 from typing import Any, Tuple
 
@@ -10,7 +11,16 @@ from ..errors import InputError
 from ..params import Params
 
 _FIELDS = {f.name for f in dataclasses.fields(Params)}
-_TYPES = typing.get_type_hints(Params)
+
+
+@functools.lru_cache(maxsize=None)
+def _hints() -> dict:
+    """Params' field types, resolved once, when first needed (not at import)."""
+    try:
+        return typing.get_type_hints(Params)
+    except Exception:  # noqa: BLE001 - an annotation that cannot be resolved: use the defaults' types
+        return {f.name: type(f.default) if f.default not in (None, dataclasses.MISSING) else str
+                for f in dataclasses.fields(Params)}
 
 
 def param_name(where, key: str) -> str:
@@ -24,7 +34,7 @@ def param_name(where, key: str) -> str:
 
 def _kind(name: str) -> Tuple[type, bool]:
     """The field's type without ``Optional``, and whether it may be None."""
-    hint = _TYPES[name]
+    hint = _hints()[name]
     args = typing.get_args(hint)
     inner = [a for a in args if a is not type(None)]
     return (inner[0] if inner else hint), type(None) in args
