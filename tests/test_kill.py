@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import os
 import random
+import shutil
 import signal
 import subprocess
 import sys
@@ -44,7 +45,7 @@ def test_sigkill_at_random_moments_leaves_a_complete_result_or_nothing(tmp_path)
         rng = random.Random(seed)
         fresh = seed % 2 == 1  # odd seeds write a new result, even ones replace the previous
         if fresh and out.exists():
-            subprocess.run(["rm", "-rf", str(out)], check=True)
+            shutil.rmtree(out)
         proc = subprocess.Popen(segment_command(frames, out, not fresh), stdout=subprocess.DEVNULL,
                                 stderr=subprocess.DEVNULL)
         if seed < 10:  # anywhere in the run
