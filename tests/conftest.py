@@ -35,3 +35,29 @@ def shared_data() -> pathlib.Path:
     if not path.is_dir():
         pytest.fail(f"{DATA_ENV}={value!r} is set but is not a folder", pytrace=False)
     return path
+
+
+BLENDER_ENV = "RIGIDSEG_BLENDER"
+
+
+@pytest.fixture(scope="session")
+def blender_python() -> str:
+    """A Python with ``bpy`` (``.venv-blender``, which ``bash dev.sh test`` makes), or a
+    Blender executable, from ``$RIGIDSEG_BLENDER``; exported to the readers through the
+    same variable.
+
+    Skipped with a visible reason when there is none, except under CI (``CI`` set),
+    where a missing Blender is a failure: CI installs it.
+    """
+    value = os.environ.get(BLENDER_ENV)
+    if not value:
+        local = pathlib.Path(__file__).resolve().parents[1] / ".venv-blender" / "bin" / "python"
+        value = str(local) if local.is_file() else ""
+    if not value:
+        message = (f"no Blender: {BLENDER_ENV} is unset and there is no .venv-blender "
+                   "(bash dev.sh blender makes it)")
+        if os.environ.get("CI"):
+            pytest.fail(message, pytrace=False)
+        pytest.skip(message)
+    os.environ[BLENDER_ENV] = value
+    return value

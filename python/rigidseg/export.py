@@ -1,4 +1,4 @@
-"""Writers for users' tools: cluster-coloured PLY meshes."""
+"""Cluster colours (sRGB bytes and linear light), vertex normals, and cluster-coloured PLY meshes."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -22,6 +22,32 @@ def cluster_colors(labels: np.ndarray) -> np.ndarray:
     rgb = _hsv_to_rgb(hue, sat, val)
     rgb[labels < 0] = 0.6
     return np.round(rgb * 255).astype(np.uint8)
+
+
+def srgb_to_linear(srgb: np.ndarray) -> np.ndarray:
+    """sRGB components in [0, 1] to linear light (IEC 61966-2-1), as glTF's ``COLOR_0``
+    and Blender's float colour attributes hold them."""
+    c = np.asarray(srgb, dtype=np.float64)
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+
+
+def linear_colors(labels: np.ndarray) -> np.ndarray:
+    """:func:`cluster_colors` in linear light, float64 ``(V, 3)`` in [0, 1]: the same
+    colour on screen once a viewer applies the sRGB transfer (glTF, USD, Blender)."""
+    return srgb_to_linear(cluster_colors(labels) / 255.0)
+
+
+def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Unit area-weighted vertex normals ``(V, 3)`` (+z where a vertex has no face)."""
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    n = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+    idx = f.T.ravel()
+    out = np.stack([np.bincount(idx, weights=np.tile(n[:, d], 3), minlength=len(v)) for d in range(3)], axis=1)
+    length = np.linalg.norm(out, axis=1)
+    out[length == 0] = (0.0, 0.0, 1.0)
+    length[length == 0] = 1.0
+    return out / length[:, None]
 
 
 def _hsv_to_rgb(h, s, v):

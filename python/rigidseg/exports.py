@@ -17,7 +17,8 @@ labels ``.npy``
 labels JSON (``rigidseg-labels/1``)
     ``{"format", "mode", "frames": [keys], "labels": [[...], ...]}`` one list per frame.
 glTF/GLB
-    The frame-0 mesh coloured by cluster (``COLOR_0``), one joint per cluster at the
+    The frame-0 mesh with vertex normals (``NORMAL``) and coloured by cluster
+    (``COLOR_0``: the palette in linear light, as glTF defines it), one joint per cluster at the
     cluster's centroid, every vertex bound to its cluster with weight 1, and one
     animation whose keyframe ``f`` (time ``f / fps``) puts each joint at the cluster's
     rigid transform from frame 0 (:attr:`Segmentation.global_transforms`). Played back,
@@ -47,7 +48,7 @@ import numpy as np
 
 from .atomic import atomic_file
 from .errors import InputError
-from .export import cluster_colors, write_colored_ply
+from .export import linear_colors, vertex_normals, write_colored_ply
 
 PathLike = Union[str, Path]
 
@@ -155,27 +156,59 @@ def write_ply_frames(seg, sequence, out_dir: PathLike) -> List[Path]:
 # --------------------------------------------------------------------------- glTF
 def matrix_to_quaternion(r: np.ndarray) -> np.ndarray:
     """glTF quaternion ``(x, y, z, w)`` of rotation matrices ``(..., 3, 3)``, w >= 0."""
+    from scipy.spatial.transform import Rotation
+
     r = np.asarray(r, dtype=np.float64)
-    shape = r.shape[:-2]
-    r = r.reshape(-1, 3, 3)
-    q = np.empty((len(r), 4))
-    for i, m in enumerate(r):
-        tr = m[0, 0] + m[1, 1] + m[2, 2]
-        if tr > 0:
-            s = 2.0 * np.sqrt(tr + 1.0)
-            q[i] = [(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, 0.25 * s]
-        elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
-            s = 2.0 * np.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
-            q[i] = [0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s, (m[2, 1] - m[1, 2]) / s]
-        elif m[1, 1] > m[2, 2]:
-            s = 2.0 * np.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
-            q[i] = [(m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s, (m[0, 2] - m[2, 0]) / s]
-        else:
-            s = 2.0 * np.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
-            q[i] = [(m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s, (m[1, 0] - m[0, 1]) / s]
-    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    q = Rotation.from_matrix(r.reshape(-1, 3, 3)).as_quat()  # scalar-last, as glTF
     q[q[:, 3] < 0] *= -1
-    return q.reshape(shape + (4,))
+    return q.reshape(r.shape[:-2] + (4,))
+
+
+def rigid_joint_motion(seg, v0: np.ndarray):
+    """One joint per cluster of a global result, at the cluster's frame-0 centroid, and
+    each joint's motion: the cluster's rigid transform from frame 0 applied to it.
+
+    Returns
+    -------
+    ids : (C,) int64
+        The clusters (``seg.global_cluster_ids``).
+    centroid : (C, 3)
+        Each joint's position at frame 0 (its bind position).
+    joint : (V,) int64
+        Each vertex's joint (vertices on no face: joint 0).
+    translation : (C, frames, 3)
+    rotation : (C, frames, 4)
+        Unit quaternions ``(x, y, z, w)``, consecutive keys in one hemisphere (the
+        shortest interpolation between them).
+    """
+    if seg.mode != "global" or seg.sequence != "dynamic" or seg.global_transforms is None:
+        raise InputError(f"a rigid skeleton needs a global segmentation of a dynamic mesh "
+                         f"(rigidseg segment --mode global); this result is {seg.mode} on a "
+                         f"{seg.sequence} sequence")
+    v0 = np.asarray(v0, dtype=np.float64)
+    labels = np.asarray(seg.labels[0], dtype=np.int64)
+    if labels.shape[0] != v0.shape[0]:
+        raise InputError(f"the first frame has {v0.shape[0]} vertices, the result labels {labels.shape[0]}")
+    ids = np.asarray(seg.global_cluster_ids, dtype=np.int64)
+    T = np.asarray(seg.global_transforms, dtype=np.float64)          # (C, N, 4, 4)
+    C = T.shape[0]
+    bound = labels >= 0
+    if bound.any() and not np.isin(labels[bound], ids).all():
+        raise InputError("the labels hold cluster ids that global_transforms does not have")
+    joint = np.zeros(len(labels), dtype=np.int64)  # vertices on no face: joint 0, so files stay valid
+    order = np.argsort(ids)
+    joint[bound] = order[np.searchsorted(ids[order], labels[bound])]
+    counts = np.bincount(joint[bound], minlength=C).astype(np.float64)
+    centroid = np.stack([np.bincount(joint[bound], weights=v0[bound, d], minlength=C) for d in range(3)], axis=1)
+    centroid /= np.maximum(counts, 1.0)[:, None]
+    # joint world matrix at frame f: T_c(f) @ translate(centroid); its bind matrix is translate(centroid)
+    R = T[:, :, :3, :3]
+    t = T[:, :, :3, 3] + np.einsum("cfij,cj->cfi", R, centroid)
+    quat = matrix_to_quaternion(R)                                   # (C, N, 4)
+    for i in range(1, quat.shape[1]):
+        flip = np.einsum("ck,ck->c", quat[:, i], quat[:, i - 1]) < 0
+        quat[flip, i] *= -1
+    return ids, centroid, joint, t, quat
 
 
 class _GltfBuilder:
@@ -210,45 +243,21 @@ class _GltfBuilder:
 
 def gltf_document(seg, vertices0: np.ndarray, faces: np.ndarray, fps: float = 24.0, name: str = "rigidseg"):
     """The glTF JSON document and its binary buffer (see the module notes)."""
-    if seg.mode != "global" or seg.sequence != "dynamic" or seg.global_transforms is None:
-        raise InputError(f"a rigidly skinned glTF needs a global segmentation of a dynamic mesh "
-                         f"(rigidseg segment --mode global); this result is {seg.mode} on a "
-                         f"{seg.sequence} sequence")
     if not (fps > 0 and np.isfinite(fps)):
         raise InputError(f"fps must be a positive number, got {fps!r}")
+    ids, centroid, joint, t, quat = rigid_joint_motion(seg, vertices0)
     v0 = np.asarray(vertices0, dtype=np.float64)
     labels = np.asarray(seg.labels[0], dtype=np.int64)
-    if labels.shape[0] != v0.shape[0]:
-        raise InputError(f"the first frame has {v0.shape[0]} vertices, the result labels {labels.shape[0]}")
-    ids = np.asarray(seg.global_cluster_ids, dtype=np.int64)
-    T = np.asarray(seg.global_transforms, dtype=np.float64)          # (C, N, 4, 4)
-    C, N = T.shape[:2]
+    C, N = t.shape[:2]
     if C > 65535:
         raise InputError(f"{C} clusters: glTF JOINTS_0 holds at most 65535 joints")
-    index = {int(c): i for i, c in enumerate(ids)}
-    unbound = labels < 0
-    if unbound.any():  # vertices on no face: bind them to joint 0 so the file stays valid
-        labels = labels.copy()
-    joint = np.array([index.get(int(l), 0) for l in labels], dtype=np.int64)
-    if (~unbound).any() and not np.isin(labels[~unbound], ids).all():
-        raise InputError("the labels hold cluster ids that global_transforms does not have")
-    centroid = np.zeros((C, 3))
-    for i in range(C):
-        sel = joint == i
-        if sel.any():
-            centroid[i] = v0[sel].mean(axis=0)
-    # joint world matrix at frame f: T_c(f) @ translate(centroid); inverse bind = translate(-centroid)
-    R = T[:, :, :3, :3]
-    t = T[:, :, :3, 3] + np.einsum("cfij,cj->cfi", R, centroid)
-    quat = matrix_to_quaternion(R)                                   # (C, N, 4)
-    for i in range(1, N):  # keep consecutive keys in the same hemisphere (shortest slerp)
-        flip = np.einsum("ck,ck->c", quat[:, i], quat[:, i - 1]) < 0
-        quat[flip, i] *= -1
 
     b = _GltfBuilder()
-    colors = np.concatenate([cluster_colors(labels), np.full((len(labels), 1), 255, np.uint8)], axis=1)
+    # glTF's COLOR_0 is linear light; the palette is sRGB (as in the PNG and PLY outputs)
+    colors = linear_colors(labels)
     pos = b.add(v0.astype("<f4"), "VEC3", 5126, target=34962, minmax=True)
-    col = b.add(colors.astype(np.uint8), "VEC4", 5121, target=34962, normalized=True)
+    nrm = b.add(vertex_normals(v0, faces).astype("<f4"), "VEC3", 5126, target=34962)
+    col = b.add(colors.astype("<f4"), "VEC3", 5126, target=34962)
     jnt = b.add(np.concatenate([joint[:, None], np.zeros((len(joint), 3), np.int64)], axis=1).astype("<u2"),
                 "VEC4", 5123, target=34962)
     wts = b.add(np.tile(np.array([[1.0, 0.0, 0.0, 0.0]], dtype="<f4"), (len(joint), 1)), "VEC4", 5126, target=34962)
@@ -277,7 +286,7 @@ def gltf_document(seg, vertices0: np.ndarray, faces: np.ndarray, fps: float = 24
         "scenes": [{"nodes": [0, C + 1]}],
         "nodes": nodes,
         "meshes": [{"name": name, "primitives": [{
-            "attributes": {"POSITION": pos, "COLOR_0": col, "JOINTS_0": jnt, "WEIGHTS_0": wts},
+            "attributes": {"POSITION": pos, "NORMAL": nrm, "COLOR_0": col, "JOINTS_0": jnt, "WEIGHTS_0": wts},
             "indices": idx, "mode": 4, "material": 0}]}],
         "materials": [{"name": "clusters", "pbrMetallicRoughness": {"baseColorFactor": [1, 1, 1, 1],
                                                                      "metallicFactor": 0.0, "roughnessFactor": 0.8},

@@ -23,6 +23,10 @@ from .params import parse_frames
 
 MESH_EXTENSIONS = (".obj", ".ply", ".off", ".stl", ".om")
 
+#: What rigidseg reads, as the error for an unknown file type lists it.
+READABLE = ("a folder or glob of .obj/.ply/.off/.stl/.om frames, .npz, .npy, .pc2, .mdd, .gltf/.glb, .anime, "
+            ".usd/.usda/.usdc/.usdz (extra 'usd'), .abc and .fbx (Blender)")
+
 Mesh = Tuple[np.ndarray, np.ndarray]
 
 #: Largest coordinate magnitude accepted: the motion fits square coordinates and sum the
@@ -362,7 +366,10 @@ def _open_path(text: str) -> MeshSequence:
         if not path.exists():
             raise InputError(f"{text}: no such file or folder")
         if path.is_file():
-            raise InputError(f"{text}: is a file; give the folder of frames (or a glob pattern)")
+            if path.name.lower().endswith(MESH_EXTENSIONS):
+                raise InputError(f"{text}: one mesh file is one frame; give the folder of frames (or a glob pattern)")
+            ext = path.suffix.lower() or "(no extension)"
+            raise InputError(f"{text}: unsupported format {ext}; rigidseg reads: {READABLE}")
         paths = [p for p in path.iterdir() if p.is_file() and p.name.lower().endswith(MESH_EXTENSIONS)]
         if not paths:
             raise InputError(f"{text}: the folder holds no mesh file ({', '.join(MESH_EXTENSIONS)})")

@@ -13,6 +13,8 @@ folder of OBJ files reads these too:
 * glTF 2.0 (``.gltf``/``.glb``) whose animation drives morph targets and/or a skin: the
   vertices are evaluated at the animation's keyframe times, or at ``fps`` frames per
   second (all triangle primitives of the default scene, in world space);
+* USD (``.usd/.usda/.usdc/.usdz``) with ``usd-core`` (:mod:`rigidseg.usd`), Alembic
+  (``.abc``) and FBX (``.fbx``) through Blender (:mod:`rigidseg.blender`);
 * trimesh ``Trimesh`` and Open3D ``TriangleMesh`` objects, as a list of frames
   (:func:`from_mesh_objects`).
 
@@ -50,8 +52,9 @@ from .io import (MESH_EXTENSIONS, ArraySequence, Mesh, MeshSequence, NpzArchive,
 PathLike = Union[str, Path]
 FacesLike = Union[None, PathLike, np.ndarray]
 
-#: File extensions handled here (lower case).
-EXTENSIONS = (".npz", ".npy", ".pc2", ".mdd", ".gltf", ".glb", ".anime")
+#: File extensions handled here (lower case); USD needs the ``usd`` extra, Alembic and FBX a Blender.
+EXTENSIONS = (".npz", ".npy", ".pc2", ".mdd", ".gltf", ".glb", ".anime", ".usd", ".usda", ".usdc", ".usdz",
+              ".abc", ".fbx")
 
 
 # --------------------------------------------------------------------------- dispatch
@@ -77,7 +80,8 @@ def dispatch(source, faces: FacesLike = None, fps: Optional[float] = None):
     faces : (F, 3) int array or mesh file path, optional
         Faces for ``.npy``, ``.pc2`` and ``.mdd`` frames.
     fps : float, optional
-        glTF only: sample the animation at this rate instead of at its keyframes.
+        glTF, USD, Alembic, FBX: sample the animation at this rate instead of at its
+        keyframes (glTF) or frames (the others).
     """
     if not handles(source):
         return source
@@ -97,6 +101,14 @@ def dispatch(source, faces: FacesLike = None, fps: Optional[float] = None):
         from .anime import read_anime  # DeformingThings4D
 
         return read_anime(path)
+    if ext in (".usd", ".usda", ".usdc", ".usdz"):
+        from .usd import read_usd
+
+        return read_usd(path, fps=fps)
+    if ext in (".abc", ".fbx"):
+        from .blender import read_blender_file
+
+        return read_blender_file(path, fps=fps)
     return read_gltf(path, fps=fps)
 
 
@@ -746,25 +758,17 @@ def _trs_matrix(t: np.ndarray, q: np.ndarray, s: np.ndarray) -> np.ndarray:
 
 def quat_to_matrix(q: np.ndarray) -> np.ndarray:
     """Rotation matrix of a glTF quaternion ``(x, y, z, w)`` (normalised first)."""
-    x, y, z, w = np.asarray(q, dtype=np.float64) / np.linalg.norm(q)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_quat(np.asarray(q, dtype=np.float64)).as_matrix()
 
 
 def _slerp(a: np.ndarray, b: np.ndarray, s: float) -> np.ndarray:
-    a = a / np.linalg.norm(a)
-    b = b / np.linalg.norm(b)
-    dot = float(np.dot(a, b))
-    if dot < 0:
-        b, dot = -b, -dot
-    if dot > 0.9995:
-        out = a + s * (b - a)
-        return out / np.linalg.norm(out)
-    theta = np.arccos(dot)
-    return (np.sin((1 - s) * theta) * a + np.sin(s * theta) * b) / np.sin(theta)
+    """Spherical interpolation from quaternion ``a`` to ``b`` (``x, y, z, w``), the short way."""
+    from scipy.spatial.transform import Rotation, Slerp
+
+    q = Slerp([0.0, 1.0], Rotation.from_quat(np.stack([a, b])))(s).as_quat()
+    return q if np.dot(q, a) >= 0 else -q
 
 
 class GltfSequence(MeshSequence):
