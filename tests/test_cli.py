@@ -35,9 +35,12 @@ def test_segment_writes_exactly_the_documented_files(frames_dir, tmp_path):
         assert key in summary
     assert summary["frames"] == [f"frame{i}" for i in range(7)]
     assert summary["num_clusters"] == [2] * 7
-    with np.load(out / "labels.npz") as z:
-        assert list(z.files) == summary["frames"] and z["frame3"].dtype == np.int32
+    with np.load(out / "labels.npz") as z:  # global mode: one labelling, stored once, compressed
+        assert list(z.files) == ["global/labels"] and z["global/labels"].dtype == np.int32
+    assert summary["labels_storage"] == "global"
+    assert "column vectors" in summary["conventions"]["vectors"] and "model units" in summary["units"]["residual"]
     seg = rigidseg.Segmentation.load(out)
+    assert all(l is seg.labels[0] for l in seg.labels)  # per-frame access, one array in memory
     assert seg.num_clusters == [2] * 7 and seg.global_transforms.shape == (2, 7, 4, 4)
     assert len(list((out / "meshes").glob("*.ply"))) == 7
     V, _ = rigidseg.read_mesh(out / "meshes" / "frame0.ply")

@@ -173,8 +173,9 @@ def seq_dir(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def result_dir(tmp_path_factory, seq_dir):
+    """A time-varying result: its labels.npz holds one array per frame to damage."""
     out = tmp_path_factory.mktemp("result") / "r"
-    assert cli.main(["segment", str(seq_dir), "--out", str(out), "--mode", "global", "--quiet"]) == 0
+    assert cli.main(["segment", str(seq_dir), "--out", str(out), "--mode", "time-varying", "--quiet"]) == 0
     return out
 
 
@@ -440,7 +441,7 @@ def test_a_write_failing_inside_the_result_leaves_nothing(tmp_path, monkeypatch)
     V, F = boxes(6)
     seg = rigidseg.segment(V, faces=F, mode="global")
 
-    def full(path, arrays):
+    def full(path, arrays, compress=False):
         raise OSError(errno.ENOSPC, "No space left on device")
 
     monkeypatch.setattr(segmentation, "write_npz", full)
@@ -453,7 +454,7 @@ def test_a_write_failing_inside_the_result_leaves_nothing(tmp_path, monkeypatch)
 def test_frame_names_that_are_savez_keywords_are_kept(tmp_path, name):
     V, F = boxes(6)
     folder = frames_folder(tmp_path / "s", V, F, names=["a", "b", name, "d", "e", "f"])
-    seg = rigidseg.segment(rigidseg.load_sequence(folder), mode="global")
+    seg = rigidseg.segment(rigidseg.load_sequence(folder), mode="time-varying")  # labels stored per frame
     seg.save(tmp_path / "r")
     back = rigidseg.Segmentation.load(tmp_path / "r")
     assert name in back.keys and len(back.labels) == 6
@@ -673,7 +674,11 @@ def test_viewer_page_survives_any_frame_name_and_title(tmp_path, name, title):
     from rigidseg import view
 
     assert page.count("<script") == 3 and page.count("</script>") == 3  # errors, data, viewer
-    assert page.count(view._VIEWER_JS) == 1 and page.count(view._ERRORS_JS) == 1
+    from importlib import resources
+
+    web = resources.files(view.__package__).joinpath("web")
+    viewer_js, errors_js = (web.joinpath(n).read_text("utf-8") for n in ("viewer.js", "errors.js"))
+    assert page.count(viewer_js) == 1 and page.count(errors_js) == 1
     data = json.loads(re.search(r'<script id="rigidseg-data" type="application/json">(.*?)</script>', page, re.S).group(1))
     assert name in [f["key"] for f in data["frames"]]
     if title:

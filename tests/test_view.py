@@ -115,3 +115,112 @@ def test_page_renders_in_headless_chromium(results, figure, tmp_path, mode):
     # the mesh canvas shows cluster colours (saturated pixels), not just the page chrome
     saturation = image.max(axis=2) - image.min(axis=2)
     assert (saturation > 60).sum() > 2000
+
+
+# ----------------------------------------------------------------------------- in a live page
+def _browser():
+    from chromium import Browser, find_chromium
+
+    binary = find_chromium()
+    if binary is None:
+        pytest.skip("no Chromium found (Debian: apt-get install chromium): browser test skipped")
+    return Browser(binary)
+
+
+def _page_errors(browser):
+    return browser.evaluate("(window.rigidsegErrors || []).join('; ')")
+
+
+@pytest.mark.parametrize("mode, max_frames", [("global", 5), ("time-varying", 150), ("time-varying", 5)])
+def test_page_decodes_every_frame_exactly(results, tmp_path, mode, max_frames):
+    """The delta and rigid-prediction coding is lossless: the page's 16-bit positions are
+    the quantised input (consecutive frames, strided global frames, strided deltas)."""
+    segs, seq = results
+    data = view_data(segs[mode], seq, max_frames=max_frames)
+    page = write_view(segs[mode], seq, tmp_path / "view.html", max_frames=max_frames)
+    lo, rng = np.array(data["lo"]), np.array(data["range"])
+    codes = {fr["code"] for fr in data["frames"][1:]}
+    assert codes == ({2} if mode == "global" or max_frames == 150 else {1})
+    with _browser() as browser:
+        browser.open(page.resolve().as_uri())
+        browser.wait_ready()
+        assert _page_errors(browser) == ""
+        for i, fr in enumerate(data["frames"]):
+            want = np.round((seq.read(fr["index"])[0] - lo) / (rng / 65535.0)).ravel()
+            got = np.array(browser.evaluate(f"rigidsegViewer.quantised({i})"))
+            np.testing.assert_array_equal(got, want)
+
+
+def test_picking_names_the_cluster_under_the_cursor(results, tmp_path):
+    segs, seq = results
+    seg = segs["time-varying"]
+    page = write_view(seg, seq, tmp_path / "view.html")
+    with _browser() as browser:
+        browser.open(page.resolve().as_uri())
+        browser.wait_ready()
+        browser.evaluate("rigidsegViewer.seek(3)")
+        hit = browser.evaluate("rigidsegViewer.pick(400, 280)")  # the middle of the 800x560 canvas
+        assert hit is not None and hit["frame"] == 3
+        labels = np.asarray(seg.labels[3])
+        assert hit["cluster"] == labels[hit["vertex"]]
+        assert hit["size"] == int((labels == hit["cluster"]).sum())
+        m = seg.motions[3]
+        assert hit["residual"] == pytest.approx(float(m.residual[list(m.cluster_ids).index(hit["cluster"])]))
+        assert browser.evaluate("rigidsegViewer.pick(2, 2)") is None  # the background
+        # the picked vertex is the nearest to the camera along the ray: seen from the other side, another
+        browser.evaluate("rigidsegViewer.camera().yaw += Math.PI")
+        behind = browser.evaluate("rigidsegViewer.pick(400, 280)")
+        assert behind is not None and behind["vertex"] != hit["vertex"]
+
+
+def test_many_series_show_the_selected_cluster_only(figure, tmp_path):
+    """More than 12 residual series: the plot says how to show one, and shows the chosen one."""
+    from rigidseg.params import Params
+    from rigidseg.pipeline import frame_motion
+    from rigidseg.segmentation import FrameMotion, Segmentation
+
+    seq = rigidseg.load_sequence(figure.vertices, faces=figure.faces)
+    labels = (np.arange(figure.vertices.shape[1]) * 20 // figure.vertices.shape[1]).astype(np.int32)
+    N = len(figure.vertices)
+    motions = [frame_motion(figure.vertices[k], figure.vertices[k + 1], labels) for k in range(N - 1)]
+    motions.append(FrameMotion(cluster_ids=np.unique(labels)))
+    seg = Segmentation(keys=list(seq.keys), labels=[labels] * N, num_clusters=[20] * N, motions=motions,
+                       events=[], params=Params(), mode="time-varying", sequence="dynamic")
+    page = write_view(seg, seq, tmp_path / "view.html")
+    with _browser() as browser:
+        browser.open(page.resolve().as_uri())
+        browser.wait_ready()
+        hints = "document.querySelectorAll('.hint')[1].textContent"
+        assert browser.evaluate(hints).startswith("20 clusters: click a cluster")
+        browser.evaluate("rigidsegViewer.select(7)")
+        assert "showing cluster 7" in browser.evaluate(hints)
+
+
+def test_webgl_frame_rate_at_15k_vertices_is_reported(tmp_path, record_property):
+    """200 frames of 15k vertices shown without decimation, played by its slider once per
+    requestAnimationFrame: the frame rate is reported, not asserted (bench/bench_view.py
+    compares it with the canvas renderer's in one run)."""
+    from chromium import PLAY_FPS
+
+    from rigidseg.params import Params
+    from rigidseg.pipeline import _global_motions
+    from rigidseg.segmentation import Segmentation
+
+    fig = articulated_figure(num_vertices=15000, num_frames=200)
+    labels = fig.parts.astype(np.int32)
+    ids, T, motions = _global_motions(lambda k: fig.vertices[k], 200, labels)
+    seg = Segmentation(keys=[f"f{k}" for k in range(200)], labels=[labels] * 200, num_clusters=[10] * 200,
+                       motions=motions, events=[], params=Params(), mode="global", sequence="dynamic",
+                       global_cluster_ids=ids, global_transforms=T)
+    seq = rigidseg.load_sequence(fig.vertices, faces=fig.faces)
+    page = write_view(seg, seq, tmp_path / "view.html", max_faces=10**6, max_frames=10**6)
+    with _browser() as browser:
+        browser.open(page.resolve().as_uri())
+        browser.wait_ready()
+        assert _page_errors(browser) == ""
+        assert browser.evaluate("document.getElementById('slider').max") == "199"
+        fps = float(browser.evaluate(PLAY_FPS.replace("SECONDS", "3")))
+    record_property("webgl_fps_15k", fps)
+    print(f"\nviewer: {fps:.1f} frames/s at {fig.vertices.shape[1]} vertices, {len(fig.faces)} faces, "
+          f"page {page.stat().st_size / 1e6:.2f} MB")
+    assert fps > 0

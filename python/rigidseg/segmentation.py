@@ -6,9 +6,13 @@ import zipfile
 from collections.abc import Sequence as SequenceABC
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Dict, Iterable, List, NamedTuple, Optional, Tuple, Union
+from typing import TYPE_CHECKING, Dict, Iterable, List, NamedTuple, Optional, Tuple, Union
 
 import numpy as np
+
+if TYPE_CHECKING:  # optional extras: only for the annotations
+    import open3d
+    import trimesh
 
 from .atomic import atomic_dir
 from .errors import InputError
@@ -35,6 +39,15 @@ class FrameMotion:
     to_next: Optional[np.ndarray] = None
     residual: Optional[np.ndarray] = None
 
+    def __repr__(self) -> str:
+        ids = np.asarray(self.cluster_ids)
+        shown = ", ".join(str(int(c)) for c in ids[:8]) + (", ..." if len(ids) > 8 else "")
+        if self.to_next is None:
+            return f"FrameMotion(clusters=[{shown}], last frame: no transform to a next one)"
+        r = np.asarray(self.residual, dtype=np.float64)
+        return (f"FrameMotion(clusters=[{shown}], to_next={len(ids)} x 4x4, "
+                f"residual {float(r.min()):.3g}-{float(r.max()):.3g})")
+
 
 class SegmentationFrame(NamedTuple):
     """One frame of a :class:`Segmentation` (``seg[k]``, ``seg.frame(key)``)."""
@@ -44,6 +57,10 @@ class SegmentationFrame(NamedTuple):
     labels: np.ndarray
     num_clusters: int
     motion: FrameMotion
+
+    def __repr__(self) -> str:
+        return (f"SegmentationFrame(index={self.index}, key={self.key!r}, vertices={len(self.labels)}, "
+                f"num_clusters={self.num_clusters}, motion={self.motion!r})")
 
 
 @dataclass
@@ -76,6 +93,9 @@ class Segmentation:
         Seconds per stage.
     source : str
         The input (path or ``"<array>"``).
+    input_options : dict
+        How the input was opened (``mesh``: the faces' mesh file, ``fps``: the sampling
+        rate), so that ``view``, ``render`` and ``export`` open it the same way.
     """
 
     keys: List[str]
@@ -91,6 +111,7 @@ class Segmentation:
     global_transforms: Optional[np.ndarray] = None
     timings: Dict[str, float] = field(default_factory=dict)
     version: str = ""
+    input_options: Dict[str, object] = field(default_factory=dict)
 
     # ------------------------------------------------------------------ access
     def __len__(self) -> int:
@@ -135,7 +156,7 @@ class Segmentation:
 
     __getitem__ = frame
 
-    def to_trimesh(self, frame: Union[int, str] = 0, sequence=None):
+    def to_trimesh(self, frame: Union[int, str] = 0, sequence=None) -> "trimesh.Trimesh":
         """One frame as a ``trimesh.Trimesh`` coloured by cluster.
 
         The colours are :func:`rigidseg.export.cluster_colors` (as in the viewer, the
@@ -163,17 +184,55 @@ class Segmentation:
         except ImportError:
             raise InputError("to_trimesh needs trimesh: pip install 'rigidseg[gltf]'") from None
         from .export import cluster_colors
+
+        f, vertices, faces = self._frame_geometry(frame, sequence)
+        colors = np.concatenate([cluster_colors(f.labels), np.full((len(f.labels), 1), 255, np.uint8)], axis=1)
+        mesh = trimesh.Trimesh(vertices, faces, vertex_colors=colors, process=False)
+        mesh.vertex_attributes["cluster"] = np.asarray(f.labels, dtype=np.int32)
+        return mesh
+
+    def _frame_geometry(self, frame, sequence):
         from .readers import sequence_for_result
 
         f = self.frame(frame)
-        seq = sequence_for_result(self, source=sequence)
+        seq = sequence_for_result(self, source=sequence, faces=self.input_options.get("mesh"),
+                                  fps=self.input_options.get("fps"))
         vertices, faces = seq.read(f.index)
         if vertices.shape[0] != f.labels.shape[0]:
             raise InputError(f"{seq.describe(f.index)}: {vertices.shape[0]} vertices, the result labels "
                              f"{f.labels.shape[0]} (is it the result's input?)")
-        colors = np.concatenate([cluster_colors(f.labels), np.full((len(f.labels), 1), 255, np.uint8)], axis=1)
-        mesh = trimesh.Trimesh(vertices, faces, vertex_colors=colors, process=False)
-        mesh.vertex_attributes["cluster"] = np.asarray(f.labels, dtype=np.int32)
+        return f, vertices, faces
+
+    def to_open3d(self, frame: Union[int, str] = 0, sequence=None) -> "open3d.geometry.TriangleMesh":
+        """One frame as an ``open3d.geometry.TriangleMesh`` coloured by cluster, with
+        vertex normals.
+
+        The colours are :func:`rigidseg.export.cluster_colors` as floats in [0, 1] (Open3D
+        shows vertex colours as sRGB values, as the PNG and PLY outputs do).
+
+        Parameters
+        ----------
+        frame : int or str
+        sequence : MeshSequence or source, optional
+            The frames; default: the input recorded in the result.
+
+        Examples
+        --------
+        >>> import rigidseg                                                # doctest: +SKIP
+        >>> seg = rigidseg.Segmentation.load("result/")                   # doctest: +SKIP
+        >>> import open3d; open3d.visualization.draw_geometries([seg.to_open3d(10)])  # doctest: +SKIP
+        """
+        try:
+            import open3d
+        except ImportError:
+            raise InputError("to_open3d needs Open3D: pip install open3d") from None
+        from .export import cluster_colors
+
+        f, vertices, faces = self._frame_geometry(frame, sequence)
+        mesh = open3d.geometry.TriangleMesh(open3d.utility.Vector3dVector(vertices),
+                                            open3d.utility.Vector3iVector(np.asarray(faces, dtype=np.int32)))
+        mesh.vertex_colors = open3d.utility.Vector3dVector(cluster_colors(f.labels) / 255.0)
+        mesh.compute_vertex_normals()
         return mesh
 
     @property
@@ -195,7 +254,33 @@ class Segmentation:
             "params": self.params.to_dict(),
             "timings": {k: round(float(v), 6) for k, v in self.timings.items()},
             "version": self.version,
+            "input_options": dict(self.input_options),
+            "labels_storage": "global" if self._global_labels() is not None else "per-frame",
+            "units": {
+                "lengths": "model units: the input's coordinates as read, never rescaled",
+                "residual": "mean distance, in model units, between each vertex's position in the next frame "
+                            "and where its cluster's rigid transform puts it",
+                "transforms": "4x4 rigid transforms (rotation and translation, no scale) in model units",
+            },
+            "conventions": {
+                "vectors": "column vectors: x' = T @ [x, y, z, 1]",
+                "to_next": "motions.npz to_next/KEY[c] maps cluster c's vertices from frame k to frame k+1",
+                "from_first": "motions.npz global/transforms[c, k] maps cluster c from frame 0 to frame k "
+                              "(global mode)",
+                "labels": "labels.npz KEY: int32 cluster id per vertex, -1 on no face; global mode stores one "
+                          "array, 'global/labels', for every frame",
+            },
         }
+
+    def _global_labels(self) -> Optional[np.ndarray]:
+        """The one labelling of every frame, for a global result whose frames share it."""
+        if self.mode != "global" or not len(self.labels):
+            return None
+        first = np.asarray(self.labels[0])
+        for lab in self.labels[1:]:
+            if lab is not self.labels[0] and not np.array_equal(lab, first):
+                return None
+        return first
 
     def save(self, out_dir: Union[str, Path], overwrite: bool = False, export_meshes: bool = False,
              sequence=None) -> Path:
@@ -212,7 +297,10 @@ class Segmentation:
         """
         out_dir = Path(out_dir)
         with atomic_dir(out_dir, overwrite=overwrite) as tmp:
-            write_npz(tmp / "labels.npz", ((k, np.asarray(l, dtype=np.int32)) for k, l in zip(self.keys, self.labels)))
+            shared = self._global_labels()
+            labels = ([("global/labels", shared.astype(np.int32))] if shared is not None else
+                      ((k, np.asarray(l, dtype=np.int32)) for k, l in zip(self.keys, self.labels)))
+            write_npz(tmp / "labels.npz", labels, compress=True)
             write_npz(tmp / "motions.npz", self._motion_arrays())
             (tmp / "summary.json").write_text(json.dumps(self.summary(), indent=1))
             if export_meshes:
@@ -259,7 +347,13 @@ class Segmentation:
         keys, num_clusters = _check_summary(summary, where)
         labels = []
         with NpzArchive(out_dir / "labels.npz", "labels.npz file") as z:
+            shared = "global/labels" in z
             for k in keys:
+                if shared:  # a global result's one labelling: every frame's, in memory once
+                    if labels:
+                        labels.append(labels[0])
+                        continue
+                    k = "global/labels"
                 if k not in z:
                     raise InputError(f"{z.path}: frame {k!r} of summary.json has no labels")
                 lab = z[k]
@@ -298,6 +392,7 @@ class Segmentation:
             events=events, params=params, mode=summary["mode"],
             sequence=summary["sequence"], source=summary["input"], global_cluster_ids=gids,
             global_transforms=gT, timings=dict(summary.get("timings", {})), version=str(summary.get("version", "")),
+            input_options=_input_options(summary, where),
         )
 
 
@@ -347,14 +442,25 @@ class LabelStore(SequenceABC):
         return np.frombuffer(self._fh.read(4 * count), dtype=np.int32)
 
 
-def write_npz(path: Union[str, Path], arrays: Iterable[Tuple[str, np.ndarray]]) -> None:
-    """Write ``(name, array)`` pairs as an ``.npz`` archive (what ``np.savez`` writes,
-    without its keyword arguments: any frame name, e.g. ``file`` or ``allow_pickle``, is a
-    member name like any other)."""
-    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_STORED, allowZip64=True) as zf:
+def write_npz(path: Union[str, Path], arrays: Iterable[Tuple[str, np.ndarray]], compress: bool = False) -> None:
+    """Write ``(name, array)`` pairs as an ``.npz`` archive (what ``np.savez`` writes, or
+    ``np.savez_compressed`` with ``compress``, without their keyword arguments: any frame
+    name, e.g. ``file`` or ``allow_pickle``, is a member name like any other)."""
+    method = zipfile.ZIP_DEFLATED if compress else zipfile.ZIP_STORED
+    with zipfile.ZipFile(path, "w", compression=method, allowZip64=True) as zf:
         for name, array in arrays:
             with zf.open(f"{name}.npy", "w", force_zip64=True) as fh:
                 np.lib.format.write_array(fh, np.asanyarray(array), allow_pickle=False)
+
+
+def _input_options(summary: dict, where: Path) -> Dict[str, object]:
+    options = summary.get("input_options", {})
+    ok = isinstance(options, dict) and set(options) <= {"mesh", "fps"}
+    ok = ok and isinstance(options.get("mesh", ""), str)
+    ok = ok and (options.get("fps") is None or (isinstance(options["fps"], (int, float)) and options["fps"] > 0))
+    if not ok:
+        raise InputError(f"{where}: 'input_options' must be a mapping of 'mesh' (a path) and 'fps' (a positive number)")
+    return dict(options)
 
 
 def _check_summary(summary, where: Path) -> Tuple[List[str], List[int]]:

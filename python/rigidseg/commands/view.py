@@ -9,10 +9,13 @@ EXAMPLES = """examples:
   rigidseg view cheb-result/ --truth cheb-2/truth.npz --out cheb.html
   rigidseg view demo-result/ --input demo-frames/
 
-The page needs no network and no server: open it in any browser. It shows every frame
-coloured by cluster (drag to turn, wheel to zoom, click a cluster to highlight it),
-play/pause, a frame slider, the cluster count, a legend, and plots of the clusters over
-time (splits and merges marked), each cluster's residual and, with --truth, the FAE.
+The page needs no network and no server: open it in any browser with WebGL. It shows
+every frame coloured by cluster with smooth shading (drag to turn, shift- or right-drag
+to pan, wheel to zoom, double-click to reset; click a vertex for its cluster's id, size
+and residual, or a legend entry to highlight a cluster), play/pause, a frame slider, the
+cluster count, a legend, and plots of the clusters over time (splits and merges marked),
+each cluster's residual (with more than 12 clusters: the selected one's line) and, with
+--truth, the FAE.
 Meshes above --max-faces are decimated for display and sequences above --max-frames are
 strided; the page says so.
 """
@@ -24,14 +27,17 @@ def add_input_options(p) -> None:
     p.add_argument("--mesh", help="mesh file with the faces of .npy/.pc2/.mdd frames "
                                   "(default: a mesh file of the same stem beside them)")
     p.add_argument("--fps", dest="input_fps", type=float,
-                   help="glTF input: the rate the animation was sampled at when segmented")
+                   help="glTF/USD/Alembic/FBX input: the rate the animation was sampled at when segmented "
+                        "(default: summary.json's)")
 
 
 def open_frames(seg, args):
     """The result's frames, from --input or summary.json's input."""
     from ..readers import sequence_for_result
 
-    return sequence_for_result(seg, source=args.input, faces=args.mesh, fps=args.input_fps)
+    fps = args.input_fps if args.input_fps is not None else seg.input_options.get("fps")
+    faces = args.mesh if args.mesh is not None else seg.input_options.get("mesh")
+    return sequence_for_result(seg, source=args.input, faces=faces, fps=fps)
 
 
 def add_parser(sub) -> None:
@@ -43,7 +49,7 @@ def add_parser(sub) -> None:
     p.add_argument("--out", help="HTML file to write (default: RESULT/view.html)")
     add_input_options(p)
     p.add_argument("--truth", help="truth.npz ('rigidseg animate') or labels .npy: adds the FAE plot")
-    p.add_argument("--max-faces", type=int, default=20000, help="decimate larger meshes for display (default 20000)")
+    p.add_argument("--max-faces", type=int, default=100000, help="decimate larger meshes for display (default 100000)")
     p.add_argument("--max-frames", type=int, default=150, help="stride longer sequences (default 150)")
     p.add_argument("--up", choices=("x", "y", "z"), default="y", help="up axis of the initial view (default y)")
     p.add_argument("--title", help="page title")
