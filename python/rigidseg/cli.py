@@ -10,7 +10,8 @@ from typing import List, Optional
 from .errors import InputError
 
 # Subcommand modules, in the order `rigidseg --help` lists them.
-COMMANDS = ["segment", "demo", "animate", "evaluate", "view", "render", "export", "match", "remesh", "batch"]
+COMMANDS = ["segment", "demo", "animate", "evaluate", "view", "render", "export", "match", "remesh", "batch",
+            "blender-addon"]
 
 
 class _Parser(argparse.ArgumentParser):
@@ -33,7 +34,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"rigidseg {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMANDS:
-        module = importlib.import_module(f".commands.{name}", __package__)
+        module = importlib.import_module(f".commands.{name.replace('-', '_')}", __package__)
         module.add_parser(sub)
     return parser
 

@@ -156,7 +156,7 @@ class Segmentation:
 
     __getitem__ = frame
 
-    def to_trimesh(self, frame: Union[int, str] = 0, sequence=None) -> "trimesh.Trimesh":
+    def to_trimesh(self, frame: Union[int, str] = 0, sequence=None) -> trimesh.Trimesh:
         """One frame as a ``trimesh.Trimesh`` coloured by cluster.
 
         The colours are :func:`rigidseg.export.cluster_colors` (as in the viewer, the
@@ -203,7 +203,7 @@ class Segmentation:
                              f"{f.labels.shape[0]} (is it the result's input?)")
         return f, vertices, faces
 
-    def to_open3d(self, frame: Union[int, str] = 0, sequence=None) -> "open3d.geometry.TriangleMesh":
+    def to_open3d(self, frame: Union[int, str] = 0, sequence=None) -> open3d.geometry.TriangleMesh:
         """One frame as an ``open3d.geometry.TriangleMesh`` coloured by cluster, with
         vertex normals.
 

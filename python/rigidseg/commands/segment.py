@@ -10,6 +10,9 @@ EXAMPLES = """examples:
   rigidseg segment capture/ --out result/
   rigidseg segment 'frames/*.ply' --out result/ --mode global --num-clusters 12
   rigidseg segment capture/ --out again/ --params result/summary.json --overwrite
+  rigidseg segment take.abc --out result/ --mode global          # Alembic, FBX: through Blender
+  rigidseg segment shot.usdc --out result/ --fps 12              # USD: with the usd extra
+  rigidseg segment cache.pc2 --mesh body.obj --out result/
   rigidseg match capture/ --out matches/ && rigidseg segment capture/ --matches matches/ --out result/
 """
 
@@ -64,7 +67,13 @@ def add_parser(sub) -> None:
     p = sub.add_parser("segment", help="segment a mesh sequence into rigid parts",
                        description="Segment a folder (or glob) of mesh frames into rigidly moving parts.",
                        epilog=EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("input", help="folder of OBJ/PLY/OFF/STL frames, or a glob pattern")
+    p.add_argument("input", help="folder of OBJ/PLY/OFF/STL frames, a glob pattern, or one file: .npz, .npy, "
+                                 ".pc2, .mdd, .gltf/.glb, .anime, .usd/.usda/.usdc/.usdz, .abc, .fbx")
+    p.add_argument("--mesh", help="mesh file with the faces of .npy/.pc2/.mdd frames "
+                                  "(default: a mesh file of the same stem beside them)")
+    p.add_argument("--fps", dest="input_fps", type=float,
+                   help="glTF/USD/Alembic/FBX input: sample the animation at this rate "
+                        "(default: its keyframes, or every frame)")
     p.add_argument("--out", required=True, help="result folder (refused if it exists, unless --overwrite)")
     for flag, field, kind, text in FLAGS:
         p.add_argument(flag, dest=field, type=kind, default=None, help=text)
@@ -104,13 +113,13 @@ def run(args) -> int:
 
     from ..atomic import check_output, disk_errors
     from ..errors import InputError
-    from ..io import load_sequence
     from ..pipeline import segment
-    from .progress import ProgressBar
+    from ..progress import ProgressBar
+    from ..readers import open_input
 
     params = params_from_args(args)
     out = check_output(args.out, overwrite=args.overwrite)  # before the computation, not after it
-    sequence = load_sequence(args.input)
+    sequence = open_input(args.input, faces=args.mesh, fps=args.input_fps)
     source = Path(sequence.source)
     if source.is_absolute() and (out.resolve() == source or out.resolve() in source.parents):
         raise InputError(f"{out}: is the input or holds it; the result would replace the input frames")
@@ -121,9 +130,12 @@ def run(args) -> int:
         from ..matching import MatchOptions
 
         match_options = MatchOptions(prediction=args.prediction)
-    with disk_errors():
-        seg = segment(sequence, params=params, progress=ProgressBar(enabled=args.progress),
+    with disk_errors(), ProgressBar(enabled=args.progress) as bar:
+        seg = segment(sequence, params=params, progress=bar,
                       matches=args.matches, displacements=args.displacements, match_options=match_options)
+        # view, render and export open the input the same way
+        seg.input_options = {k: v for k, v in (("mesh", str(Path(args.mesh).resolve()) if args.mesh else None),
+                                               ("fps", args.input_fps)) if v is not None}
         seg.save(out, overwrite=args.overwrite, export_meshes=args.export_meshes,
                  sequence=sequence.select(params.frames))
     if not args.quiet:
