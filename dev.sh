@@ -7,12 +7,15 @@
 #   bash dev.sh test    set up (with chromium for the viewer test), then run every test
 #                       (C++ under ctest, Python with pytest)
 #   bash dev.sh build   set up only
+#   bash dev.sh blender set up, then Blender as a module (bpy, with rigidseg) in .venv-blender
+#                       (Alembic/FBX input, Alembic output, the add-on's test); `test` does it too
 #   bash dev.sh bench   set up (with the bench extra), then run the benchmarks in bench/
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 cd "$ROOT"
 VENV="$ROOT/.venv"
 PY="$VENV/bin/python"
+BLENDER_VENV="$ROOT/.venv-blender"   # bpy pins Python 3.11 and numpy<2: an environment of its own
 export CMAKE_BUILD_PARALLEL_LEVEL="${CMAKE_BUILD_PARALLEL_LEVEL:-2}"
 
 APT_PACKAGES=(g++ libeigen3-dev libflann-dev libopenmesh-dev libspectra-dev liblz4-dev catch2)
@@ -70,19 +73,52 @@ PYEOF
   fi
 }
 
-# Build and install the package (non-editable, so tests run against what users get);
-# skipped when no source file changed since the last install.
+# Build the package's wheel and install it (non-editable, so tests run against what users
+# get); skipped when no source file changed since the last install.
 ensure_build() {
   local stamp="$VENV/.build-stamp" want
   want="$(find CMakeLists.txt pyproject.toml cpp python -type f \( -name '*.cpp' -o -name '*.hpp' -o -name '*.py' \
           -o -name '*.txt' -o -name '*.toml' -o -name '*.in' -o -name '*.typed' -o -name '*.js' -o -name '*.html' \) \
           -print0 | sort -z | xargs -0 sha1sum | sha1sum | cut -c1-40)"
-  if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ] || ! "$PY" -c 'import rigidseg._core' 2>/dev/null; then
+  if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ] || ! "$PY" -c 'import rigidseg._core' 2>/dev/null \
+      || ! ls build/dist/rigidseg-*.whl >/dev/null 2>&1; then
     say "building and installing rigidseg"
-    PATH="$VENV/bin:$PATH" "$PY" -m pip install -q --no-build-isolation --no-deps \
-      -Cbuild-dir=build/wheel "$ROOT"
+    rm -rf build/dist
+    PATH="$VENV/bin:$PATH" "$PY" -m pip wheel -q --no-build-isolation --no-deps \
+      -Cbuild-dir=build/wheel -w build/dist "$ROOT"
+    "$PY" -m pip install -q --no-deps --force-reinstall build/dist/rigidseg-*.whl
     echo "$want" > "$stamp"
   fi
+}
+
+# Blender as a Python module with the same wheel (its _core does not depend on numpy's
+# version), re-installed when the wheel changes.
+ensure_blender() {
+  local stamp="$BLENDER_VENV/.wheel-stamp" want py=""
+  for candidate in python3.11 python3; do
+    if command -v "$candidate" >/dev/null && [ "$("$candidate" -c 'import sys; print(sys.version_info[:2] == (3, 11))')" = True ]; then
+      py="$candidate"; break
+    fi
+  done
+  if [ -z "$py" ]; then
+    say "no Python 3.11 (bpy 5.0 needs it): skipping .venv-blender; the Alembic/FBX/add-on tests skip"
+    return 0
+  fi
+  want="$(sha1sum build/dist/rigidseg-*.whl | cut -c1-40)"
+  if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ] || [ ! -x "$BLENDER_VENV/bin/python" ]; then
+    say "setting up Blender as a module (bpy) in .venv-blender"
+    [ -x "$BLENDER_VENV/bin/python" ] || "$py" -m venv "$BLENDER_VENV"
+    "$BLENDER_VENV/bin/python" -m pip install -q --upgrade pip >/dev/null
+    "$BLENDER_VENV/bin/python" - <<'PYEOF' > "$BLENDER_VENV/.requirements"
+import tomllib
+print("\n".join(tomllib.load(open("pyproject.toml", "rb"))["project"]["optional-dependencies"]["blender"]))
+PYEOF
+    "$BLENDER_VENV/bin/python" -m pip install -q -r "$BLENDER_VENV/.requirements"
+    "$BLENDER_VENV/bin/python" -m pip install -q --force-reinstall --no-deps build/dist/rigidseg-*.whl
+    "$BLENDER_VENV/bin/python" -m pip install -q build/dist/rigidseg-*.whl   # its dependencies
+    echo "$want" > "$stamp"
+  fi
+  export RIGIDSEG_BLENDER="$BLENDER_VENV/bin/python"
 }
 
 setup() {
@@ -109,8 +145,9 @@ run_python_tests() {
 
 case "${1:-}" in
   demo) setup test; shift; "$VENV/bin/rigidseg" demo "$@" ;;
-  test) APT_PACKAGES+=(chromium); setup test; shift; run_cpp_tests; run_python_tests "$@" ;;
+  test) APT_PACKAGES+=(chromium); setup test; ensure_blender; shift; run_cpp_tests; run_python_tests "$@" ;;
   build) setup test ;;
+  blender) setup test; ensure_blender ;;
   bench) setup test,bench; shift; "$PY" "$ROOT/bench/run_all.py" "$@" ;;
-  *) echo "usage: bash dev.sh demo|test|build|bench" >&2; exit 2 ;;
+  *) echo "usage: bash dev.sh demo|test|build|blender|bench" >&2; exit 2 ;;
 esac

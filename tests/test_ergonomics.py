@@ -152,3 +152,14 @@ def test_auto_says_why_it_treats_the_input_as_unconstrained(capsys):
     lines = [l for l in capsys.readouterr().err.splitlines() if "unconstrained" in l]
     assert len(lines) == 1
     assert "treating the input as an unconstrained sequence" in lines[0] and "363 vertices" in lines[0]
+
+
+def test_png_residual_plot_of_many_clusters_colours_the_largest(tmp_path):
+    from rigidseg.plots import HIGHLIGHTED, LEGEND_MAX, highlighted
+
+    few = [np.array([1.0, 2.0])] * LEGEND_MAX
+    assert highlighted(few) == list(range(LEGEND_MAX))
+    many = [np.array([float(i % 7), np.nan]) for i in range(20)] + [np.array([np.nan, np.nan])]
+    chosen = highlighted(many)
+    peaks = sorted(float(i % 7) for i in range(20))
+    assert sorted(many[i][0] for i in chosen) == peaks[-HIGHLIGHTED:]  # the largest peaks; all-NaN never

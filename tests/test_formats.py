@@ -240,6 +240,15 @@ def test_alembic_and_fbx_readers_match_the_obj_folder(blender_files, figure, obj
         assert _same_labels(rigidseg.segment(blender_files / name, mode="global"), ref)
 
 
+def test_alembic_with_topology_changes_is_an_unconstrained_sequence(blender_files, figure):
+    seq = rigidseg.load_sequence(blender_files / "topology.abc")
+    assert len(seq) == len(figure.vertices)
+    counts = [seq.read(k)[0].shape[0] for k in range(len(seq))]
+    assert counts[0] == figure.vertices.shape[1] and counts[-1] < 0.8 * counts[0]  # decimated at the end
+    np.testing.assert_allclose(seq.read(0)[0], figure.vertices[0], atol=2e-5)     # before: the file's mesh
+    np.testing.assert_array_equal(seq.read(0)[1], figure.faces)
+
+
 def _blender_read(blender_python, path, tmp_path):
     """What Blender's own importer plays: every frame's evaluated mesh, in the file's axes."""
     out = tmp_path / f"{Path(path).name}.npz"

@@ -24,6 +24,10 @@ import numpy as np
 from .errors import InputError
 from .export import cluster_colors
 
+#: More residual series than this: grey lines, the HIGHLIGHTED largest in colour.
+LEGEND_MAX = 12
+HIGHLIGHTED = 6
+
 
 def truth_labels(seg, truth) -> np.ndarray:
     """The ground truth of every frame of ``seg``, ``(frames, V)``.
@@ -97,6 +101,15 @@ def plot_data(seg, truth=None) -> Dict[str, object]:
     }
 
 
+def highlighted(series: List[np.ndarray]) -> List[int]:
+    """The residual series drawn in colour with a legend: all of them up to
+    ``LEGEND_MAX``, else the ``HIGHLIGHTED`` with the largest peaks (the others grey)."""
+    if len(series) <= LEGEND_MAX:
+        return list(range(len(series)))
+    peaks = [float(np.nanmax(y)) if np.isfinite(y).any() else -np.inf for y in series]
+    return [int(i) for i in np.argsort(peaks, kind="stable")[::-1][:HIGHLIGHTED]]
+
+
 def _pyplot():
     try:
         import matplotlib
@@ -142,14 +155,20 @@ def save_plots(seg, out_dir: Union[str, Path], truth=None, dpi: int = 120) -> Li
     save(fig, "clusters.png")
 
     fig, ax = plt.subplots(figsize=(7, 3.2), layout="constrained")
-    for cid, series, color in zip(data["residual_ids"], data["residuals"], data["colors"]):
-        y = np.array([np.nan if r is None else r for r in series], dtype=float)
-        ax.plot(frames, y, color=color, lw=1.2, label=f"{cid}")
+    ys = [np.array([np.nan if r is None else r for r in series], dtype=float) for series in data["residuals"]]
+    many = len(ys) > LEGEND_MAX
+    shown = set(highlighted(ys))
+    for i, (cid, y, color) in enumerate(zip(data["residual_ids"], ys, data["colors"])):
+        if i in shown:
+            ax.plot(frames, y, color=color, lw=1.3, label=f"{cid}", zorder=3)
+        else:
+            ax.plot(frames, y, color="#d0d0d0", lw=0.8, zorder=1)
     ax.set_xlabel("frame")
     ax.set_ylabel("residual (model units)")
     ax.set_title("residual rigid error of each cluster (to the next frame)")
-    if 0 < len(data["residual_ids"]) <= 20:
-        ax.legend(title="cluster", fontsize=7, ncol=2, loc="upper right")
+    if ys:
+        title = f"largest {HIGHLIGHTED} of {len(ys)}" if many else "cluster"
+        ax.legend(title=title, fontsize=7, ncol=2, loc="upper right")
     ax.grid(alpha=0.3)
     save(fig, "residuals.png")
 

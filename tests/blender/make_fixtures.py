@@ -3,9 +3,10 @@ FBX): ``python make_fixtures.py IN.npz OUT_DIR``.
 
 IN.npz holds ``vertices`` (frames, V, 3), ``faces``, ``parts`` (V,) and
 ``bone_transforms`` (frames, parts, 4, 4). Writes ``shapes.abc`` and ``shapes.fbx``
-(one shape key per frame, keyed fully on at its frame) and ``skinned.fbx`` (an armature
+(one shape key per frame, keyed fully on at its frame), ``skinned.fbx`` (an armature
 with one bone per part, each vertex weight 1 on its part, keyed with the parts'
-transforms). Blender's exporters are given identity axis and unit conversions where
+transforms) and ``topology.abc`` (the shape-keyed mesh under a Decimate modifier keyed
+from ratio 1 to 0.5: its connectivity changes over time). Blender's exporters are given identity axis and unit conversions where
 they have them, so the files hold the input's coordinates (Alembic is Y-up: the scene
 holds them rotated to Blender's Z-up, and the exporter rotates them back).
 """
@@ -101,6 +102,13 @@ def main(npz, out):
     reset()
     skinned(V, F, parts, T)
     export_fbx(f"{out}/skinned.fbx")
+    reset()
+    ob = shape_keyed(V, F, Y_UP)
+    decimate = ob.modifiers.new("decimate", "DECIMATE")
+    for f, ratio in ((0, 1.0), (len(V) // 2, 1.0), (len(V) - 1, 0.5)):
+        decimate.ratio = ratio
+        decimate.keyframe_insert("ratio", frame=f)
+    bpy.ops.wm.alembic_export(filepath=f"{out}/topology.abc", start=0, end=len(V) - 1)
 
 
 if __name__ == "__main__":
