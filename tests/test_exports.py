@@ -164,3 +164,25 @@ def test_export_command(global_seg, tv_seg, figure, tmp_path):
     assert main(["segment", str(tmp_path / "frames.npz"), "--out", str(tmp_path / "tv"), "--quiet"]) == 0
     assert main(["export", str(tmp_path / "tv"), "--gltf", str(tmp_path / "b.glb")]) == 2
     assert main(["export", str(tmp_path / "tv")]) == 2
+
+
+def test_gltf_colours_are_linear_and_normals_are_smooth(global_seg, seq, figure, tmp_path):
+    """COLOR_0 is linear light (glTF 2.0, 3.7.2.1): the sRGB palette decoded by the
+    standard transfer; NORMAL is one unit vector per vertex, facing as the triangles do."""
+    from rigidseg.export import cluster_colors
+
+    path = write_gltf(global_seg, seq, tmp_path / "a.glb")
+    gltf = pygltflib.GLTF2().load(str(path))
+    blob = gltf.binary_blob()
+    attrs = gltf.meshes[0].primitives[0].attributes
+    color = _accessor(gltf, blob, attrs.COLOR_0)
+    srgb = cluster_colors(global_seg.labels[0]) / 255.0
+    want = np.where(srgb <= 0.04045, srgb / 12.92, ((srgb + 0.055) / 1.055) ** 2.4)  # IEC 61966-2-1
+    np.testing.assert_allclose(color, want, atol=1e-6)
+    assert gltf.accessors[attrs.COLOR_0].componentType == 5126
+    normal = _accessor(gltf, blob, attrs.NORMAL)
+    np.testing.assert_allclose(np.linalg.norm(normal, axis=1)[np.unique(figure.faces)], 1.0, atol=1e-5)
+    v, f = figure.vertices[0], figure.faces
+    face_n = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+    agree = np.einsum("fi,fi->f", face_n, normal[f].mean(axis=1))
+    assert (agree > 0).mean() > 0.99
