@@ -7,6 +7,10 @@ share of vertices more than 3 edge lengths off (a part registered onto another o
 Rows ``rigidseg`` (each pair on its own, ``prediction="none"``) and ``rigidseg-predicted``
 (the same pair with the velocity prediction of a sequence: the start predicted from the
 registration of pair k-1, whose time is not counted, as in a sequence it is already paid).
+Column ``equiv`` (rigidseg rows): the largest change of a registered vertex when the pair
+is rotated, scaled by 1000 and moved first, in model sizes (bounding-box diagonals):
+rounding level for a registration that is a continuous, similarity-equivariant function of
+its input (untimed; ``--no-equivariance`` skips it).
 
     python bench/bench_matching.py --data ../shared/data --pairs 0,10,20,30,40 --out bench_matching.json
     python bench/bench_matching.py --data ../shared/data --pairs 1:47 --repeats 1   # every pair
@@ -15,8 +19,10 @@ import argparse
 import json
 import os
 import time
+from types import SimpleNamespace
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from bench_common import machine_info, write_json
 from rigidseg import _core, remesh
@@ -44,6 +50,7 @@ def main():
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--out", default="bench_matching.json")
     ap.add_argument("--options", default="{}", help="JSON MatchOptions overrides for the rigidseg row")
+    ap.add_argument("--no-equivariance", action="store_true", help="skip the equiv column")
     ap.add_argument("--vertices", type=int, default=0,
                     help="re-mesh every frame around this many vertices (frame k at 1.1x, k+1 at 0.9x); "
                          "0: the original count (~8.5k)")
@@ -66,6 +73,14 @@ def main():
         pass
     errs = {m: [] for m in methods}
     secs = {m: [] for m in methods}
+    equiv = {m: [] for m in methods if m.startswith("rigidseg")}
+    tilt = Rotation.from_euler("xyz", [0.3, -1.1, 2.0]).as_matrix()
+
+    def similar(x):  # rotated, in millimetres, away from the origin
+        return np.ascontiguousarray(x @ tilt.T * 1000.0 + [3e3, -1e3, 2e3])
+
+    def similar_back(y):
+        return (y - [3e3, -1e3, 2e3]) / 1000.0 @ tilt
     if ":" in a.pairs:
         start, stop = (int(x) for x in a.pairs.split(":"))
         pairs = list(range(start, min(stop, len(files) - 1)))
@@ -93,23 +108,31 @@ def main():
                 ts.append(time.perf_counter() - t0)
             secs[name].append(float(np.median(ts)))
             errs[name].append(np.linalg.norm(x - truth, axis=1) / e)
+            if name in equiv and not a.no_equivariance:
+                moved = fn(SimpleNamespace(vertices=similar(A.vertices), faces=A.faces),
+                           SimpleNamespace(vertices=similar(B.vertices), faces=B.faces),
+                           None if predicted is None else similar(predicted))
+                size = float(np.linalg.norm(np.ptp(A.vertices, axis=0)))
+                equiv[name].append(float(np.abs(similar_back(moved) - x).max()) / size)
     rows = {}
     for name in methods:
         d = np.concatenate(errs[name])
         rows[name] = {"median": float(np.median(d)), "p90": float(np.percentile(d, 90)),
                       "lost": float(np.mean(d > 3.0)),
                       "worst_pair_lost": float(max(np.mean(x > 3.0) for x in errs[name])),
-                      "seconds_per_pair": float(np.median(secs[name]))}
+                      "seconds_per_pair": float(np.median(secs[name])),
+                      "equivariance": max(equiv[name]) if equiv.get(name) else None}
     info = {"machine": machine_info(), "pairs": a.pairs, "repeats": a.repeats, "options": options,
             "vertices": a.vertices or "original",
             "omp_num_threads": os.environ.get("OMP_NUM_THREADS")}
     write_json(a.out, {"info": info, "results": rows})
     print(json.dumps(info))
-    print(f"{'method':<19} {'median':>8} {'p90':>8} {'lost %':>7} {'worst %':>8} {'s/pair':>8}"
-          "   (mean edge lengths of frame k+1; lost: > 3 of them, worst: the worst pair's)")
+    print(f"{'method':<19} {'median':>8} {'p90':>8} {'lost %':>7} {'worst %':>8} {'s/pair':>8} {'equiv':>8}"
+          "   (mean edge lengths of frame k+1; lost: > 3 of them, worst: the worst pair's; equiv: model sizes)")
     for name, r in rows.items():
+        eq = f"{r['equivariance']:8.1e}" if r["equivariance"] is not None else f"{'':8}"
         print(f"{name:<19} {r['median']:8.3f} {r['p90']:8.3f} {100 * r['lost']:7.2f} "
-              f"{100 * r['worst_pair_lost']:8.2f} {r['seconds_per_pair']:8.3f}")
+              f"{100 * r['worst_pair_lost']:8.2f} {r['seconds_per_pair']:8.3f} {eq}")
 
 
 if __name__ == "__main__":

@@ -136,7 +136,8 @@ def test_a_wrong_prediction_is_not_kept():
 
 def test_a_registration_in_two_stages_computes_what_one_call_computes():
     """The chain's coarse stage (up to the first non-rigid level) continued by its fine
-    stage from the coarse result equals one registration, with or without a prediction."""
+    stage from the coarse result equals one registration, with or without a prediction
+    (up to rounding: the coarse result goes through the input's units on the way)."""
     import dataclasses
 
     from rigidseg.registration_chain import split_levels
@@ -150,8 +151,11 @@ def test_a_registration_in_two_stages_computes_what_one_call_computes():
         whole = matching._register_job(vs, fs, vt, ft, opts, predicted)
         first = matching._register_job(vs, fs, vt, ft, dict(opts, patch_radii=coarse), predicted, None, True)
         second = matching._register_job(vs, fs, vt, ft, dict(opts, patch_radii=fine), None, first["registered"])
-        np.testing.assert_array_equal(second["registered"], whole["registered"])
-        np.testing.assert_array_equal(second["backward"], whole["backward"])
+        np.testing.assert_allclose(second["registered"], whole["registered"], rtol=0, atol=1e-12)
+        # the same nearest registered vertex, or one as near (registered onto the decoy, the
+        # two ellipsoids' copies of a vertex meet: an exact tie)
+        near = [np.linalg.norm(r["registered"][r["backward"]] - vt, axis=1) for r in (second, whole)]
+        np.testing.assert_allclose(near[0], near[1], rtol=0, atol=1e-12)
         np.testing.assert_array_equal(first["backward"], _core.vertex_maps(first["registered"], vt)[2])
         assert first["used_prediction"] == whole["used_prediction"] == (predicted is not None)
 
@@ -223,6 +227,51 @@ def test_maps_are_complete_valid_indices():
     assert m.forward.min() >= 0 and m.forward.max() < len(vt)
     assert m.backward.min() >= 0 and m.backward.max() < len(vs)
     assert m.displacements.shape == vs.shape
+
+
+@pytest.fixture(scope="module")
+def remeshed_figure_pair():
+    """Two frames of the built-in figure, each re-triangulated on its own (irregular
+    triangles, a few zero-area slivers, exactly tied path lengths on the subdivision grid
+    the re-mesher samples): the input on which the registration used to amplify rounding."""
+    from rigidseg.synthetic import articulated_figure
+
+    fig = articulated_figure(num_vertices=600, num_frames=2, seed=1)
+    frames = [remesh.retriangulate(v, fig.faces, 560 + 25 * k, seed=k, oversample=3)
+              for k, v in enumerate(fig.vertices)]
+    return [(fr.vertices, fr.faces) for fr in frames]
+
+
+@pytest.mark.parametrize("transform", ["axes-permuted", "x1000-moved", "rotated", "x1e-6"])
+def test_match_pair_is_similarity_equivariant_up_to_rounding(remeshed_figure_pair, transform):
+    """An exact transform (axes permuted: only summation orders change) or one exact up to
+    rounding gives the same registration and maps, to 1e-9 of the model's size (measured
+    1e-15; 2.5e-4 to 1.2e-2 while hard thresholds and unit-dependent damping amplified
+    rounding)."""
+    from scipy.spatial.transform import Rotation
+
+    (vs, fs), (vt, ft) = remeshed_figure_pair
+    linear, shift = {
+        "axes-permuted": (np.array([[0.0, 1, 0], [0, 0, 1], [1, 0, 0]]), np.zeros(3)),
+        "x1000-moved": (1000.0 * np.eye(3), np.array([3e4, -1e4, 2e4])),
+        "rotated": (Rotation.from_euler("xyz", [0.3, -1.1, 2.0]).as_matrix(), np.zeros(3)),
+        "x1e-6": (1e-6 * np.eye(3), np.array([1e-5, 2e-5, -3e-5])),
+    }[transform]
+    size = np.linalg.norm(np.ptp(vs, axis=0))
+    opts = matching.MatchOptions(threads=1)
+    ref = matching.match_pair(vs, fs, vt, ft, opts)
+    moved = matching.match_pair(vs @ linear.T + shift, fs, vt @ linear.T + shift, ft, opts)
+    back = (moved.registered - shift) @ np.linalg.inv(linear).T
+    assert np.abs(back - ref.registered).max() < 1e-9 * size
+    np.testing.assert_array_equal(moved.forward, ref.forward)
+    np.testing.assert_array_equal(moved.backward, ref.backward)
+
+
+def test_match_pair_does_not_depend_on_the_thread_count(remeshed_figure_pair):
+    (vs, fs), (vt, ft) = remeshed_figure_pair
+    one = matching.match_pair(vs, fs, vt, ft, matching.MatchOptions(threads=1))
+    two = matching.match_pair(vs, fs, vt, ft, matching.MatchOptions(threads=2))
+    np.testing.assert_array_equal(one.registered, two.registered)  # bit for bit
 
 
 def test_register_rejects_bad_input():

@@ -61,11 +61,9 @@ void bind_register(py::module_& m) {
       .def_readwrite("samples_per_patch", &RegisterOptions::samples_per_patch)
       .def_readwrite("min_samples", &RegisterOptions::min_samples)
       .def_readwrite("last_level_uses_every_vertex", &RegisterOptions::last_level_uses_every_vertex)
-      .def_readwrite("tolerance_edges", &RegisterOptions::tolerance_edges)
       .def_readwrite("damping", &RegisterOptions::damping)
       .def_readwrite("direct_max_patches", &RegisterOptions::direct_max_patches)
       .def_readwrite("cg_iterations", &RegisterOptions::cg_iterations)
-      .def_readwrite("cg_tolerance", &RegisterOptions::cg_tolerance)
       .def_readwrite("blend_sigma", &RegisterOptions::blend_sigma)
       .def_readwrite("threads", &RegisterOptions::threads);
 

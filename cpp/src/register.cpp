@@ -4,8 +4,12 @@
 #include <Eigen/Geometry>
 #include <Eigen/SparseCholesky>
 #include <algorithm>
+#include <array>
 #include <cmath>
+#include <cstdint>
+#include <cstdlib>
 #include <limits>
+#include <memory>
 #include <queue>
 #include <stdexcept>
 #include <string>
@@ -26,6 +30,18 @@ namespace {
 using Matrix6d = Eigen::Matrix<double, 6, 6>;
 using Vector6d = Eigen::Matrix<double, 6, 1>;
 
+/// Geodesic distances are integers in units of this fraction of the mean edge length, so
+/// that the patch decisions (farthest vertex, nearest centre, radius) on meshes with
+/// exactly tied path lengths (regular grids, mirrored parts) do not follow rounding errors.
+constexpr double kGeodesicQuantumEdges = 1.0 / (1 << 20);
+/// A vertex normal's weight is a^2 / (a^2 + tau^2), a its area-weighted length, tau this
+/// fraction of the mean a over the vertices: normals on zero-area slivers are rounding noise.
+constexpr double kNormalReliability = 1e-2;
+/// A pair's weight ramps from 0 to 1 as its query's squared distances to its first and
+/// second nearest points differ by 0 .. this many squared mean edge lengths of the
+/// queried mesh, so that a nearest-neighbour switch at a near tie changes nothing.
+constexpr double kTieGapEdgesSq = 0.1;
+
 Eigen::Matrix3d skew(const Eigen::Vector3d& v) {
   Eigen::Matrix3d s;
   s << 0.0, -v.z(), v.y(), v.z(), 0.0, -v.x(), -v.y(), v.x(), 0.0;
@@ -39,21 +55,87 @@ void check_faces(const Eigen::Ref<const RowMatrixX3i>& faces, Index num_vertices
                                 std::to_string(num_vertices) + ")");
 }
 
+double mean_edge_length(const Eigen::Ref<const RowMatrixX3d>& v, const Eigen::Ref<const RowMatrixX2i>& edges) {
+  double sum = 0.0;
+  for (Index e = 0; e < edges.rows(); ++e) sum += (v.row(edges(e, 0)) - v.row(edges(e, 1))).norm();
+  return edges.rows() > 0 ? sum / static_cast<double>(edges.rows()) : 0.0;
+}
+
 struct MeshStats {
   double mean_edge = 0.0;
   double area = 0.0;
+  Eigen::Vector3d centroid = Eigen::Vector3d::Zero();  ///< of the surface (of the points without faces)
+  /// 2 sqrt(3) times the radius of gyration (of the surface, or of the points without
+  /// faces): the diagonal of the box with the same second moments, which unlike the
+  /// bounding box does not change when the model is rotated
+  double moment_diagonal = 0.0;
 };
 
 MeshStats mesh_stats(const Eigen::Ref<const RowMatrixX3d>& v, const Eigen::Ref<const RowMatrixX3i>& f,
                      const RowMatrixX2i& edges) {
   MeshStats s;
-  for (Index e = 0; e < edges.rows(); ++e) s.mean_edge += (v.row(edges(e, 0)) - v.row(edges(e, 1))).norm();
-  if (edges.rows() > 0) s.mean_edge /= static_cast<double>(edges.rows());
+  s.mean_edge = mean_edge_length(v, edges);
+  const Eigen::Vector3d origin = v.rows() > 0 ? Eigen::Vector3d(v.row(0)) : Eigen::Vector3d::Zero();
+  Eigen::Vector3d first = Eigen::Vector3d::Zero();
+  double second = 0.0;
   for (Index i = 0; i < f.rows(); ++i) {
-    const Eigen::Vector3d a = v.row(f(i, 0)), b = v.row(f(i, 1)), c = v.row(f(i, 2));
-    s.area += 0.5 * (b - a).cross(c - a).norm();
+    const Eigen::Vector3d a = v.row(f(i, 0)).transpose() - origin, b = v.row(f(i, 1)).transpose() - origin,
+                          c = v.row(f(i, 2)).transpose() - origin;
+    const double area = 0.5 * (b - a).cross(c - a).norm();
+    const Eigen::Vector3d m = (a + b + c) / 3.0;
+    s.area += area;
+    first += area * m;
+    // exact integral of |x|^2 over the triangle
+    second += area * (m.squaredNorm() + ((a - m).squaredNorm() + (b - m).squaredNorm() + (c - m).squaredNorm()) / 12.0);
+  }
+  double mass = s.area;
+  if (!(mass > 0.0)) {  // a point cloud: every vertex weighs the same
+    first.setZero();
+    second = 0.0;
+    for (Index i = 0; i < v.rows(); ++i) {
+      const Eigen::Vector3d x = v.row(i).transpose() - origin;
+      first += x;
+      second += x.squaredNorm();
+    }
+    mass = static_cast<double>(v.rows());
+  }
+  s.centroid = origin;
+  if (mass > 0.0) {
+    s.centroid += first / mass;
+    const double r2 = second / mass - (first / mass).squaredNorm();
+    s.moment_diagonal = 2.0 * std::sqrt(3.0 * std::max(r2, 0.0));
   }
   return s;
+}
+
+/// Unit vertex normals and their reliability in [0, 1] (see kNormalReliability).
+struct Normals {
+  RowMatrixX3d unit;               // [#V, 3], zero where undefined
+  Eigen::VectorXd reliability;     // [#V]
+};
+
+Normals reliable_normals(const Eigen::Ref<const RowMatrixX3d>& vertices, const Eigen::Ref<const RowMatrixX3i>& faces) {
+  Normals out;
+  out.unit = RowMatrixX3d::Zero(vertices.rows(), 3);
+  out.reliability = Eigen::VectorXd::Zero(vertices.rows());
+  for (Index f = 0; f < faces.rows(); ++f) {
+    const Eigen::Vector3d a = vertices.row(faces(f, 0)), b = vertices.row(faces(f, 1)),
+                          c = vertices.row(faces(f, 2));
+    const Eigen::Vector3d fn = (b - a).cross(c - a);  // twice the area times the unit normal
+    for (int k = 0; k < 3; ++k) out.unit.row(faces(f, k)) += fn.transpose();
+  }
+  const Eigen::VectorXd len = out.unit.rowwise().norm();
+  // the mean over every vertex (a sum of continuous terms), not over the vertices with a
+  // nonzero normal, whose count jumps when a sliver's rounding error is exactly zero
+  const double mean = len.size() > 0 ? len.sum() / static_cast<double>(len.size()) : 0.0;
+  if (!(mean > 0.0)) return out;
+  const double tau_sq = std::pow(kNormalReliability * mean, 2);
+  for (Index v = 0; v < len.size(); ++v) {
+    if (!(len[v] > 0.0)) continue;
+    out.unit.row(v) /= len[v];
+    out.reliability[v] = len[v] * len[v] / (len[v] * len[v] + tau_sq);
+  }
+  return out;
 }
 
 /// One level of the coarse-to-fine schedule: the patch structure on the source.
@@ -70,14 +152,14 @@ struct Level {
 };
 
 VectorXi geodesic_patches_adj(const Eigen::Ref<const RowMatrixX3d>& vertices, const Adjacency& adj,
-                              double radius, std::vector<Index>* centers_out);
+                              double radius, double quantum, std::vector<Index>* centers_out);
 
 Level build_level(const Eigen::Ref<const RowMatrixX3d>& x, const RowMatrixX2i& edges, const Adjacency& adj,
-                  double radius) {
+                  double radius, double quantum) {
   Level L;
   L.radius = radius;
   std::vector<Index> centers;
-  L.patch = geodesic_patches_adj(x, adj, radius, &centers);
+  L.patch = geodesic_patches_adj(x, adj, radius, quantum, &centers);
   const Index P = static_cast<Index>(centers.size());
   L.num_patches = P;
   L.members.assign(static_cast<size_t>(P), {});
@@ -159,15 +241,19 @@ RowMatrixX3d blend(const Eigen::Ref<const RowMatrixX3d>& x, const Level& L, cons
 }
 
 /// Initialize each patch's transform by the rigid fit of its rest vertices to @p y.
+/// The moments are centred on the patch's rest centroid, so that the rank of a patch of
+/// one or two vertices is decided on its own extent, not on rounding errors of the
+/// coordinates (which would give it a random rotation).
 PatchState fit_patches(const Eigen::Ref<const RowMatrixX3d>& x, const RowMatrixX3d& y, const Level& L) {
   PatchState s;
   s.R.resize(static_cast<size_t>(L.num_patches));
   s.t.resize(static_cast<size_t>(L.num_patches));
 #pragma omp parallel for schedule(dynamic, 8)
   for (Index p = 0; p < L.num_patches; ++p) {
+    const Eigen::Vector3d& o = L.centroid[static_cast<size_t>(p)];
     PairMoments m;
-    for (Index v : L.members[static_cast<size_t>(p)]) m.add(x.row(v).transpose(), y.row(v).transpose());
-    const RigidFit fit = fit_rigid(m);
+    for (Index v : L.members[static_cast<size_t>(p)]) m.add(x.row(v).transpose() - o, y.row(v).transpose() - o);
+    const RigidFit fit = fit_rigid(m, o);
     s.R[static_cast<size_t>(p)] = fit.transform.topLeftCorner<3, 3>();
     s.t[static_cast<size_t>(p)] = fit.transform.topRightCorner<3, 1>();
   }
@@ -188,24 +274,9 @@ std::vector<Index> stride_samples(Index n, Index count) {
   return out;
 }
 
-struct Accumulator {
-  std::vector<Matrix6d> H;
-  std::vector<Vector6d> g;
-  double weight = 0.0;
-  double sq_sum = 0.0;
-  Index accepted = 0;
-  void reset(Index P) {
-    H.assign(static_cast<size_t>(P), Matrix6d::Zero());
-    g.assign(static_cast<size_t>(P), Vector6d::Zero());
-    weight = 0.0;
-    sq_sum = 0.0;
-    accepted = 0;
-  }
-};
-
-/// Add one data pair: predicted point a of patch p (rotation centre gp), target y with
-/// normal n, weight w.
-inline void add_pair(Accumulator& acc, Index p, const Eigen::Vector3d& a, const Eigen::Vector3d& gp,
+/// Add one data pair to a patch's normal equations: predicted point a (rotation centre
+/// gp), target y with normal n, weight w.
+inline void add_pair(Matrix6d& H, Vector6d& g, const Eigen::Vector3d& a, const Eigen::Vector3d& gp,
                      const Eigen::Vector3d& y, const Eigen::Vector3d& n, double w, double w_pp) {
   const Eigen::Vector3d d = a - gp;
   const Eigen::Vector3d e = a - y;
@@ -214,8 +285,6 @@ inline void add_pair(Accumulator& acc, Index p, const Eigen::Vector3d& a, const 
   j.head<3>() = d.cross(n);
   j.tail<3>() = n;
   const double r = n.dot(e);
-  Matrix6d& H = acc.H[static_cast<size_t>(p)];
-  Vector6d& g = acc.g[static_cast<size_t>(p)];
   H.noalias() += w * j * j.transpose();
   g.noalias() += (w * r) * j;
   // point to point: J = [-[d]x, I]
@@ -229,15 +298,52 @@ inline void add_pair(Accumulator& acc, Index p, const Eigen::Vector3d& a, const 
     g.head<3>() += ww * d.cross(e);
     g.tail<3>() += ww * e;
   }
-  acc.weight += w;
+}
+
+/// The two nearest tree points of each query: the nearest's index and squared distance,
+/// and the gap between the second's squared distance and the first's (infinite when the
+/// tree holds one point).
+struct TwoNearest {
+  VectorXi index;
+  Eigen::VectorXd dist_sq, gap_sq;
+};
+
+/// @p sorted holds the queries in the order @p order (row r is query order[r]).
+void two_nearest(const KdTree& tree, const RowMatrixX3d& sorted, const std::vector<Index>& order, TwoNearest& out) {
+  const Index n = sorted.rows();
+  out.index.resize(n);
+  out.dist_sq.resize(n);
+  out.gap_sq.resize(n);
+  const int k = tree.size() >= 2 ? 2 : 1;
+  RowMatrixXi idx;
+  RowMatrixXd d;
+  tree.k_nearest(sorted, k, idx, d);
+  for (Index r = 0; r < n; ++r) {
+    const Index q = order[static_cast<size_t>(r)];
+    out.index[q] = idx(r, 0);
+    out.dist_sq[q] = d(r, 0);
+    out.gap_sq[q] = k == 2 ? d(r, 1) - d(r, 0) : std::numeric_limits<double>::infinity();
+  }
+}
+
+/// Stable counting sort of items by key in [0, num_keys): offsets [num_keys + 1] and the
+/// items of key p at list[offsets[p] .. offsets[p + 1]), in increasing item order.
+void bucket(const std::vector<Index>& key, Index num_keys, std::vector<Index>& offsets, std::vector<Index>& list) {
+  offsets.assign(static_cast<size_t>(num_keys) + 1, 0);
+  for (Index k : key) ++offsets[static_cast<size_t>(k) + 1];
+  for (Index p = 0; p < num_keys; ++p) offsets[static_cast<size_t>(p) + 1] += offsets[static_cast<size_t>(p)];
+  list.resize(key.size());
+  std::vector<Index> next(offsets.begin(), offsets.end() - 1);
+  for (size_t i = 0; i < key.size(); ++i) list[static_cast<size_t>(next[static_cast<size_t>(key[i])]++)] = static_cast<Index>(i);
 }
 
 /// Block-Jacobi preconditioned conjugate gradients on the patch system: diagonal 6x6
 /// blocks @p D, off-diagonal blocks Hoff[k] at (pairs[k].first, pairs[k].second) and
-/// their transposes. Starts from zero; stops after @p max_iter iterations or once the
-/// residual norm drops under @p tol times the right-hand side's.
+/// their transposes. Starts from zero and runs exactly @p iterations iterations (no
+/// tolerance test: the result is a continuous function of the system), stopping earlier
+/// only once the residual is exactly zero.
 Eigen::VectorXd block_pcg(const std::vector<Matrix6d>& D, const std::vector<std::pair<Index, Index>>& pairs,
-                          const std::vector<Matrix6d>& Hoff, const Eigen::VectorXd& b, int max_iter, double tol) {
+                          const std::vector<Matrix6d>& Hoff, const Eigen::VectorXd& b, int iterations) {
   const Index P = static_cast<Index>(D.size());
   std::vector<Eigen::LLT<Matrix6d>> pre(static_cast<size_t>(P));
   for (Index p = 0; p < P; ++p) pre[static_cast<size_t>(p)].compute(D[static_cast<size_t>(p)]);
@@ -252,18 +358,17 @@ Eigen::VectorXd block_pcg(const std::vector<Matrix6d>& D, const std::vector<std:
   auto precondition = [&](const Eigen::VectorXd& r, Eigen::VectorXd& z) {
     for (Index p = 0; p < P; ++p) z.segment<6>(6 * p) = pre[static_cast<size_t>(p)].solve(r.segment<6>(6 * p));
   };
-  Eigen::VectorXd x = Eigen::VectorXd::Zero(b.size()), r = b, z(b.size()), q(b.size()), Ap(b.size());
+  Eigen::VectorXd x = Eigen::VectorXd::Zero(b.size()), r = b, z(b.size()), Ad(b.size());
   precondition(r, z);
   Eigen::VectorXd d = z;
   double rz = r.dot(z);
-  const double stop = tol * b.norm();
-  for (int it = 0; it < max_iter && r.norm() > stop; ++it) {
-    apply(d, Ap);
-    const double dAd = d.dot(Ap);
-    if (!(dAd > 0.0)) break;
+  for (int it = 0; it < iterations; ++it) {
+    apply(d, Ad);
+    const double dAd = d.dot(Ad);
+    if (!(dAd > 0.0) || !(rz > 0.0)) break;  // exactly solved
     const double alpha = rz / dAd;
     x.noalias() += alpha * d;
-    r.noalias() -= alpha * Ap;
+    r.noalias() -= alpha * Ad;
     precondition(r, z);
     const double rz_new = r.dot(z);
     d = z + (rz_new / rz) * d;
@@ -272,45 +377,77 @@ Eigen::VectorXd block_pcg(const std::vector<Matrix6d>& D, const std::vector<std:
   return x;
 }
 
+/// Weight of a pair whose squared distance is @p u times the largest allowed one: 1 up to
+/// u = 1/2, then falling linearly to 0 at u = 1. Flat first: a biweight (1 - u)^2, which
+/// also discounts the long pairs of a fast limb, left parts of limbs behind on gallops.
+inline double distance_weight(double u) {
+  if (!(u < 1.0)) return 0.0;
+  return u <= 0.5 ? 1.0 : 2.0 * (1.0 - u);
+}
+
+/// Weight of a pair whose normals have cosine @p c: 0 at or below @p cos_max, rising
+/// linearly in the cosine to 1 for parallel normals.
+inline double normal_weight(double c, double cos_max) {
+  if (!(c > cos_max)) return 0.0;
+  return std::min(1.0, (c - cos_max) / (1.0 - cos_max));
+}
+
+/// Weight of a pair whose squared distances to the first and second nearest points
+/// differ by @p gap_sq, with @p inv_gap0 = 1 / (kTieGapEdgesSq * edge^2).
+inline double tie_weight(double gap_sq, double inv_gap0) { return std::min(1.0, gap_sq * inv_gap0); }
+
 }  // namespace
 
 namespace {
-/// geodesic_patches on a prebuilt adjacency. The farthest vertex is kept in a lazy
-/// max-heap (stale entries skipped), so the cost is that of the Dijkstra updates.
+/// geodesic_patches on a prebuilt adjacency, with distances in integer multiples of
+/// @p quantum (see kGeodesicQuantumEdges). The farthest vertex is kept in a lazy max-heap
+/// (stale entries skipped), so the cost is that of the Dijkstra updates. Exact ties go to
+/// the larger vertex index (farthest vertex) and to the earlier centre (ownership).
 VectorXi geodesic_patches_adj(const Eigen::Ref<const RowMatrixX3d>& vertices, const Adjacency& adj,
-                              double radius, std::vector<Index>* centers_out) {
+                              double radius, double quantum, std::vector<Index>* centers_out) {
+  using Dist = std::int64_t;
   const Index V = vertices.rows();
-  const double inf = std::numeric_limits<double>::infinity();
-  std::vector<double> dist(static_cast<size_t>(V), inf);
+  const Dist inf = std::numeric_limits<Dist>::max();
+  const double q = quantum > 0.0 ? quantum : 1.0;
+  const double cap = 4.0e18;  // quanta (< 2^62): no path of capped edges overflows
+  const double max_edge = cap / static_cast<double>(std::max<Index>(V, 1));
+  std::vector<Dist> length(adj.neighbors.size());
+  for (Index u = 0; u < V; ++u)
+    for (Index k = adj.offsets[static_cast<size_t>(u)]; k < adj.offsets[static_cast<size_t>(u) + 1]; ++k) {
+      const double len = (vertices.row(u) - vertices.row(adj.neighbors[static_cast<size_t>(k)])).norm() / q;
+      length[static_cast<size_t>(k)] = static_cast<Dist>(std::llround(std::min(len, max_edge)));
+    }
+  const Dist radius_q = radius / q < cap ? static_cast<Dist>(std::floor(radius / q)) : inf;
+  std::vector<Dist> dist(static_cast<size_t>(V), inf);
   VectorXi owner = VectorXi::Constant(V, -1);
   std::vector<Index> centers;
-  using Item = std::pair<double, Index>;
+  using Item = std::pair<Dist, Index>;
   std::priority_queue<Item, std::vector<Item>, std::greater<Item>> heap;  // Dijkstra (min)
   std::priority_queue<Item> far;                                          // farthest (max)
   Index next_unreached = 0;  // unreached vertices (inf) are taken in index order
   while (true) {
     Index best = -1;
-    while (next_unreached < V && std::isfinite(dist[static_cast<size_t>(next_unreached)])) ++next_unreached;
+    while (next_unreached < V && dist[static_cast<size_t>(next_unreached)] != inf) ++next_unreached;
     if (next_unreached < V) {
       best = next_unreached;
     } else {
       while (!far.empty() && far.top().first != dist[static_cast<size_t>(far.top().second)]) far.pop();
-      if (far.empty() || far.top().first <= radius) break;
+      if (far.empty() || far.top().first <= radius_q) break;
       best = far.top().second;
       far.pop();
     }
     const Index pid = static_cast<Index>(centers.size());
     centers.push_back(best);
-    dist[static_cast<size_t>(best)] = 0.0;
+    dist[static_cast<size_t>(best)] = 0;
     owner[best] = pid;
-    heap.emplace(0.0, best);
+    heap.emplace(0, best);
     while (!heap.empty()) {
       const auto [d, u] = heap.top();
       heap.pop();
       if (d > dist[static_cast<size_t>(u)]) continue;
       for (Index k = adj.offsets[static_cast<size_t>(u)]; k < adj.offsets[static_cast<size_t>(u) + 1]; ++k) {
         const Index w = adj.neighbors[static_cast<size_t>(k)];
-        const double nd = d + (vertices.row(u) - vertices.row(w)).norm();
+        const Dist nd = d + length[static_cast<size_t>(k)];
         if (nd < dist[static_cast<size_t>(w)]) {
           dist[static_cast<size_t>(w)] = nd;
           owner[w] = pid;
@@ -345,37 +482,39 @@ RowMatrixX3d vertex_normals(const Eigen::Ref<const RowMatrixX3d>& vertices,
 VectorXi geodesic_patches(const Eigen::Ref<const RowMatrixX3d>& vertices,
                           const Eigen::Ref<const RowMatrixX2i>& edges, double radius,
                           std::vector<Index>* centers_out) {
-  return geodesic_patches_adj(vertices, vertex_adjacency(edges, vertices.rows()), radius, centers_out);
+  const double quantum = mean_edge_length(vertices, edges) * kGeodesicQuantumEdges;
+  return geodesic_patches_adj(vertices, vertex_adjacency(edges, vertices.rows()), radius, quantum, centers_out);
 }
 
-RegisterResult register_meshes(const Eigen::Ref<const RowMatrixX3d>& xs,
+RegisterResult register_meshes(const Eigen::Ref<const RowMatrixX3d>& xs_in,
                                const Eigen::Ref<const RowMatrixX3i>& fs,
-                               const Eigen::Ref<const RowMatrixX3d>& xt,
+                               const Eigen::Ref<const RowMatrixX3d>& xt_in,
                                const Eigen::Ref<const RowMatrixX3i>& ft,
                                const RegisterOptions& opt, const RowMatrixX3d* initial,
                                const RowMatrixX3d* predicted) {
-  if (xs.rows() < 1 || xt.rows() < 1)
+  if (xs_in.rows() < 1 || xt_in.rows() < 1)
     throw std::invalid_argument("register_meshes needs #Vs >= 1 and #Vt >= 1, got " +
-                                std::to_string(xs.rows()) + " and " + std::to_string(xt.rows()));
-  if (!xs.allFinite() || !xt.allFinite())
+                                std::to_string(xs_in.rows()) + " and " + std::to_string(xt_in.rows()));
+  if (!xs_in.allFinite() || !xt_in.allFinite())
     throw std::invalid_argument("register_meshes: vertex coordinates must be finite");
-  check_faces(fs, xs.rows(), "register_meshes: source");
-  check_faces(ft, xt.rows(), "register_meshes: target");
+  check_faces(fs, xs_in.rows(), "register_meshes: source");
+  check_faces(ft, xt_in.rows(), "register_meshes: target");
   if (opt.patch_radii.empty()) throw std::invalid_argument("RegisterOptions.patch_radii must not be empty");
-  if (opt.iterations_per_level < 1 || opt.gauss_newton_steps < 1)
-    throw std::invalid_argument("RegisterOptions: iterations_per_level and gauss_newton_steps must be >= 1");
+  if (opt.iterations_per_level < 1 || opt.gauss_newton_steps < 1 || opt.cg_iterations < 1)
+    throw std::invalid_argument(
+        "RegisterOptions: iterations_per_level, gauss_newton_steps and cg_iterations must be >= 1");
   if (opt.rigidity_weight < 0.0 || opt.point_to_point_weight < 0.0 || opt.target_to_source_weight < 0.0 ||
       !(opt.robust_rigidity >= 0.0))
     throw std::invalid_argument("RegisterOptions: weights must be >= 0");
   if (!(opt.max_normal_angle_deg > 0.0 && opt.max_normal_angle_deg <= 180.0))
     throw std::invalid_argument("RegisterOptions.max_normal_angle_deg must satisfy 0 < angle <= 180");
   if (!(opt.max_distance_factor > 0.0)) throw std::invalid_argument("RegisterOptions.max_distance_factor must be > 0");
-  if (initial != nullptr && (initial->rows() != xs.rows() || !initial->allFinite()))
+  if (initial != nullptr && (initial->rows() != xs_in.rows() || !initial->allFinite()))
     throw std::invalid_argument("register_meshes: initial positions must be finite, one row per source vertex (" +
-                                std::to_string(xs.rows()) + "), got " + std::to_string(initial->rows()));
-  if (predicted != nullptr && (predicted->rows() != xs.rows() || !predicted->allFinite()))
+                                std::to_string(xs_in.rows()) + "), got " + std::to_string(initial->rows()));
+  if (predicted != nullptr && (predicted->rows() != xs_in.rows() || !predicted->allFinite()))
     throw std::invalid_argument("register_meshes: predicted positions must be finite, one row per source vertex (" +
-                                std::to_string(xs.rows()) + "), got " + std::to_string(predicted->rows()));
+                                std::to_string(xs_in.rows()) + "), got " + std::to_string(predicted->rows()));
 
 #ifdef _OPENMP
   const int saved_threads = omp_get_max_threads();
@@ -386,22 +525,44 @@ RegisterResult register_meshes(const Eigen::Ref<const RowMatrixX3d>& xs,
   } restore{saved_threads};
 #endif
 
-  const Index Vs = xs.rows(), Vt = xt.rows();
+  const Index Vs = xs_in.rows(), Vt = xt_in.rows();
   const RowMatrixX2i edges = fs.rows() > 0 ? mesh_edges(fs, Vs) : RowMatrixX2i(0, 2);
+  const RowMatrixX2i target_edges = ft.rows() > 0 ? mesh_edges(ft, Vt) : RowMatrixX2i(0, 2);
+
+  // Everything runs in the source's own frame (centred on its surface centroid, unit
+  // surface area), so the result is similarity-equivariant up to rounding.
+  const MeshStats input_stats = mesh_stats(xs_in, fs, edges);
+  const Eigen::RowVector3d origin = input_stats.centroid.transpose();
+  double unit = input_stats.area > 0.0 ? std::sqrt(input_stats.area) : input_stats.moment_diagonal;
+  if (!(unit > 0.0) || !std::isfinite(unit)) unit = 1.0;
+  const double inv_unit = 1.0 / unit;
+  auto to_frame = [&](const Eigen::Ref<const RowMatrixX3d>& x) {
+    return RowMatrixX3d((x.rowwise() - origin) * inv_unit);
+  };
+  const RowMatrixX3d xs = to_frame(xs_in), xt = to_frame(xt_in);
+  RowMatrixX3d initial_frame, predicted_frame;
+  if (initial != nullptr) initial_frame = to_frame(*initial);
+  if (predicted != nullptr) predicted_frame = to_frame(*predicted);
+
   const MeshStats stats = mesh_stats(xs, fs, edges);
   const Adjacency adjacency = vertex_adjacency(edges, Vs);
-  const Eigen::Vector3d lo = xs.colwise().minCoeff(), hi = xs.colwise().maxCoeff();
-  const double diag = std::max((hi - lo).norm(), 1e-300);
+  const double diag = std::max(stats.moment_diagonal, 1e-300);
   const double edge_len = stats.mean_edge > 0.0 ? stats.mean_edge : diag * 1e-3;
   const double scale = stats.area > 0.0 ? std::sqrt(stats.area) : diag;
+  const double target_mean_edge = mean_edge_length(xt, target_edges);
+  const double target_edge_len = target_mean_edge > 0.0 ? target_mean_edge : edge_len;
+  const double quantum = edge_len * kGeodesicQuantumEdges;
+  // tie ramps: source samples query the target, target samples the predicted source
+  const double inv_gap_target = 1.0 / (kTieGapEdgesSq * target_edge_len * target_edge_len);
+  const double inv_gap_source = 1.0 / (kTieGapEdgesSq * edge_len * edge_len);
 
-  const RowMatrixX3d ns = vertex_normals(xs, fs);
-  const RowMatrixX3d nt = vertex_normals(xt, ft);
+  const Normals ns = reliable_normals(xs, fs);
+  const Normals nt = reliable_normals(xt, ft);
   const KdTree target_tree(xt);
   const double cos_max = std::cos(opt.max_normal_angle_deg * M_PI / 180.0);
 
   RegisterResult result;
-  result.mean_edge_length = stats.mean_edge;
+  result.mean_edge_length = stats.mean_edge * unit;
   const int num_levels = static_cast<int>(opt.patch_radii.size());
   // patch radius of a level; infinite for a rigid level (one patch per component)
   auto level_radius = [&](int lev) {
@@ -420,7 +581,7 @@ RegisterResult register_meshes(const Eigen::Ref<const RowMatrixX3d>& xs,
     s = fit_patches(xs, start, L);
     const Index P = L.num_patches;
     const double level_len = rigid_level ? diag : radius;
-    const double max_dist_sq = std::pow(opt.max_distance_factor * level_len, 2);
+    const double inv_max_dist_sq = 1.0 / std::pow(opt.max_distance_factor * level_len, 2);
     const bool finest = lev == num_levels - 1 && opt.last_level_uses_every_vertex;
     const Index nsamp = std::max(opt.min_samples, opt.samples_per_patch * P);
     const std::vector<Index> src_samples = finest ? stride_samples(Vs, Vs) : stride_samples(Vs, nsamp);
@@ -428,18 +589,35 @@ RegisterResult register_meshes(const Eigen::Ref<const RowMatrixX3d>& xs,
                                                          static_cast<double>(Vt) / static_cast<double>(Vs)));
     const std::vector<Index> tgt_samples =
         opt.target_to_source_weight > 0.0 ? stride_samples(Vt, std::max<Index>(1, tsamp)) : std::vector<Index>();
+    const Index ns_samp = static_cast<Index>(src_samples.size()), nt_samp = static_cast<Index>(tgt_samples.size());
     // The nearest-neighbour queries of both data terms run in the spatial order of the
     // samples (computed once per level: the source samples' order on the undeformed
-    // source, which the deformation barely changes), then the pairs are accumulated in
-    // sample order, as before: the order speeds the queries and changes no result.
-    RowMatrixX3d src_query(static_cast<Index>(src_samples.size()), 3);
-    for (size_t i = 0; i < src_samples.size(); ++i) src_query.row(static_cast<Index>(i)) = xs.row(src_samples[i]);
-    const std::vector<Index> src_order = spatial_order(src_query);
-    RowMatrixX3d tgt_query(static_cast<Index>(tgt_samples.size()), 3);
-    for (size_t i = 0; i < tgt_samples.size(); ++i) tgt_query.row(static_cast<Index>(i)) = xt.row(tgt_samples[i]);
-    const std::vector<Index> tgt_order = spatial_order(tgt_query);
-    VectorXi src_nearest, tgt_nearest;
-    Eigen::VectorXd src_dist_sq, tgt_dist_sq;
+    // source, which the deformation barely changes); the answers do not depend on it.
+    std::vector<Index> src_order, tgt_order;
+    {
+      RowMatrixX3d q(ns_samp, 3);
+      for (Index i = 0; i < ns_samp; ++i) q.row(i) = xs.row(src_samples[static_cast<size_t>(i)]);
+      src_order = spatial_order(q);
+    }
+    RowMatrixX3d tgt_sorted(nt_samp, 3);
+    {
+      RowMatrixX3d q(nt_samp, 3);
+      for (Index i = 0; i < nt_samp; ++i) q.row(i) = xt.row(tgt_samples[static_cast<size_t>(i)]);
+      tgt_order = spatial_order(q);
+      for (Index r = 0; r < nt_samp; ++r) tgt_sorted.row(r) = q.row(tgt_order[static_cast<size_t>(r)]);
+    }
+    // Source samples grouped by patch (fixed for the level): each patch sums its own
+    // pairs in sample order, so the sums do not depend on the thread count.
+    std::vector<Index> src_offsets, src_list;
+    {
+      std::vector<Index> key(static_cast<size_t>(ns_samp));
+      for (Index i = 0; i < ns_samp; ++i) key[static_cast<size_t>(i)] = L.patch[src_samples[static_cast<size_t>(i)]];
+      bucket(key, P, src_offsets, src_list);
+    }
+    std::vector<Index> tgt_offsets, tgt_list;
+    TwoNearest src_nn, tgt_nn;
+    Eigen::VectorXd src_w(ns_samp), tgt_w(nt_samp);
+    RowMatrixX3d src_sorted(ns_samp, 3);
 
     // sparsity pattern: diagonal blocks + neighbouring pairs
     std::vector<Eigen::Triplet<double>> trip;
@@ -447,11 +625,10 @@ RegisterResult register_meshes(const Eigen::Ref<const RowMatrixX3d>& xs,
     Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> solver;
     bool analysed = false;
 
-    int nthreads = 1;
-#ifdef _OPENMP
-    nthreads = omp_get_max_threads();
-#endif
-    std::vector<Accumulator> accs(static_cast<size_t>(nthreads));
+    std::vector<Matrix6d> Hp(static_cast<size_t>(P));
+    std::vector<Vector6d> gp(static_cast<size_t>(P));
+    // per patch: data weight, weighted squared distance and weight of the source pairs
+    std::vector<std::array<double, 3>> sums(static_cast<size_t>(P));
     ls = RegisterLevelStats();
     ls.radius = radius;
     ls.num_patches = P;
@@ -464,15 +641,25 @@ RegisterResult register_meshes(const Eigen::Ref<const RowMatrixX3d>& xs,
       for (Index v = 0; v < Vs; ++v) {
         const size_t p = static_cast<size_t>(L.patch[v]);
         pred.row(v) = (s.R[p] * xs.row(v).transpose() + s.t[p]).transpose();
-        pred_n.row(v) = (s.R[p] * ns.row(v).transpose()).transpose();
+        pred_n.row(v) = (s.R[p] * ns.unit.row(v).transpose()).transpose();
       }
-      std::unique_ptr<KdTree> source_tree;
-      if (!tgt_samples.empty()) {
+      if (nt_samp > 0) {
         // the target samples' nearest predicted source vertices: fixed for the iteration
-        source_tree = std::make_unique<KdTree>(pred);
-        source_tree->nearest(tgt_query, tgt_order, tgt_nearest, tgt_dist_sq);
+        const KdTree source_tree(pred);
+        two_nearest(source_tree, tgt_sorted, tgt_order, tgt_nn);
+#pragma omp parallel for schedule(static)
+        for (Index i = 0; i < nt_samp; ++i) {
+          const Index j = tgt_samples[static_cast<size_t>(i)];
+          const Index v = tgt_nn.index[i];
+          const double c = nt.unit.row(j).dot(pred_n.row(v));
+          tgt_w[i] = opt.target_to_source_weight * nt.reliability[j] * ns.reliability[v] *
+                     distance_weight(tgt_nn.dist_sq[i] * inv_max_dist_sq) * normal_weight(c, cos_max) *
+                     tie_weight(tgt_nn.gap_sq[i], inv_gap_source);
+        }
+        std::vector<Index> key(static_cast<size_t>(nt_samp));
+        for (Index i = 0; i < nt_samp; ++i) key[static_cast<size_t>(i)] = L.patch[tgt_nn.index[i]];
+        bucket(key, P, tgt_offsets, tgt_list);
       }
-      double move = 0.0;
       for (int gn = 0; gn < opt.gauss_newton_steps; ++gn) {
         if (gn > 0) {
 #pragma omp parallel for schedule(static)
@@ -485,66 +672,63 @@ RegisterResult register_meshes(const Eigen::Ref<const RowMatrixX3d>& xs,
         for (Index p = 0; p < P; ++p)
           g_center[static_cast<size_t>(p)] = s.R[static_cast<size_t>(p)] * L.centroid[static_cast<size_t>(p)] +
                                              s.t[static_cast<size_t>(p)];
-        for (auto& a : accs) a.reset(P);
 #pragma omp parallel for schedule(static)
-        for (size_t i = 0; i < src_samples.size(); ++i) src_query.row(static_cast<Index>(i)) = pred.row(src_samples[i]);
-        target_tree.nearest(src_query, src_order, src_nearest, src_dist_sq);
-        // 2. data pairs (correspondences are re-estimated once per ICP iteration; with
-        // several Gauss-Newton steps they are re-used, only the predictions move)
-#pragma omp parallel
-        {
-          int tid = 0;
-#ifdef _OPENMP
-          tid = omp_get_thread_num();
-#endif
-          Accumulator& acc = accs[static_cast<size_t>(tid)];
-#pragma omp for schedule(static)
-          for (size_t i = 0; i < src_samples.size(); ++i) {
-            const Index v = src_samples[i];
-            const Eigen::Vector3d a = pred.row(v).transpose();
-            const double d2 = src_dist_sq[static_cast<Index>(i)];
-            const Index j = src_nearest[static_cast<Index>(i)];
-            if (d2 > max_dist_sq) continue;
-            const Eigen::Vector3d n = nt.row(j).transpose();
-            if (n.dot(pred_n.row(v).transpose()) < cos_max) continue;
-            const Index p = L.patch[v];
-            add_pair(acc, p, a, g_center[static_cast<size_t>(p)], xt.row(j).transpose(), n, 1.0,
-                     opt.point_to_point_weight);
-            acc.sq_sum += d2;
-            acc.accepted += 1;
-          }
-          if (source_tree) {
-#pragma omp for schedule(static)
-            for (size_t i = 0; i < tgt_samples.size(); ++i) {
-              const Index j = tgt_samples[i];
-              const Eigen::Vector3d y = xt.row(j).transpose();
-              const double d2 = tgt_dist_sq[static_cast<Index>(i)];
-              const Index v = tgt_nearest[static_cast<Index>(i)];
-              if (d2 > max_dist_sq) continue;
-              const Eigen::Vector3d n = nt.row(j).transpose();
-              if (n.dot(pred_n.row(v).transpose()) < cos_max) continue;
-              const Index p = L.patch[v];
-              add_pair(acc, p, pred.row(v).transpose(), g_center[static_cast<size_t>(p)], y, n,
-                       opt.target_to_source_weight, opt.point_to_point_weight);
-            }
-          }
+        for (Index r = 0; r < ns_samp; ++r)
+          src_sorted.row(r) = pred.row(src_samples[static_cast<size_t>(src_order[static_cast<size_t>(r)])]);
+        two_nearest(target_tree, src_sorted, src_order, src_nn);
+        // 2. data pairs, each weighted continuously (distance, normals, near ties, normal
+        // reliability): no pair enters or leaves with a jump
+#pragma omp parallel for schedule(static)
+        for (Index i = 0; i < ns_samp; ++i) {
+          const Index v = src_samples[static_cast<size_t>(i)];
+          const Index j = src_nn.index[i];
+          const double c = nt.unit.row(j).dot(pred_n.row(v));
+          src_w[i] = ns.reliability[v] * nt.reliability[j] * distance_weight(src_nn.dist_sq[i] * inv_max_dist_sq) *
+                     normal_weight(c, cos_max) * tie_weight(src_nn.gap_sq[i], inv_gap_target);
         }
-        for (size_t k = 1; k < accs.size(); ++k) {
-          for (Index p = 0; p < P; ++p) {
-            accs[0].H[static_cast<size_t>(p)] += accs[k].H[static_cast<size_t>(p)];
-            accs[0].g[static_cast<size_t>(p)] += accs[k].g[static_cast<size_t>(p)];
-          }
-          accs[0].weight += accs[k].weight;
-          accs[0].sq_sum += accs[k].sq_sum;
-          accs[0].accepted += accs[k].accepted;
-        }
-        Accumulator& A = accs[0];
-        ls.accepted = static_cast<double>(A.accepted) / static_cast<double>(src_samples.size());
-        ls.rms = A.accepted > 0 ? std::sqrt(A.sq_sum / static_cast<double>(A.accepted)) : 0.0;
-        const double wd = A.weight > 0.0 ? 1.0 / A.weight : 0.0;
+#pragma omp parallel for schedule(dynamic, 16)
         for (Index p = 0; p < P; ++p) {
-          A.H[static_cast<size_t>(p)] *= wd;
-          A.g[static_cast<size_t>(p)] *= wd;
+          const size_t q = static_cast<size_t>(p);
+          Matrix6d& Hq = Hp[q];
+          Vector6d& gq = gp[q];
+          Hq.setZero();
+          gq.setZero();
+          double wsum = 0.0, sq = 0.0, wsrc = 0.0;
+          for (Index k = src_offsets[q]; k < src_offsets[q + 1]; ++k) {
+            const Index i = src_list[static_cast<size_t>(k)];
+            const double w = src_w[i];
+            if (!(w > 0.0)) continue;
+            const Index v = src_samples[static_cast<size_t>(i)], j = src_nn.index[i];
+            add_pair(Hq, gq, pred.row(v).transpose(), g_center[q], xt.row(j).transpose(), nt.unit.row(j).transpose(),
+                     w, opt.point_to_point_weight);
+            wsum += w;
+            wsrc += w;
+            sq += w * src_nn.dist_sq[i];
+          }
+          if (nt_samp > 0)
+            for (Index k = tgt_offsets[q]; k < tgt_offsets[q + 1]; ++k) {
+              const Index i = tgt_list[static_cast<size_t>(k)];
+              const double w = tgt_w[i];
+              if (!(w > 0.0)) continue;
+              const Index j = tgt_samples[static_cast<size_t>(i)], v = tgt_nn.index[i];
+              add_pair(Hq, gq, pred.row(v).transpose(), g_center[q], xt.row(j).transpose(),
+                       nt.unit.row(j).transpose(), w, opt.point_to_point_weight);
+              wsum += w;
+            }
+          sums[q] = {wsum, sq, wsrc};
+        }
+        double weight = 0.0, sq_sum = 0.0, src_weight = 0.0;
+        for (Index p = 0; p < P; ++p) {
+          weight += sums[static_cast<size_t>(p)][0];
+          sq_sum += sums[static_cast<size_t>(p)][1];
+          src_weight += sums[static_cast<size_t>(p)][2];
+        }
+        ls.accepted = src_weight / static_cast<double>(ns_samp);
+        ls.rms = src_weight > 0.0 ? std::sqrt(sq_sum / src_weight) : 0.0;
+        const double wd = weight > 0.0 ? 1.0 / weight : 0.0;
+        for (Index p = 0; p < P; ++p) {
+          Hp[static_cast<size_t>(p)] *= wd;
+          gp[static_cast<size_t>(p)] *= wd;
         }
         // 3. rigidity between neighbouring patches (exact via virtual points)
         const double wr = opt.rigidity_weight / L.rigidity_norm;
@@ -557,12 +741,12 @@ RegisterResult register_meshes(const Eigen::Ref<const RowMatrixX3d>& xs,
           std::vector<double> e2(L.pairs.size());
           for (size_t k = 0; k < L.pairs.size(); ++k) {
             const size_t a = static_cast<size_t>(L.pairs[k].first), b = static_cast<size_t>(L.pairs[k].second);
-            double sq = 0.0;
+            double sqd = 0.0;
             for (const Eigen::Vector4d& z : L.virt[k]) {
               const Eigen::Vector3d zx = z.head<3>();
-              sq += ((s.R[a] * zx + s.t[a] * z[3]) - (s.R[b] * zx + s.t[b] * z[3])).squaredNorm();
+              sqd += ((s.R[a] * zx + s.t[a] * z[3]) - (s.R[b] * zx + s.t[b] * z[3])).squaredNorm();
             }
-            e2[k] = sq / static_cast<double>(L.members[a].size() + L.members[b].size());
+            e2[k] = sqd / static_cast<double>(L.members[a].size() + L.members[b].size());
           }
           std::vector<double> sorted = e2;
           std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
@@ -592,26 +776,27 @@ RegisterResult register_meshes(const Eigen::Ref<const RowMatrixX3d>& xs,
             ga.noalias() += Ja.transpose() * e0;
             gb.noalias() += Jb.transpose() * e0;
           }
-          A.H[a] += wk * Haa;
-          A.H[b] += wk * Hbb;
-          A.g[a] += wk * ga;
-          A.g[b] += wk * gb;
+          Hp[a] += wk * Haa;
+          Hp[b] += wk * Hbb;
+          gp[a] += wk * ga;
+          gp[b] += wk * gb;
           Hoff[k] = wk * Hab;
         }
-        // 4. assemble and solve H dx = -g
+        // 4. assemble and solve H dx = -g: sparse LDLT, or a fixed number of conjugate
+        // gradient iterations on the finer levels (no tolerance test, which would jump)
         double mean_diag = 0.0;
-        for (Index p = 0; p < P; ++p) mean_diag += A.H[static_cast<size_t>(p)].diagonal().sum();
+        for (Index p = 0; p < P; ++p) mean_diag += Hp[static_cast<size_t>(p)].diagonal().sum();
         mean_diag /= static_cast<double>(6 * P);
         const double mu = opt.damping * mean_diag + 1e-300;
-        for (Index p = 0; p < P; ++p) A.H[static_cast<size_t>(p)].diagonal().array() += mu;
+        for (Index p = 0; p < P; ++p) Hp[static_cast<size_t>(p)].diagonal().array() += mu;
         Eigen::VectorXd rhs(6 * P);
-        for (Index p = 0; p < P; ++p) rhs.segment<6>(6 * p) = -A.g[static_cast<size_t>(p)];
+        for (Index p = 0; p < P; ++p) rhs.segment<6>(6 * p) = -gp[static_cast<size_t>(p)];
         Eigen::VectorXd dx;
         if (P <= opt.direct_max_patches) {
           trip.clear();
           trip.reserve(static_cast<size_t>(36 * P) + 72 * L.pairs.size());
           for (Index p = 0; p < P; ++p) {
-            const Matrix6d& B = A.H[static_cast<size_t>(p)];
+            const Matrix6d& B = Hp[static_cast<size_t>(p)];
             for (int r = 0; r < 6; ++r)
               for (int c = 0; c < 6; ++c) trip.emplace_back(6 * p + r, 6 * p + c, B(r, c));
           }
@@ -637,9 +822,8 @@ RegisterResult register_meshes(const Eigen::Ref<const RowMatrixX3d>& xs,
           }
           dx = solver.solve(rhs);
         } else {
-          dx = block_pcg(A.H, L.pairs, Hoff, rhs, opt.cg_iterations, opt.cg_tolerance);
+          dx = block_pcg(Hp, L.pairs, Hoff, rhs, opt.cg_iterations);
         }
-        move = 0.0;
         for (Index p = 0; p < P; ++p) {
           const size_t q = static_cast<size_t>(p);
           const Eigen::Vector3d w = dx.segment<3>(6 * p), dt = dx.segment<3>(6 * p + 3);
@@ -648,14 +832,13 @@ RegisterResult register_meshes(const Eigen::Ref<const RowMatrixX3d>& xs,
               angle > 0.0 ? Eigen::AngleAxisd(angle, w / angle).toRotationMatrix() : Eigen::Matrix3d::Identity();
           s.R[q] = dR * s.R[q];
           s.t[q] = dR * (s.t[q] - g_center[q]) + g_center[q] + dt;
-          const double patch_len = rigid_level ? diag : radius;
-          move = std::max(move, dt.norm() + angle * patch_len);
         }
       }
       ls.iterations = it + 1;
       if (!result.converged) break;
-      if (move < opt.tolerance_edges * edge_len) break;
     }
+    ls.radius *= unit;
+    ls.rms *= unit;
     return blend(xs, L, s, opt.blend_sigma * (rigid_level ? diag : radius));
   };
 
@@ -671,21 +854,25 @@ RegisterResult register_meshes(const Eigen::Ref<const RowMatrixX3d>& xs,
     RowMatrixX3d ys(static_cast<Index>(cover_src.size()), 3);
     for (size_t i = 0; i < cover_src.size(); ++i) ys.row(static_cast<Index>(i)) = y.row(cover_src[i]);
     const KdTree tree(ys);
-    double to_target = 0.0, to_source = 0.0;
     const Index ns_cover = ys.rows(), nt_cover = static_cast<Index>(cover_tgt.size());
-#pragma omp parallel for reduction(+ : to_target) schedule(static)
+    Eigen::VectorXd to_target(ns_cover), to_source(nt_cover);
+#pragma omp parallel for schedule(static)
     for (Index i = 0; i < ns_cover; ++i) {
       double d2 = 0.0;
       target_tree.nearest(ys.row(i).transpose(), &d2);
-      to_target += std::sqrt(d2);
+      to_target[i] = std::sqrt(d2);
     }
-#pragma omp parallel for reduction(+ : to_source) schedule(static)
+#pragma omp parallel for schedule(static)
     for (Index i = 0; i < nt_cover; ++i) {
       double d2 = 0.0;
       tree.nearest(xt.row(cover_tgt[static_cast<size_t>(i)]).transpose(), &d2);
-      to_source += std::sqrt(d2);
+      to_source[i] = std::sqrt(d2);
     }
-    return to_target / static_cast<double>(ns_cover) + to_source / static_cast<double>(nt_cover);
+    // summed in index order: the same value for any thread count
+    double a = 0.0, b = 0.0;
+    for (Index i = 0; i < ns_cover; ++i) a += to_target[i];
+    for (Index i = 0; i < nt_cover; ++i) b += to_source[i];
+    return a / static_cast<double>(ns_cover) + b / static_cast<double>(nt_cover);
   };
 
   // The predicted start joins at the first non-rigid level (its rigid levels would fit a
@@ -695,16 +882,18 @@ RegisterResult register_meshes(const Eigen::Ref<const RowMatrixX3d>& xs,
     if (!std::isinf(level_radius(lev))) first_soft = lev;
 
   // blended positions after the previous level (the first level fits its patches to them)
-  RowMatrixX3d current = initial != nullptr ? *initial : RowMatrixX3d(xs);
+  RowMatrixX3d current = initial != nullptr ? initial_frame : xs;
   Level L;
   PatchState s;
   for (int lev = 0; lev < num_levels; ++lev) {
-    L = build_level(xs, edges, adjacency, level_radius(lev));
+    L = build_level(xs, edges, adjacency, level_radius(lev), quantum);
     if (predicted != nullptr && lev == first_soft) {
-      result.start_distance = coverage_distance(current);
-      result.prediction_distance = coverage_distance(*predicted);
-      if (result.prediction_distance <= result.start_distance) {
-        current = *predicted;
+      const double start_distance = coverage_distance(current);
+      const double prediction_distance = coverage_distance(predicted_frame);
+      result.start_distance = start_distance * unit;
+      result.prediction_distance = prediction_distance * unit;
+      if (prediction_distance <= start_distance) {
+        current = predicted_frame;
         result.used_prediction = true;
       }
     }
@@ -714,16 +903,18 @@ RegisterResult register_meshes(const Eigen::Ref<const RowMatrixX3d>& xs,
     if (!result.converged) break;
   }
 
-  result.registered = current;
+  // back to the input's frame: x = unit * x' + origin; T = Tr(origin) S(unit) T' S(1/unit) Tr(-origin)
+  result.registered = (current * unit).rowwise() + origin;
   result.patch_of_vertex = L.patch;
   result.patch_transforms.resize(L.num_patches, 16);
+  const Eigen::Vector3d o = origin.transpose();
   for (Index p = 0; p < L.num_patches; ++p) {
     Eigen::Matrix<double, 4, 4, Eigen::RowMajor> T = Eigen::Matrix<double, 4, 4, Eigen::RowMajor>::Identity();
-    T.topLeftCorner<3, 3>() = s.R[static_cast<size_t>(p)];
-    T.topRightCorner<3, 1>() = s.t[static_cast<size_t>(p)];
+    const Eigen::Matrix3d& R = s.R[static_cast<size_t>(p)];
+    T.topLeftCorner<3, 3>() = R;
+    T.topRightCorner<3, 1>() = unit * s.t[static_cast<size_t>(p)] + o - R * o;
     result.patch_transforms.row(p) = Eigen::Map<const Eigen::Matrix<double, 1, 16>>(T.data());
   }
-  (void)Vt;
   return result;
 }
 

@@ -382,3 +382,117 @@ TEST_CASE("a predicted start keeps a fast part off its neighbour; a wrong one is
   CHECK((wrong.registered - cold.registered).cwiseAbs().maxCoeff() == 0.0);
   CHECK_THROWS_AS(register_meshes(src, f, tgt, f, opt, nullptr, &e), std::invalid_argument);
 }
+
+namespace {
+/// A zero-area needle on every @p every-th face: a vertex at the midpoint of the face's
+/// first edge and a face (a, b, midpoint), whose normal is rounding noise (re-meshers
+/// leave such slivers).
+void add_slivers(int every, RowMatrixX3d& V, RowMatrixX3i& F) {
+  const Index nf = F.rows(), nv = V.rows(), extra = (nf + every - 1) / every;
+  V.conservativeResize(nv + extra, 3);
+  F.conservativeResize(nf + extra, 3);
+  for (Index k = 0; k < extra; ++k) {
+    const Index a = F(k * every, 0), b = F(k * every, 1);
+    V.row(nv + k) = 0.5 * (V.row(a) + V.row(b));
+    F.row(nf + k) << a, b, nv + k;
+  }
+}
+
+/// An elongated ellipsoid bent about the y axis (x > 0 turns by 0.6 x^2 radians) and
+/// moved, sampled with rows shifted by half a step: a non-rigid pair whose finer levels
+/// have work to do.
+void bent_pair(RowMatrixX3d& Vs, RowMatrixX3i& Fs, RowMatrixX3d& Vt, RowMatrixX3i& Ft) {
+  const Eigen::RowVector3d axes(1.0, 0.45, 0.3);
+  sphere(24, 48, 1.0, Eigen::Vector3d::Zero(), 0.0, Vs, Fs);
+  sphere(22, 44, 1.0, Eigen::Vector3d::Zero(), 1.0, Vt, Ft);
+  Vs = Vs.array().rowwise() * axes.array();
+  Vt = Vt.array().rowwise() * axes.array();
+  for (Index v = 0; v < Vt.rows(); ++v) {
+    const double x = Vt(v, 0), z = Vt(v, 2), a = 0.6 * std::pow(std::max(x, 0.0), 2);
+    Vt.row(v) << std::cos(a) * x - std::sin(a) * z + 0.03, Vt(v, 1) - 0.02, std::sin(a) * x + std::cos(a) * z + 0.01;
+  }
+  add_slivers(31, Vs, Fs);
+  add_slivers(32, Vt, Ft);
+}
+}  // namespace
+
+TEST_CASE("the registration is similarity-equivariant up to rounding", "[register]") {
+  // Permuting the axes changes only summation orders, x1000 and a rotation only rounding:
+  // a registration that amplified rounding (hard rejections, early stops, noise normals of
+  // slivers, unit-dependent damping) differed here by 1e-3 to 1e-2 of the model's size.
+  RowMatrixX3d Vs, Vt;
+  RowMatrixX3i Fs, Ft;
+  bent_pair(Vs, Fs, Vt, Ft);
+  RegisterOptions opt;
+  opt.threads = 1;
+  const RegisterResult ref = register_meshes(Vs, Fs, Vt, Ft, opt);
+  REQUIRE(ref.converged);
+  REQUIRE(ref.levels.back().num_patches > 100);
+  Eigen::Matrix3d perm;
+  perm << 0, 1, 0, 0, 0, 1, 1, 0, 0;
+  const Eigen::Matrix3d tilt = (Eigen::AngleAxisd(2.0, Eigen::Vector3d::UnitZ()) *
+                                Eigen::AngleAxisd(-1.1, Eigen::Vector3d::UnitY()) *
+                                Eigen::AngleAxisd(0.3, Eigen::Vector3d::UnitX()))
+                                   .toRotationMatrix();
+  struct Case {
+    const char* name;
+    Eigen::Matrix3d linear;
+    Eigen::Vector3d shift;
+  };
+  const Case cases[] = {{"axes permuted", perm, Eigen::Vector3d::Zero()},
+                        {"x1000, moved", 1000.0 * Eigen::Matrix3d::Identity(), Eigen::Vector3d(3e3, -1e3, 2e3)},
+                        {"rotated", tilt, Eigen::Vector3d::Zero()}};
+  for (const Case& c : cases) {
+    INFO(c.name);
+    auto apply = [&](const RowMatrixX3d& x) { return RowMatrixX3d((x * c.linear.transpose()).rowwise() + c.shift.transpose()); };
+    const RegisterResult r = register_meshes(apply(Vs), Fs, apply(Vt), Ft, opt);
+    const RowMatrixX3d back = (r.registered.rowwise() - c.shift.transpose()) * c.linear.inverse().transpose();
+    CHECK((back - ref.registered).cwiseAbs().maxCoeff() < 1e-12);  // the model is ~2 long
+    CHECK(r.patch_of_vertex == ref.patch_of_vertex);
+    CHECK(r.mean_edge_length == Approx(ref.mean_edge_length * c.linear.col(0).norm()).epsilon(1e-12));
+  }
+}
+
+TEST_CASE("the registration does not depend on the thread count", "[register]") {
+  RowMatrixX3d Vs, Vt;
+  RowMatrixX3i Fs, Ft;
+  bent_pair(Vs, Fs, Vt, Ft);
+  RegisterOptions opt;
+  opt.threads = 1;
+  const RegisterResult one = register_meshes(Vs, Fs, Vt, Ft, opt);
+  const RowMatrixX3d guess = Vs.rowwise() + Eigen::RowVector3d(0.03, -0.02, 0.01);
+  opt.threads = 3;
+  const RegisterResult three = register_meshes(Vs, Fs, Vt, Ft, opt, nullptr, &guess);
+  opt.threads = 1;
+  const RegisterResult one_pred = register_meshes(Vs, Fs, Vt, Ft, opt, nullptr, &guess);
+  opt.threads = 3;
+  CHECK(register_meshes(Vs, Fs, Vt, Ft, opt).registered == one.registered);  // bit for bit
+  CHECK(three.registered == one_pred.registered);
+  CHECK(three.start_distance == one_pred.start_distance);
+}
+
+TEST_CASE("geodesic patches break exact ties by vertex order, not by rounding", "[register]") {
+  // a regular grid: many path lengths tie exactly; rotated, they differ by rounding errors
+  const int n = 30;
+  RowMatrixX3d V(n * n, 3);
+  std::vector<Eigen::Matrix<Index, 1, 3>> f;
+  for (int i = 0; i < n; ++i)
+    for (int j = 0; j < n; ++j) V.row(i * n + j) << 0.1 * i, 0.1 * j, 0.0;
+  for (int i = 0; i + 1 < n; ++i)
+    for (int j = 0; j + 1 < n; ++j) {
+      const Index a = i * n + j;
+      f.push_back({a, a + n, a + n + 1});
+      f.push_back({a, a + n + 1, a + 1});
+    }
+  RowMatrixX3i F(static_cast<Index>(f.size()), 3);
+  for (size_t k = 0; k < f.size(); ++k) F.row(static_cast<Index>(k)) = f[k];
+  const RowMatrixX2i E = mesh_edges(F, V.rows());
+  std::vector<Index> centers, rotated_centers;
+  const VectorXi patch = geodesic_patches(V, E, 0.35, &centers);
+  const Eigen::Matrix3d R = Eigen::AngleAxisd(0.7, Eigen::Vector3d(1, 2, 3).normalized()).toRotationMatrix();
+  const RowMatrixX3d W = (V * R.transpose() * 1e3).rowwise() + Eigen::RowVector3d(5e3, 0, -2e3);
+  const VectorXi rotated = geodesic_patches(W, E, 350.0, &rotated_centers);
+  CHECK(rotated == patch);
+  CHECK(rotated_centers == centers);
+  CHECK(centers.size() > 10);
+}

@@ -8,26 +8,54 @@
 /// mesh graph, so patches never straddle two parts that merely touch in space). Patch p
 /// carries a rigid transform T_p; a vertex v of patch p(v) is predicted by patch q as
 /// T_q x_v. Each ICP iteration
-///   1. predicts every vertex with its own patch and finds the nearest target vertex
-///      (FLANN), rejecting the pair if the normals disagree by more than
-///      max_normal_angle_deg or the distance exceeds max_distance_factor * radius of the
-///      level; optionally also pairs every target vertex with its nearest predicted
-///      source vertex (target_to_source_weight), which pulls the source into target
-///      regions it does not cover yet;
+///   1. predicts every vertex with its own patch and pairs it with its nearest target
+///      vertex (FLANN); optionally also pairs every target vertex with its nearest
+///      predicted source vertex (target_to_source_weight), which pulls the source into
+///      target regions it does not cover yet. Each pair gets a weight w in [0, 1], the
+///      product of
+///        - 1 up to d^2 = d_max^2 / 2, then 2 (1 - d^2 / d_max^2), d the pair's distance,
+///          d_max = max_distance_factor * the level's patch radius;
+///        - (cos a - cos a_max) / (1 - cos a_max), a the angle between the normals,
+///          a_max = max_normal_angle_deg;
+///        - min(1, (d_2^2 - d^2) / (0.1 e^2)), d_2 the distance to the second nearest
+///          point, e the queried mesh's mean edge length;
+///        - both vertices' normal reliability a^2 / (a^2 + (0.01 mean a)^2), a the length
+///          of the area-weighted normal sum;
 ///   2. takes gauss_newton_steps Gauss-Newton steps on 6 parameters per patch
 ///      (rotation vector about the patch's current centre, translation) minimizing
-///        E = sum_pairs [ (n_y . (T_p x - y))^2 + point_to_point_weight |T_p x - y|^2 ] / #pairs
-///          + rigidity_weight * sum_{p~q} sum_{v in P_p u P_q} |T_p x_v - T_q x_v|^2 / #V_pairs,
-///      with sparse normal equations (Eigen SimplicialLDLT, pattern analysed once per
-///      level). The rigidity sum is exact and O(1) per neighbouring pair: it only depends
-///      on the second moments of the homogeneous rest positions of P_p u P_q.
-/// Levels run coarse to fine over patch radii; each level starts from the previous
-/// level's blended positions (every new patch fits its rigid transform to them).
-/// Output positions blend each vertex's own patch with its neighbouring patches,
-/// weights exp(-|x_v - c_q|^2 / (2 (blend_sigma * radius)^2)).
+///        E = sum_pairs w [ (n_y . (T_p x - y))^2 + point_to_point_weight |T_p x - y|^2 ] / sum w
+///          + rigidity_weight * sum_{p~q} sum_{v in P_p u P_q} |T_p x_v - T_q x_v|^2 / #V_pairs.
+///      The rigidity sum is exact and O(1) per neighbouring pair: it only depends on the
+///      second moments of the homogeneous rest positions of P_p u P_q.
+/// Levels run coarse to fine over patch radii, each for exactly iterations_per_level
+/// iterations; each level starts from the previous level's blended positions (every new
+/// patch fits its rigid transform to them). Output positions blend each vertex's own patch
+/// with its neighbouring patches, weights exp(-|x_v - c_q|^2 / (2 (blend_sigma * radius)^2)).
+///
+/// Continuity. The result is a continuous function of the input, so rounding-level changes
+/// of the input (a similarity transform, another summation order) change it at rounding
+/// level, not through a cascade of discrete decisions:
+///   - every length is relative: the work runs in the source's frame (centred on its
+///     surface centroid, unit surface area), which makes the result similarity-equivariant;
+///   - no pair is accepted or rejected by a threshold: the weights above fall
+///     continuously to 0 at the distance and angle limits, and at a tie between two
+///     nearest points, where a nearest-neighbour switch then changes nothing;
+///   - normals of zero-area slivers, which are rounding noise, get no weight (nor do
+///     vertices in no face: a point cloud takes no pairs);
+///   - fixed iteration counts (no early stop on a tolerance), direct sparse LDLT solves up
+///     to direct_max_patches patches and a fixed number of conjugate-gradient iterations
+///     beyond;
+///   - the patches come from geodesic distances rounded to 2^-20 mean edge lengths, so
+///     that exactly tied path lengths (regular grids, mirrored parts) are broken by vertex
+///     order rather than by rounding errors;
+///   - each patch's start fit uses moments centred on the patch, so that a patch of one or
+///     two vertices gets no rotation made of rounding noise.
+/// What stays discrete, decided on generic values only: the patch structure, the choice
+/// between two starts (@p predicted), and fit_rigid's rank decisions on degenerate patches.
 ///
 /// Thread-safety: register_meshes is a pure function; it runs OpenMP loops inside
-/// (set options.threads or OMP_NUM_THREADS).
+/// (set options.threads or OMP_NUM_THREADS). Every sum runs in a fixed order (per patch,
+/// in sample order), so the result does not depend on the thread count.
 #include <limits>
 #include <string>
 #include <vector>
@@ -59,9 +87,10 @@ struct RegisterOptions {
   /// Weight of the target-to-source pairs relative to the source-to-target pairs
   /// (0 disables them).
   double target_to_source_weight = 0.5;
-  /// Pairs whose normals differ by more than this (degrees) are rejected.
+  /// A pair's weight falls linearly in the cosine of its normals' angle to 0 at this
+  /// angle (degrees).
   double max_normal_angle_deg = 60.0;
-  /// Pairs farther apart than this times the level's patch radius are rejected.
+  /// A pair's weight falls to 0 at this distance, in the level's patch radius.
   double max_distance_factor = 1.0;
   /// Data samples per level: at most max(min_samples, samples_per_patch * #patches)
   /// source (and target) vertices, a deterministic stride subset; the finest level
@@ -71,19 +100,17 @@ struct RegisterOptions {
   /// The last level uses every vertex (as the finest). False for a registration split in
   /// stages (the coarse stage of a chain, continued later from its result by a call with
   /// the remaining levels and @p initial): its last level then samples as it would inside
-  /// the whole run, so the stages compute what one call computes.
+  /// the whole run, so the stages compute what one call computes (up to rounding: the
+  /// result goes through the input's frame in between).
   bool last_level_uses_every_vertex = true;
-  /// Stop a level early once every patch moves less than this many mean edge lengths
-  /// (translation of its centre, plus rotation angle times radius) in one iteration.
-  double tolerance_edges = 1e-3;
   /// Levenberg damping added to the normal equations, relative to their mean diagonal.
   double damping = 1e-6;
   /// Levels with at most this many patches solve the normal equations directly (sparse
-  /// LDLT); finer levels use block-Jacobi preconditioned conjugate gradients, which is
-  /// enough there because the coarser levels have already removed the smooth error.
+  /// LDLT); finer levels run cg_iterations block-Jacobi preconditioned conjugate-gradient
+  /// iterations, which is enough there because the coarser levels have already removed
+  /// the smooth error.
   Index direct_max_patches = 300;
-  int cg_iterations = 40;       ///< conjugate-gradient iterations per Gauss-Newton step
-  double cg_tolerance = 1e-3;   ///< relative residual that stops them
+  int cg_iterations = 40;  ///< conjugate-gradient iterations per Gauss-Newton step (a fixed count)
   /// Blending width of the output positions, in patch radii.
   double blend_sigma = 1.0;
   /// OpenMP threads (0 = the OpenMP default).
@@ -93,9 +120,9 @@ struct RegisterOptions {
 struct RegisterLevelStats {
   double radius = 0.0;        ///< patch radius (model length units)
   Index num_patches = 0;
-  int iterations = 0;         ///< ICP iterations run
-  double rms = 0.0;           ///< rms distance of the accepted source pairs at the end
-  double accepted = 0.0;      ///< share of source samples with an accepted pair
+  int iterations = 0;         ///< ICP iterations run (iterations_per_level unless a factorization failed)
+  double rms = 0.0;           ///< weighted rms distance of the source pairs at the last step
+  double accepted = 0.0;      ///< mean weight of the source samples' pairs, in [0, 1]
 };
 
 struct RegisterResult {
@@ -156,7 +183,10 @@ RowMatrixX3d vertex_normals(const Eigen::Ref<const RowMatrixX3d>& vertices,
 /// Geodesic farthest-point patches: centres are added at the vertex farthest (along mesh
 /// edges) from all current centres until every vertex is within @p radius of one;
 /// vertices go to their geodesically nearest centre. Vertices of separate components get
-/// separate patches. Deterministic.
+/// separate patches. Deterministic. Path lengths are integers in units of 2^-20 mean
+/// edge lengths (of @p edges): exact ties go to the larger vertex index (farthest
+/// vertex) and to the earlier centre (nearest centre), whatever the rounding errors of the
+/// coordinates.
 /// @param edges @c size = [#E, 2]
 /// @return patch index per vertex, [#V]; @p centers receives the centre vertex per patch
 VectorXi geodesic_patches(const Eigen::Ref<const RowMatrixX3d>& vertices,
