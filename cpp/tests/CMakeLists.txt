@@ -14,6 +14,9 @@ rigidseg_cpp_test(test_register)
 rigidseg_cpp_test(test_min_cut)
 rigidseg_cpp_test(test_graph_cut)
 rigidseg_cpp_test(test_blend_weights)
+rigidseg_cpp_test(test_knn)
+rigidseg_cpp_test(test_transfer)
+rigidseg_cpp_test(test_surface_fit)
 
 # The installed package works for a consumer: install into a scratch prefix, then
 # configure and build tests/consumer against it with find_package(rigidseg).
