@@ -8,7 +8,6 @@ writers are read back by Blender headless (the round trips).
 """
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -301,8 +300,7 @@ def test_time_varying_usd_and_alembic_play_in_blender(blender_python, figure, tm
     seq = rigidseg.load_sequence(figure.vertices, faces=figure.faces)
     seg = rigidseg.segment(seq, mode="time-varying")
     write_usd(seg, seq, tmp_path / "tv.usda")
-    os.environ["RIGIDSEG_BLENDER"] = blender_python
-    write_alembic(seg, seq, tmp_path / "tv.abc")
+    write_alembic(seg, seq, tmp_path / "tv.abc")  # through $RIGIDSEG_BLENDER, which the fixture sets
     for name in ("tv.usda", "tv.abc"):
         got = _blender_read(blender_python, tmp_path / name, tmp_path)
         assert got["vertices"].shape == figure.vertices.shape, name

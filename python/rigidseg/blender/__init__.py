@@ -7,7 +7,8 @@ lives in an environment of its own (``bash dev.sh blender`` makes ``.venv-blende
 and rigidseg's environment keeps its numpy. Where to find it, in order:
 
 1. ``$RIGIDSEG_BLENDER``: a Blender executable, or a Python with ``bpy``;
-2. this process, when it is Blender's (the add-on) or has ``bpy``;
+2. this process's Blender, when it is Blender's Python (the add-on) or has ``bpy``
+   (always in a child process: the importers start from an empty scene);
 3. ``.venv-blender/bin/python`` in the current folder or one above it;
 4. ``blender`` on ``PATH``.
 
@@ -45,6 +46,7 @@ MISSING = ("reading {ext} needs Blender: install the 'blender' extra in an envir
 
 
 def _in_process() -> bool:
+    """This Python is Blender's, or has the ``bpy`` module."""
     if "bpy" in sys.modules:
         return True
     import importlib.util
@@ -52,13 +54,22 @@ def _in_process() -> bool:
     return importlib.util.find_spec("bpy") is not None
 
 
+def _this_blender() -> List[str]:
+    """A child process of this Blender (its executable, when this is Blender itself, so
+    the user's open scene is never touched), or of this Python with ``bpy``."""
+    binary = getattr(getattr(sys.modules.get("bpy"), "app", None), "binary_path", "") or ""
+    if binary and os.path.isfile(binary) and not Path(binary).name.startswith("python"):
+        return [binary, "--background", "--factory-startup", "--python", str(BAKE_SCRIPT), "--"]
+    return [sys.executable, str(BAKE_SCRIPT)]
+
+
 def find_blender() -> Optional[List[str]]:
     """The command that runs ``bake.py`` (its arguments follow), or None when no Blender
-    is found; ``["-"]`` means this process has ``bpy``."""
+    is found."""
     value = os.environ.get(ENV)
     candidates = [value] if value else []
     if not value and _in_process():
-        return ["-"]
+        return _this_blender()
     if not value:
         here = Path.cwd().resolve()
         for folder in [here, *here.parents]:
@@ -80,9 +91,6 @@ def run_bake(args: List[str], what: str) -> None:
     command = find_blender()
     if command is None:
         raise InputError(MISSING.format(ext=ext))
-    if command == ["-"]:
-        _run_here(args, what)
-        return
     try:
         run = subprocess.run(command + args, capture_output=True, text=True, timeout=TIMEOUT,
                              stdin=subprocess.DEVNULL)
@@ -93,19 +101,6 @@ def run_bake(args: List[str], what: str) -> None:
         said = [l for l in lines if "rigidseg-bake:" in l or "Error" in l]
         reason = (said or lines or ["no output"])[-1].replace("rigidseg-bake: ", "")
         raise InputError(f"{what}: Blender could not read it ({reason.strip()[:300]})")
-
-
-def _run_here(args: List[str], what: str) -> None:
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("rigidseg_bake", BAKE_SCRIPT)
-    bake = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bake)
-    try:
-        bake.main(["bake.py"] + args)
-    except SystemExit as exc:
-        if exc.code:
-            raise InputError(f"{what}: Blender could not read it") from None
 
 
 def read_blender_file(path, fps: Optional[float] = None):
