@@ -1,6 +1,6 @@
 """Segmentation quality on every shared dataset, rigidseg against baselines (issue 3).
 
-Datasets: horse-gallop (a dynamic mesh, no ground truth: ERMS only) and the smooth
+Datasets: horse-gallop and pdance (dynamic meshes, no ground truth: ERMS only) and the smooth
 animations made from each skinned character (``rigidseg.skinning``), with the
 character's smooth weights and with rigid weights. rigidseg runs in both modes with one
 parameter set (the defaults unless ``--params``); the baselines run with rigidseg's
@@ -97,7 +97,18 @@ def run_rigidseg(vertices, faces, mode, params):
     seg = rigidseg.segment(vertices, faces=faces, params=params.replace(mode=mode))
     seconds = time.perf_counter() - t0
     labels = np.stack(seg.labels).astype(np.int64)
-    return labels, seconds
+    return labels, seconds, events_per_frame(seg)
+
+
+def events_per_frame(seg) -> float:
+    """Split and merge events of a time-varying result per frame, from the first frame
+    whose window is full on (frame 0's build-up and the whole-sequence stage's refine
+    events are not changes of the grouping)."""
+    w = seg.params.window
+    frames = [e for e in seg.events if e.get("type") in ("split", "merge") and e.get("reason") in ("static", "moving")
+              and e.get("frame", 0) >= 1] if seg.params.time_varying_method == "global-merge" else \
+        [e for e in seg.events if e.get("type") in ("split", "merge") and e.get("frame", 0) >= 1]
+    return len(frames) / max(1, len(seg) - w)
 
 
 def posthoc_refine(vertices, faces, labels, mode, window, options):
@@ -157,12 +168,15 @@ def bench_dataset(name, variant, vertices, faces, gt, params, baselines, log, re
     rows = []
     k_global = None
     for mode in ("global", "time-varying"):
-        labels, seconds = run_rigidseg(vertices, faces, mode, params)
+        labels, seconds, events = run_rigidseg(vertices, faces, mode, params)
         if mode == "global":
             k_global = int(np.unique(labels[0]).size)
             global_labels = labels[0]
+        measures = _measure(vertices, labels, mode, gt)
+        if mode == "time-varying":
+            measures["events_per_frame"] = events
         rows.append(_row(name, variant, mode, "rigidseg", k_global if mode == "global" else None,
-                         seconds, _measure(vertices, labels, mode, gt)))
+                         seconds, measures))
         log(rows[-1])
         if mode == "time-varying" and gt is not None and params.time_varying_method == "global-merge":
             rows.append(_row(name, variant, mode, "merge-ceiling", None, 0.0,
@@ -207,7 +221,7 @@ def _fmt_pct(x):
 
 def format_rows(rows) -> str:
     cols = [("dataset", 22), ("mode", 12), ("method", 15), ("K", 3), ("FAE w", 6), ("FAE m", 6),
-            ("oracle w/m", 11), ("VAE", 5), ("ARI", 5), ("clus/opt", 9), ("ERMS", 6), ("s", 6)]
+            ("oracle w/m", 11), ("VAE", 5), ("ARI", 5), ("clus/opt", 9), ("ERMS", 6), ("ev/fr", 5), ("s", 6)]
     head = " ".join(f"{c:>{w}}" if i > 2 else f"{c:<{w}}" for i, (c, w) in enumerate(cols))
     lines = [head, "-" * len(head)]
     for r in rows:
@@ -221,7 +235,8 @@ def format_rows(rows) -> str:
                 _fmt_pct(r.get("fae_worst")), _fmt_pct(r.get("fae_mean")), oracle,
                 _fmt_pct(r.get("vae_mean")),
                 "-" if r.get("ari_mean") is None else f"{r['ari_mean']:.3f}", clus,
-                "-" if r.get("erms") is None else f"{r['erms']:.2f}", f"{r['seconds']:.1f}"]
+                "-" if r.get("erms") is None else f"{r['erms']:.2f}",
+                "-" if r.get("events_per_frame") is None else f"{r['events_per_frame']:.2f}", f"{r['seconds']:.1f}"]
         lines.append(" ".join(f"{v:>{w}}" if i > 2 else f"{v:<{w}}"
                               for i, (v, (_, w)) in enumerate(zip(vals, cols))))
     return "\n".join(lines)
@@ -261,9 +276,10 @@ def main(argv=None) -> int:
 
     print(format_rows([]).splitlines()[0], flush=True)
     rows = []
-    if wanted("horse-gallop"):
-        v, f = read_horse(data / "horse-gallop")
-        rows += bench_dataset("horse-gallop", "-", v, f, None, params, not args.no_baselines, log, refine)
+    for capture in ("horse-gallop", "pdance"):  # no ground truth: ERMS against Dem Bones at equal K
+        if wanted(capture):
+            v, f = read_horse(data / capture)
+            rows += bench_dataset(capture, "-", v, f, None, params, not args.no_baselines, log, refine)
     skinned = list(SKINNED)
     if args.all_poses:
         for character in sorted({c for c, _ in SKINNED}):
@@ -282,6 +298,12 @@ def main(argv=None) -> int:
                                   params, not args.no_baselines, log, refine)
     print()
     print(format_rows(rows))
+    for capture in ("horse-gallop", "pdance"):
+        mine = [r for r in rows if r["dataset"] == capture and r["method"] == "rigidseg" and r["mode"] == "global"]
+        peer = [r for r in rows if r["dataset"] == capture and r["method"] == "dem-bones-rigid"]
+        if mine and peer:
+            print(f"{capture}: ERMS {mine[0]['erms']:.2f} at K {mine[0]['K']} = "
+                  f"{mine[0]['erms'] / peer[0]['erms']:.2f}x Dem Bones rigid ({peer[0]['erms']:.2f})")
     out = {"machine": machine_info(), "params": params.to_dict(), "refine": refine, "rows": rows}
     print(f"\nmachine: {out['machine']}\nwritten {write_json(args.json, out)}")
     return 0

@@ -1,16 +1,17 @@
-"""Speed and memory of the segmentation (issue 2), with Dem Bones as the peer.
+"""Speed and memory of the segmentation, with Dem Bones as the peer.
 
-Cases, each in both modes, median of ``--repeats`` runs:
+Cases, each in both modes with the default parameters, median of ``--repeats`` runs:
 
-* horse-gallop (48 x 8,431) and the procedural figure at 15k vertices (200 frames,
-  seed 0), already in memory: seconds per stage and frames per second, for the paper's
-  cumulative motions and the incremental ones;
-* the same 15k sequence as a folder of OBJ files: the whole ``rigidseg segment`` command
-  against the time OpenMesh takes just to read the files, and peak memory (RSS) for 50
-  and 200 frames (it must not grow with the number of frames);
+* horse-gallop (48 x 8,431), pdance (201 x 7,061, a captured dance) and the procedural
+  figure at 15k vertices (200 frames, seed 0; rigid parts), in memory: seconds per stage
+  and frames per second;
 * Dem Bones in rigid mode (``py-dem-bones``: ``solve_skinning(V[0], V, K, faces=F,
-  max_influences=1, iterations=30)`` with rigidseg's K) on the same sequences, in the
-  same run (in a process of its own), as the frames-per-second ratio.
+  max_influences=1, iterations=30)`` with rigidseg's global K) on the same sequences, in
+  the same run (in a process of its own), as the frames-per-second ratio;
+* from files: pdance's OBJ folder and the 15k figure written as OBJ files (50 and 200
+  frames), the whole ``rigidseg segment`` command against the time OpenMesh takes just
+  to read the files (``_core.read_mesh_openmesh``), and peak memory (RSS), which must not
+  grow with the number of frames.
 
     python bench/bench_speed.py --data ../shared/data --json bench/results/speed.json
     python bench/bench_speed.py --quick        # fewer frames and repeats
@@ -110,13 +111,12 @@ def bench_in_memory(name, V, F, repeats, rows, dem_bones=True):
 
     frames = V.shape[0]
     for mode in ("time-varying", "global"):
-        for motion in ("cumulative", "incremental"):
-            secs, seg = timed(lambda: rigidseg.segment(V, faces=F, mode=mode, motion=motion), repeats)
-            rows.append({"case": name, "input": "memory", "method": f"rigidseg {mode} {motion}",
-                         "frames": frames, "vertices": V.shape[1], "K": max(seg.num_clusters),
-                         "seconds": secs, "fps": frames / secs,
-                         "stages": {k: round(v, 3) for k, v in seg.timings.items()}})
-            print(_fmt(rows[-1]), flush=True)
+        secs, seg = timed(lambda: rigidseg.segment(V, faces=F, mode=mode), repeats)
+        rows.append({"case": name, "input": "memory", "method": f"rigidseg {mode}",
+                     "frames": frames, "vertices": V.shape[1], "K": max(seg.num_clusters),
+                     "seconds": secs, "fps": frames / secs,
+                     "stages": {k: round(v, 3) for k, v in seg.timings.items()}})
+        print(_fmt(rows[-1]), flush=True)
     if dem_bones:
         K = rows[-1]["K"]  # rigidseg's global K
         secs = dem_bones_seconds(V, F, K, max(1, repeats // 2))
@@ -125,25 +125,26 @@ def bench_in_memory(name, V, F, repeats, rows, dem_bones=True):
         print(_fmt(rows[-1]), flush=True)
 
 
-def bench_folder(V, F, repeats, rows, scratch: pathlib.Path):
-    from rigidseg.io import load_sequence, read_mesh
+def bench_folder(case, folder: pathlib.Path, repeats, rows, scratch: pathlib.Path):
+    """The whole ``rigidseg segment`` command on a folder of OBJ files, against OpenMesh
+    reading the same files."""
+    from rigidseg import _core
+    from rigidseg.io import load_sequence
 
-    for frames in (50, V.shape[0]):
-        folder = scratch / f"objs_{frames}"
-        write_obj_folder(folder, V[:frames], F)
-        seq = load_sequence(str(folder))
-        read_secs, _ = timed(lambda: [read_mesh(p) for p in seq.paths], repeats)
-        rows.append({"case": "figure-15k", "input": f"folder ({frames} OBJ)", "method": "OpenMesh read only",
-                     "frames": frames, "vertices": V.shape[1], "seconds": read_secs, "fps": frames / read_secs})
+    seq = load_sequence(str(folder))
+    frames, vertices = len(seq), seq.read(0)[0].shape[0]
+    read_secs, _ = timed(lambda: [_core.read_mesh_openmesh(str(p)) for p in seq.paths], repeats)
+    label = f"folder ({frames} OBJ)"
+    rows.append({"case": case, "input": label, "method": "OpenMesh read only",
+                 "frames": frames, "vertices": vertices, "seconds": read_secs, "fps": frames / read_secs})
+    print(_fmt(rows[-1]), flush=True)
+    for mode in ("time-varying", "global"):
+        runs = [run_child(folder, mode, scratch / "out") for _ in range(repeats)]
+        secs = statistics.median(r["seconds"] for r in runs)
+        rows.append({"case": case, "input": label, "method": f"rigidseg segment {mode}",
+                     "frames": frames, "vertices": vertices, "seconds": secs, "fps": frames / secs,
+                     "vs_read": secs / read_secs, "peak_rss_mb": max(r["peak_rss_mb"] for r in runs)})
         print(_fmt(rows[-1]), flush=True)
-        for mode in ("time-varying", "global"):
-            runs = [run_child(folder, mode, scratch / "out") for _ in range(repeats)]
-            secs = statistics.median(r["seconds"] for r in runs)
-            rows.append({"case": "figure-15k", "input": f"folder ({frames} OBJ)", "method": f"rigidseg segment {mode}",
-                         "frames": frames, "vertices": V.shape[1], "seconds": secs, "fps": frames / secs,
-                         "vs_read": secs / read_secs,
-                         "peak_rss_mb": max(r["peak_rss_mb"] for r in runs)})
-            print(_fmt(rows[-1]), flush=True)
 
 
 def _fmt(r):
@@ -194,14 +195,23 @@ def main(argv=None) -> int:
     frames = 60 if args.quick else 200
     rows = []
     print("machine:", json.dumps(machine_info()))
-    horse = pathlib.Path(args.data) / "horse-gallop"
-    if horse.is_dir():
-        V, F = read_horse(horse)
-        bench_in_memory("horse-gallop", V, F, repeats, rows, not args.no_dem_bones)
+    data = pathlib.Path(args.data)
+    for name in ("horse-gallop", "pdance"):
+        if (data / name).is_dir():
+            V, F = read_horse(data / name)
+            if args.quick:
+                V = V[:frames]
+            bench_in_memory(name, V, F, repeats, rows, not args.no_dem_bones)
     fig = articulated_figure(num_vertices=15000, num_frames=frames, seed=0)
     bench_in_memory("figure-15k", fig.vertices, fig.faces, repeats, rows, not args.no_dem_bones)
     with tempfile.TemporaryDirectory(prefix="rigidseg-bench-") as scratch:
-        bench_folder(fig.vertices, fig.faces, repeats, rows, pathlib.Path(scratch))
+        scratch = pathlib.Path(scratch)
+        if (data / "pdance").is_dir() and not args.quick:
+            bench_folder("pdance", data / "pdance", repeats, rows, scratch)
+        for n in (50, fig.vertices.shape[0]):
+            folder = scratch / f"objs_{n}"
+            write_obj_folder(folder, fig.vertices[:n], fig.faces)
+            bench_folder("figure-15k", folder, repeats, rows, scratch)
     result = {"machine": machine_info(), "repeats": repeats, "rows": rows, "ratios": ratios(rows)}
     print("\nratios:")
     for k, v in result["ratios"].items():

@@ -1,21 +1,29 @@
-"""Triangulation: the same animation on other triangulations of the same surface.
+"""Triangulation and density: the same animation on other triangulations of its surface.
 
-Each skinned character (both weight variants) is segmented in global mode on its own
-mesh and on ``--copies`` re-triangulations of it (``rigidseg.remesh.retriangulate`` at the
-same vertex count, seeds 100, 101, ...; every new vertex is a point of the original
-surface, so it moves exactly as the surface does, and the optimal segmentation is
-carried through). The motion is exact: whatever changes between the rows is the
-triangulation's doing. A user who exports the same animation twice should get the same
-parts; this measures how far from that the method is.
+Each skinned character (smooth and rigid weights) and horse-gallop is segmented on its
+own mesh and on re-triangulated copies, in both modes, with one parameter set. Every
+vertex of a copy is a point of the original surface (``rigidseg.remesh``), so it moves
+exactly as the surface does and the optimal segmentation is carried through: whatever
+changes between the rows is the triangulation's doing. Copies (``--copies``):
 
-Each parameter set of ``--configs`` (a JSON object of name -> Params overrides) runs on
-every mesh in the same run, so they compare as ratios on the same machine. Prints FAE (%)
-and cluster count per mesh, then per character and set: the original mesh's FAE and the
-copies' mean and worst. JSON with the machine info in ``results/triangulation.json``.
+* ``x0.5``, ``x1``, ``x2``: regular re-triangulations at about 0.5, 1 and 2 times the
+  original vertex count (Lloyd-relaxed seeds);
+* ``x1-irregular``: the same count with unrelaxed random seeds (irregular triangles, as
+  real meshers produce) and a few tiny sliver islands of three vertices each.
+
+On a copy, only the vertices whose source triangle carries one optimal label are scored
+(the others move as a blend of two parts: no label is right for them); the count left out
+is reported. Horse-gallop has no truth: global mode is scored by ERMS on each mesh.
+
+Per dataset, weights and mode the summary gives the original mesh's FAE and cluster
+count, the copies' mean and worst FAE (each copy's mean over frames) and cluster counts
+(time-varying: mean per frame), against issue targets: copies' mean FAE within 2 points
+of the original's, the worst within 4, cluster counts within max(1, 10%), horse ERMS
+within 10%. JSON with machine info in ``results/triangulation.json``.
 
     python bench/bench_triangulation.py
-    python bench/bench_triangulation.py --only wolf --copies 2
-    python bench/bench_triangulation.py --scales 0.6,1.6 --copies 2   # other resolutions
+    python bench/bench_triangulation.py --only wolf --modes global
+    python bench/bench_triangulation.py --configs '{"default": {}, "paper": {"preset": "paper"}}'
 """
 from __future__ import annotations
 
@@ -34,52 +42,116 @@ sys.path.insert(0, str(HERE))
 
 from bench_common import machine_info, write_json  # noqa: E402
 
-#: default: rigidseg's defaults against the two options for irregular meshes
-CONFIGS = {"default": {}, "recheck+merge": {"recheck_frames": 10, "sequence_merge_gain": 3.0}}
+CONFIGS = {"default": {}}
 CHARACTERS = [("cylinder", "poses-1"), ("cheburashka", "poses-2"), ("wolf", "poses-1")]
+#: name -> (vertex-count factor, Lloyd steps, sliver islands)
+COPIES = {"x0.5": (0.5, 2, 0), "x1": (1.0, 2, 0), "x1-irregular": (1.0, 0, 4), "x2": (2.0, 2, 0)}
+HORSE_FRAMES = "0:48:2"
 
 
-def meshes(data: pathlib.Path, character: str, poses: str, rigid: bool, copies: int, scales=(1.0,)):
-    """[(name, frames, faces, optimal labels)]: the original mesh, then its copies (for
-    each vertex-count factor of ``scales``)."""
-    from rigidseg import remesh
-    from rigidseg.skinning import make_animation, read_character
-    from rigidseg.truth import ground_truth
+def add_slivers(frame, count: int, rng: np.random.Generator):
+    """``frame`` with ``count`` tiny triangles of three new vertices each, apart from the
+    mesh (islands), every vertex a point of the original surface near an existing one."""
+    from rigidseg.remesh import RemeshedFrame
 
-    anim = make_animation(read_character(data / "skinned" / character), poses, rigid=rigid)
-    truth = np.asarray(ground_truth(anim.vertices, anim.transforms, anim.faces, anim.smooth_weights,
-                                    anim.bones).global_labels)
-    V = np.asarray(anim.vertices)
-    out = [("original", V, anim.faces, truth)]
-    for scale in scales:
-        for c in range(copies):
-            frame = remesh.retriangulate(V[0], anim.faces, int(round(scale * len(V[0]))), seed=100 + c,
-                                         oversample=3)
-            frames = np.stack([remesh.true_positions(frame, v) for v in V])
-            name = f"copy {c}" if scale == 1.0 else f"x{scale:g} {c}"
-            out.append((name, frames, frame.faces, remesh.carry_labels(frame, truth)))
+    if count == 0:
+        return frame
+    picks = rng.choice(len(frame.vertices), size=count, replace=False)
+    face, bary, tris = [frame.face], [frame.bary], []
+    n = len(frame.vertices)
+    for i, v in enumerate(picks):
+        b = frame.bary[v]
+        corners = []
+        for j in range(3):
+            step = np.zeros(3)
+            step[j] = 0.02
+            c = np.clip(b + step - step.sum() / 3, 0, None)
+            corners.append(c / c.sum())
+        face.append(np.full(3, frame.face[v]))
+        bary.append(np.array(corners))
+        tris.append([n + 3 * i, n + 3 * i + 1, n + 3 * i + 2])
+    out = RemeshedFrame(np.zeros((n + 3 * count, 3)), np.concatenate([frame.faces, np.array(tris)]),
+                        np.concatenate(face), np.concatenate(bary))
+    out._original_faces = frame._original_faces  # type: ignore[attr-defined]
     return out
 
 
+def copies_of(V: np.ndarray, faces: np.ndarray, names, seed: int = 100):
+    """[(name, RemeshedFrame)] of the first frame of ``V``."""
+    from rigidseg import remesh
+
+    out = []
+    for c, name in enumerate(names):
+        factor, lloyd, slivers = COPIES[name]
+        frame = remesh.retriangulate(V[0], faces, int(round(factor * len(V[0]))), seed=seed + c,
+                                     lloyd_steps=lloyd, oversample=3 if factor <= 1 else 2)
+        out.append((name, add_slivers(frame, slivers, np.random.default_rng(seed + c))))
+    return out
+
+
+def datasets(data: pathlib.Path, only, names):
+    """Yield (dataset, weights, mesh name, frames, faces, global truth, tv truth, scored mask)."""
+    from rigidseg import remesh
+    from rigidseg.io import load_sequence
+    from rigidseg.skinning import make_animation, read_character
+    from rigidseg.truth import ground_truth
+
+    for character, poses in CHARACTERS:
+        if only and not any(o in character for o in only):
+            continue
+        for rigid in (False, True):
+            anim = make_animation(read_character(data / "skinned" / character), poses, rigid=rigid)
+            gt = ground_truth(anim.vertices, anim.transforms, anim.faces, anim.smooth_weights, anim.bones,
+                              oracle=False)
+            V, F = np.asarray(anim.vertices), anim.faces
+            truth, tv = np.asarray(gt.global_labels), np.asarray(gt.tv_labels)
+            label = f"{character}/{poses}"
+            weights = "rigid" if rigid else "smooth"
+            yield label, weights, "original", V, F, truth, tv, np.ones(V.shape[1], bool)
+            for name, fr in copies_of(V, F, names):
+                frames = np.stack([remesh.true_positions(fr, v) for v in V])
+                corners = F[fr.face]
+                single = (truth[corners[:, 0]] == truth[corners[:, 1]]) & (truth[corners[:, 1]] == truth[corners[:, 2]])
+                tv_copy = np.stack([remesh.carry_labels(fr, t) for t in tv])
+                yield label, weights, name, frames, fr.faces, remesh.carry_labels(fr, truth), tv_copy, single
+    if not only or any(o in "horse-gallop" for o in only):
+        seq = load_sequence(str(data / "horse-gallop"), frames=HORSE_FRAMES)
+        V = np.stack([seq.read(i)[0] for i in range(len(seq))])
+        F = seq.read(0)[1]
+        yield "horse-gallop", "-", "original", V, F, None, None, None
+        for name, fr in copies_of(V, F, names):
+            yield "horse-gallop", "-", name, np.stack([remesh.true_positions(fr, v) for v in V]), fr.faces, \
+                None, None, None
+
+
 def segment_one(job):
-    """(FAE, clusters, seconds) of one mesh under one parameter set (global mode)."""
-    frames, faces, truth, overrides = job
+    """Scores of one mesh, mode and parameter set."""
+    frames, faces, truth, tv, mask, mode, overrides = job
     import rigidseg
-    from rigidseg.evaluation import frame_assignment_error
+    from rigidseg.evaluation import correct_vertices, rigid_reconstruction_error
 
     t0 = time.perf_counter()
-    seg = rigidseg.segment(frames, faces=faces, mode="global", **overrides)
-    labels = np.asarray(seg.labels[0])
-    return (float(frame_assignment_error(labels, truth)), int(len(np.unique(labels[labels >= 0]))),
-            time.perf_counter() - t0)
+    seg = rigidseg.segment(frames, faces=faces, mode=mode, **overrides)
+    seconds = time.perf_counter() - t0
+    labels = np.stack([np.asarray(l) for l in seg.labels])
+    out = {"clusters": float(np.mean(seg.num_clusters)), "seconds": seconds,
+           "events_per_frame": len([e for e in seg.events if e.get("type") in ("split", "merge")]) / len(seg)}
+    if truth is not None:
+        ref = truth[None].repeat(len(labels), 0) if mode == "global" else tv
+        errs = [1.0 - correct_vertices(labels[k], ref[k])[mask].mean() for k in range(len(labels))]
+        out.update(fae=float(np.mean(errs)), fae_worst=float(np.max(errs)), scored=int(mask.sum()),
+                   left_out=int((~mask).sum()))
+    elif mode == "global":
+        out["erms"] = float(rigid_reconstruction_error(frames, labels[0]))
+    return out
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data", default=os.environ.get("RIGIDSEG_DATA", str(HERE.parent.parent / "shared" / "data")))
-    ap.add_argument("--copies", type=int, default=4, help="re-triangulations per character and scale")
-    ap.add_argument("--scales", default="1", help="comma-separated vertex-count factors of the copies")
-    ap.add_argument("--only", action="append", help="characters whose name contains this (repeatable)")
+    ap.add_argument("--copies", default=",".join(COPIES), help=f"comma-separated copies of {list(COPIES)}")
+    ap.add_argument("--only", action="append", help="datasets whose name contains this (repeatable)")
+    ap.add_argument("--modes", default="global,time-varying")
     ap.add_argument("--configs", default=json.dumps(CONFIGS), help="JSON object: name -> Params overrides")
     ap.add_argument("--workers", type=int, default=2, help="processes (one mesh each)")
     ap.add_argument("--json", default=str(HERE / "results" / "triangulation.json"))
@@ -89,49 +161,68 @@ def main(argv=None) -> int:
         print(f"bench_triangulation: data folder {data} not found (set RIGIDSEG_DATA)", file=sys.stderr)
         return 2
     configs = json.loads(args.configs)
-    scales = [float(x) for x in args.scales.split(",")]
+    names = [c for c in args.copies.split(",") if c]
+    modes = [m for m in args.modes.split(",") if m]
     rows = []
-    print(f"{'character':24s} {'weights':7s} {'mesh':9s} " + " ".join(f"{n:>18s}" for n in configs), flush=True)
+    print(f"{'dataset':22s} {'weights':7s} {'mesh':13s} {'mode':13s} " + " ".join(f"{n:>24s}" for n in configs),
+          flush=True)
     with ProcessPoolExecutor(args.workers) as pool:
-        for character, poses in CHARACTERS:
-            if args.only and not any(o in character for o in args.only):
-                continue
-            for rigid in (False, True):
-                for name, frames, faces, truth in meshes(data, character, poses, rigid, args.copies, scales):
-                    jobs = [(frames, faces, truth, over) for over in configs.values()]
-                    results = list(pool.map(segment_one, jobs))
-                    row = {"character": f"{character}/{poses}", "weights": "rigid" if rigid else "smooth",
-                           "mesh": name, "vertices": int(frames.shape[1]),
-                           "optimal_clusters": int(len(np.unique(truth))),
-                           "results": {n: {"fae": r[0], "clusters": r[1], "seconds": r[2]}
-                                       for n, r in zip(configs, results)}}
-                    rows.append(row)
-                    print(f"{row['character']:24s} {row['weights']:7s} {name:9s} "
-                          + " ".join(f"{100 * r[0]:6.1f}% {r[1]:3d}/{row['optimal_clusters']:<3d}{r[2]:5.1f}s"
-                                     for r in results), flush=True)
+        for label, weights, name, frames, faces, truth, tv, mask in datasets(data, args.only, names):
+            for mode in modes:
+                if truth is None and mode != "global":
+                    continue
+                jobs = [(frames, faces, truth, tv, mask, mode, over) for over in configs.values()]
+                results = list(pool.map(segment_one, jobs))
+                row = {"dataset": label, "weights": weights, "mesh": name, "mode": mode,
+                       "vertices": int(frames.shape[1]), "results": dict(zip(configs, results))}
+                if truth is not None:
+                    row["optimal_clusters"] = int(len(np.unique(truth)))
+                rows.append(row)
+                cells = []
+                for r in results:
+                    score = f"{100 * r['fae']:5.1f}%" if "fae" in r else f"E{r['erms']:5.2f}"
+                    cells.append(f"{score} K{r['clusters']:5.1f} {r['seconds']:5.1f}s")
+                print(f"{label:22s} {weights:7s} {name:13s} {mode:13s} " + " ".join(f"{c:>24s}" for c in cells),
+                      flush=True)
     print()
     print(summary_table(rows, list(configs)))
-    out = {"machine": machine_info(), "configs": configs, "copies": args.copies, "scales": scales, "rows": rows}
+    out = {"machine": machine_info(), "configs": configs, "copies": {n: COPIES[n] for n in names}, "rows": rows}
     print(f"\nmachine: {out['machine']}\nwritten {write_json(args.json, out)}")
     return 0
 
 
 def summary_table(rows, names) -> str:
-    """Per character, weights and parameter set: the original mesh's FAE, the copies'
-    mean and worst (%, the copies of every scale pooled)."""
-    lines = ["| character | weights | set | original | copies mean | copies worst |", "|---|---|---|---|---|---|"]
+    """Per dataset, weights, mode and parameter set: the original against its copies."""
+    lines = ["| dataset | weights | mode | set | original | copies mean | worst copy | K original | K copies | "
+             "left out | targets |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     keys = []
     for r in rows:
-        if (r["character"], r["weights"]) not in keys:
-            keys.append((r["character"], r["weights"]))
-    for character, weights in keys:
-        group = [r for r in rows if r["character"] == character and r["weights"] == weights]
+        key = (r["dataset"], r["weights"], r["mode"])
+        if key not in keys:
+            keys.append(key)
+    for key in keys:
+        group = [r for r in rows if (r["dataset"], r["weights"], r["mode"]) == key]
+        orig = [r for r in group if r["mesh"] == "original"]
+        copies = [r for r in group if r["mesh"] != "original"]
+        if not orig or not copies:
+            continue
         for n in names:
-            orig = [100 * r["results"][n]["fae"] for r in group if r["mesh"] == "original"]
-            copies = [100 * r["results"][n]["fae"] for r in group if r["mesh"] != "original"]
-            lines.append(f"| {character} | {weights} | {n} | {orig[0]:.1f} | "
-                         f"{np.mean(copies) if copies else float('nan'):.1f} | "
-                         f"{max(copies) if copies else float('nan'):.1f} |")
+            o = orig[0]["results"][n]
+            cs = [c["results"][n] for c in copies]
+            k0, ks = o["clusters"], [c["clusters"] for c in cs]
+            k_ok = all(abs(k - k0) <= max(1.0, 0.1 * k0) for k in ks)
+            if "fae" in o:
+                f0, fm, fw = 100 * o["fae"], 100 * np.mean([c["fae"] for c in cs]), 100 * max(c["fae"] for c in cs)
+                ok = fm - f0 <= 2 and fw - f0 <= 4 and k_ok
+                left = f"{np.mean([c['left_out'] / (c['left_out'] + c['scored']) for c in cs]) * 100:.1f}%"
+                cells = (f"{f0:.1f}", f"{fm:.1f}", f"{fw:.1f}")
+            else:
+                e0, es = o["erms"], [c["erms"] for c in cs]
+                ok = max(es) <= 1.1 * e0 and k_ok
+                left = "-"
+                cells = (f"ERMS {e0:.2f}", f"{np.mean(es):.2f}", f"{max(es):.2f}")
+            lines.append(f"| {key[0]} | {key[1]} | {key[2]} | {n} | {cells[0]} | {cells[1]} | {cells[2]} | "
+                         f"{k0:.1f} | {min(ks):.1f}-{max(ks):.1f} | {left} | {'met' if ok else 'not met'} |")
     return "\n".join(lines)
 
 

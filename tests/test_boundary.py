@@ -146,9 +146,12 @@ def test_merge_tolerance_merges_same_motion():
     rest = verts[0]
     split = part.copy()
     split[(part == 0) & (rest[:, 0] < 1 / 6)] = 3   # part 0 cut in two pieces
-    kept = bd.refine_labels(verts, faces, split)
+    # one round: the boundary moves too little to remove the cut (many rounds of the
+    # Potts term eat the strip, as its motion fits either side exactly); the tolerance
+    # merges the two pieces at once
+    kept = bd.refine_labels(verts, faces, split, iterations=1)
     assert np.unique(kept).size == 4
-    merged = bd.refine_labels(verts, faces, split, merge_tolerance=0.05)
+    merged = bd.refine_labels(verts, faces, split, iterations=1, merge_tolerance=0.05)
     assert np.unique(merged).size == 3
     assert ev.frame_assignment_error(merged, part) == 0
 

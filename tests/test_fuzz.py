@@ -24,6 +24,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import rigidseg
+
 from test_hardening import (boxes, frames_folder, gltf_document, write_gltf, write_mdd, write_obj, write_off,
                             write_pc2, write_ply, write_stl)
 
@@ -472,9 +474,7 @@ def check(case, r):
         return ""
     if case["argv"][0] == "segment":
         counts = [vertex_count(Path(p)) for p in case["inputs"]]
-        with np.load(Path(case["out"]) / "labels.npz") as z:
-            summary = json.loads((Path(case["out"]) / "summary.json").read_text())
-            got = [z[k].shape[0] for k in summary["frames"]]
+        got = [len(labels) for labels in rigidseg.Segmentation.load(case["out"]).labels]
         if len(counts) == len(got):  # one file per frame
             want = counts
         else:  # one file for all frames

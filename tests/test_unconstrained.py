@@ -13,8 +13,8 @@ from rigidseg import _core, matching, remesh
 from rigidseg.clustering import ClusterState
 from rigidseg.errors import InputError
 from rigidseg.evaluation import frame_assignment_error
-from rigidseg.tracked import (TRACKED_MERGE_GAIN, TRACKED_RECHECK_FRAMES, TRACKED_WINDOW_SOFT_RATIO, tracked_fit_rings,
-                              tracked_params)
+from rigidseg.params import AUTO
+from rigidseg.tracked import tracked_fit_rings
 from rigidseg.synthetic import articulated_figure
 from rigidseg.unconstrained import carry_labels
 
@@ -219,7 +219,7 @@ def _tracked_against_dynamic(mode, rings):
     V, F = fig.vertices, fig.faces
     p = rigidseg.Params(mode=mode, unconstrained_fit_rings=rings)
     assert tracked_fit_rings(p) == (rings or p.fit_rings)
-    dyn = rigidseg.segment(V, faces=F, params=tracked_params(p))
+    dyn = rigidseg.segment(V, faces=F, params=p.resolve("tracked"))
     disp = list(V[1:] - V[:-1])
     unc = rigidseg.segment(V, faces=F, mode=mode, displacements=disp, unconstrained_boundaries="tracked",
                            unconstrained_fit_rings=rings)
@@ -248,21 +248,22 @@ def test_unconstrained_fit_rings_reach_the_tracked_fits():
     and they differ from the one-ring labels (so the override is not ignored)."""
     V, F, _, _, unc, p = _tracked_against_dynamic("global", 2)
     # the one-ring run differs from it in the rings only
-    one = rigidseg.segment(V, faces=F, params=tracked_params(p.replace(unconstrained_fit_rings=None)))
+    one = rigidseg.segment(V, faces=F, params=p.replace(unconstrained_fit_rings=None).resolve("tracked"))
     assert any(not np.array_equal(a, b) for a, b in zip(one.labels, unc.labels))
 
 
 def test_tracked_points_recheck_and_merge_unless_told_not_to():
     """``recheck_frames`` and ``sequence_merge_gain`` at None are off on dynamic meshes and
     on for the tracked points; explicit values are kept, 0 included."""
-    auto = tracked_params(rigidseg.Params())
-    assert (auto.recheck_frames, auto.sequence_merge_gain) == (TRACKED_RECHECK_FRAMES, TRACKED_MERGE_GAIN)
-    off = tracked_params(rigidseg.Params(recheck_frames=0, sequence_merge_gain=0.0))
+    auto = rigidseg.Params().resolve("tracked")
+    assert (auto.recheck_frames, auto.sequence_merge_gain) == (AUTO["tracked"]["recheck_frames"],
+                                                                AUTO["tracked"]["sequence_merge_gain"])
+    off = rigidseg.Params(recheck_frames=0, sequence_merge_gain=0.0).resolve("tracked")
     assert (off.recheck_frames, off.sequence_merge_gain) == (0, 0.0)
-    assert tracked_params(rigidseg.Params(sequence_merge_gain=2.0)).sequence_merge_gain == 2.0
+    assert rigidseg.Params(sequence_merge_gain=2.0).resolve("tracked").sequence_merge_gain == 2.0
     # the window merges' soft test: on for dynamic meshes, off on the tracked points
-    assert auto.window_merge_soft_ratio == TRACKED_WINDOW_SOFT_RATIO == 0.0
-    assert tracked_params(rigidseg.Params(window_merge_soft_ratio=3.0)).window_merge_soft_ratio == 3.0
+    assert auto.window_merge_soft_ratio == AUTO["tracked"]["window_merge_soft_ratio"] == 0.0
+    assert rigidseg.Params(window_merge_soft_ratio=3.0).resolve("tracked").window_merge_soft_ratio == 3.0
 
 
 def test_transfer_dynamic_mesh_with_exact_displacements_matches_dynamic():

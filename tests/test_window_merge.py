@@ -5,6 +5,7 @@ import pytest
 
 import rigidseg
 from rigidseg import window_merge as wm
+from rigidseg.canonical import vertex_masses
 from rigidseg.truth import mesh_edges
 from rigidseg.synthetic import articulated_figure
 
@@ -185,47 +186,56 @@ def _two_halves(deform, cut=0.5):
     pairs, centers, _, _ = cluster_adjacency(labels, edges, v, 2)
     size = np.bincount(labels).astype(np.float64)
     own, union, parts, _ = window.pair_costs(labels, 2, pairs, centers, size)
+    # the soft test's constants are lengths in square roots of the surface area
+    unit = float(np.sqrt(vertex_masses(v, f).sum()))
     costs = {"ratio": union[0] / parts[0],
              "extra": np.sqrt(max(union[0] - parts[0], 0.0) / (size.sum() * window.frames)) / mean_edge,
-             "level": np.sqrt(own.sum(axis=0) / (size * window.frames)) / mean_edge,
-             "factor": window.side_factor(labels, 0, 1, own, (0.1 * mean_edge) ** 2)}
+             "extra_area": np.sqrt(max(union[0] - parts[0], 0.0) / (size.sum() * window.frames)) / unit,
+             "level_area": np.sqrt(own.sum(axis=0) / (size * window.frames)) / unit,
+             "factor": window.side_factor(labels, 0, 1, own, (0.1 * mean_edge) ** 2),
+             "factor_area": window.side_factor(labels, 0, 1, own, (SOFT_TOLERANCE * unit) ** 2),
+             "unit": unit, "tolerance": SOFT_TOLERANCE}
     return v, targets, labels, edges, mean_edge, costs
 
 
+#: the soft tests' merge tolerance: the default, in square roots of the surface area
+SOFT_TOLERANCE = rigidseg.Params().window_merge_tolerance
+
+
 def _soft_halves(tilt):
-    """Two halves of a soft blob: each bulges (its own residual 0.23-0.24 mean edge
-    lengths) and they tilt apart by ``tilt`` per frame about the seam."""
-    return _two_halves(lambda x, j: 0.01 * j * np.sin(2 * np.pi * x) ** 2 + tilt * j * np.abs(x - 0.5))
+    """Two halves of a soft blob: each bulges (its own residual 0.0043 square roots of
+    the area) and they tilt apart by ``tilt`` per frame about the seam."""
+    return _two_halves(lambda x, j: 0.002 * j * np.sin(2 * np.pi * x) ** 2 + tilt * j * np.abs(x - 0.5))
 
 
 def test_soft_test_merges_two_deforming_halves_that_barely_move_apart():
-    v, targets, labels, edges, mean_edge, c = _soft_halves(0.02)
+    v, targets, labels, edges, mean_edge, c = _soft_halves(0.004)
     # the regime: over the ratio test and the tolerance, within the soft test and the gate
-    assert 1.25 < c["ratio"] < 2.5 and 0.1 < c["extra"] < wm.SOFT_EXTRA
-    assert c["level"].min() >= wm.SOFT_LEVEL and c["factor"] < 10
-    out, merges = wm.merge_static(v, targets, labels, edges, 1.25, 0.1, mean_edge)
+    assert 1.25 < c["ratio"] < 2.5 and c["tolerance"] < c["extra_area"] < wm.SOFT_EXTRA
+    assert c["level_area"].min() >= wm.SOFT_LEVEL and c["factor_area"] < 10
+    out, merges = wm.merge_static(v, targets, labels, edges, 1.25, c["tolerance"], c["unit"])
     assert merges == [] and np.array_equal(out, labels)
-    out, merges = wm.merge_static(v, targets, labels, edges, 1.25, 0.1, mean_edge, soft_ratio=2.5, gate=10)
+    out, merges = wm.merge_static(v, targets, labels, edges, 1.25, c["tolerance"], c["unit"], soft_ratio=2.5, gate=10)
     assert merges == [(1, 0)] and np.unique(out).tolist() == [1]
     # twice the tilt: one motion costs 3.5x their own, over the soft ratio
-    v, targets, labels, edges, mean_edge, c = _soft_halves(0.04)
+    v, targets, labels, edges, mean_edge, c = _soft_halves(0.008)
     assert c["ratio"] > 2.5
-    out, merges = wm.merge_static(v, targets, labels, edges, 1.25, 0.1, mean_edge, soft_ratio=2.5, gate=10)
+    out, merges = wm.merge_static(v, targets, labels, edges, 1.25, c["tolerance"], c["unit"], soft_ratio=2.5, gate=10)
     assert merges == []
 
 
 def test_soft_test_needs_both_sides_to_deform_or_the_tighter_gate(monkeypatch):
     """A rigid half tilting against a bulging one qualifies by their summed residual
     only, so the tighter SOFT_COMBINED_GATE decides: the rigid side's cost under one
-    motion is 34x its own."""
-    deform = lambda x, j: np.where(x >= 0.5, 0.02 * j * np.sin(2 * np.pi * x) ** 2, 0.05 * j * (0.5 - x))
+    motion is 25x its own."""
+    deform = lambda x, j: np.where(x >= 0.5, 0.002 * j * np.sin(2 * np.pi * x) ** 2, 0.005 * j * (0.5 - x))
     v, targets, labels, edges, mean_edge, c = _two_halves(deform)
-    assert 1.25 < c["ratio"] < 2.5 and c["extra"] < wm.SOFT_EXTRA and c["level"].min() < wm.SOFT_LEVEL
-    assert wm.SOFT_COMBINED_GATE < c["factor"] < 100
-    out, merges = wm.merge_static(v, targets, labels, edges, 1.25, 0.1, mean_edge, soft_ratio=2.5, gate=100)
+    assert 1.25 < c["ratio"] < 2.5 and c["extra_area"] < wm.SOFT_EXTRA and c["level_area"].min() < wm.SOFT_LEVEL
+    assert wm.SOFT_COMBINED_GATE < c["factor_area"] < 100
+    out, merges = wm.merge_static(v, targets, labels, edges, 1.25, c["tolerance"], c["unit"], soft_ratio=2.5, gate=100)
     assert merges == []
     monkeypatch.setattr(wm, "SOFT_COMBINED_GATE", 100.0)
-    out, merges = wm.merge_static(v, targets, labels, edges, 1.25, 0.1, mean_edge, soft_ratio=2.5, gate=100)
+    out, merges = wm.merge_static(v, targets, labels, edges, 1.25, c["tolerance"], c["unit"], soft_ratio=2.5, gate=100)
     assert len(merges) == 1
 
 
@@ -249,12 +259,12 @@ def test_gate_keeps_a_small_part_moving_against_a_large_deforming_one():
 
 def test_soft_ratio_and_gate_are_checked_parameters(figure, monkeypatch):
     p = rigidseg.Params()
-    assert (p.window_merge_soft_ratio, p.window_merge_gate) == (None, 10.0)   # None: wm.SOFT_RATIO here
+    assert (p.window_merge_soft_ratio, p.window_merge_gate) == (None, 10.0)   # None: decided by Params.resolve
     for name, bad in [("window_merge_soft_ratio", 0.5), ("window_merge_soft_ratio", -1),
                       ("window_merge_gate", 1.0), ("window_merge_gate", float("nan"))]:
         with pytest.raises(rigidseg.InputError, match=name):
             p.replace(**{name: bad})
-    # what the pipeline passes to each window's merge: None is SOFT_RATIO on a dynamic mesh
+    # what the pipeline passes to each window's merge: None is the dynamic meshes' own value
     seen = []
     original = wm.merge_static
 
@@ -264,7 +274,7 @@ def test_soft_ratio_and_gate_are_checked_parameters(figure, monkeypatch):
     monkeypatch.setattr(wm, "merge_static", recording)
     rigidseg.segment(figure.vertices[:6], faces=figure.faces)
     rigidseg.segment(figure.vertices[:6], faces=figure.faces, window_merge_soft_ratio=0, window_merge_gate=4)
-    assert set(seen) == {(wm.SOFT_RATIO, 10.0), (0, 4)}
+    assert set(seen) == {(p.resolve("dynamic").window_merge_soft_ratio, 10.0), (0, 4)}
     monkeypatch.undo()
     # the rigid figure: its parts neither deform nor hide a neighbour, so both settings agree
     on = rigidseg.segment(figure.vertices, faces=figure.faces)

@@ -19,7 +19,8 @@ void bind_spectral(py::module_& m) {
       [](const Eigen::Ref<const RowMatrixX2i>& edges, const Eigen::Ref<const Eigen::VectorXd>& weights,
          const Eigen::Ref<const Eigen::VectorXd>& distances, Index num_vertices, int max_clusters,
          int num_clusters, const std::string& eigengap_mode, double eigengap_threshold,
-         Index min_cluster_vertices, std::uint64_t seed, int kmeans_restarts, double min_cut_contrast) {
+         double min_cluster_size, std::uint64_t seed, int kmeans_restarts, double min_cut_contrast,
+         const Eigen::Ref<const Eigen::VectorXd>& vertex_mass) {
         SpectralOptions o;
         o.max_clusters = max_clusters;
         o.num_clusters = num_clusters;
@@ -27,7 +28,8 @@ void bind_spectral(py::module_& m) {
         else if (eigengap_mode == "absolute") o.eigengap_mode = EigengapMode::Absolute;
         else throw std::invalid_argument("eigengap_mode must be 'relative' or 'absolute'");
         o.eigengap_threshold = eigengap_threshold;
-        o.min_cluster_vertices = min_cluster_vertices;
+        o.min_cluster_size = min_cluster_size;
+        o.vertex_mass = vertex_mass;
         o.seed = seed;
         o.kmeans_restarts = kmeans_restarts;
         o.min_cut_contrast = min_cut_contrast;
@@ -50,8 +52,9 @@ void bind_spectral(py::module_& m) {
       },
       py::arg("edges"), py::arg("weights"), py::arg("distances"), py::arg("num_vertices"),
       py::arg("max_clusters") = 12, py::arg("num_clusters") = 0, py::arg("eigengap_mode") = "relative",
-      py::arg("eigengap_threshold") = 20.0, py::arg("min_cluster_vertices") = 1, py::arg("seed") = 0,
+      py::arg("eigengap_threshold") = 3.0, py::arg("min_cluster_size") = 1.0, py::arg("seed") = 0,
       py::arg("kmeans_restarts") = 4, py::arg("min_cut_contrast") = 0.0,
+      py::arg("vertex_mass") = Eigen::VectorXd(),
       "Normalized spectral split of one connected graph; returns a dict (labels, eigenvalues, ...).");
   m.def(
       "kmeans",

@@ -70,10 +70,12 @@ void bind_surface(py::module_& m) {
         py::call_guard<py::gil_scoped_release>(),
         "Every label's vertices made connected: stray pieces join their cheapest neighbouring label -> (n,) labels.");
   m.def("alpha_expansion", &alpha_expansion, py::arg("labels"), py::arg("alpha"), py::arg("cost"), py::arg("edges"),
-        py::arg("smoothness"), py::arg("free"), py::call_guard<py::gil_scoped_release>(),
+        py::arg("smoothness"), py::arg("free"), py::arg("edge_weights") = Eigen::VectorXd(),
+        py::call_guard<py::gil_scoped_release>(),
         "One alpha expansion (one minimum cut) -> (n,) bool: the free vertices that switch to alpha.");
   m.def("expansion_round", &expansion_round, py::arg("labels"), py::arg("cost"), py::arg("edges"),
-        py::arg("smoothness"), py::arg("band"), py::arg("valid"), py::call_guard<py::gil_scoped_release>(),
+        py::arg("smoothness"), py::arg("band"), py::arg("valid"), py::arg("edge_weights") = Eigen::VectorXd(),
+        py::call_guard<py::gil_scoped_release>(),
         "One round of alpha expansions (Potts smoothness, within band rings), then enforce_connected -> (n,) labels.");
 }
 

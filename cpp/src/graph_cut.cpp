@@ -26,6 +26,16 @@ void check_inputs(const Eigen::Ref<const VectorXi>& labels, const Eigen::Ref<con
     throw std::invalid_argument(std::string(where) + ": an edge vertex is out of range");
 }
 
+void check_edge_weights(const Eigen::Ref<const Eigen::VectorXd>& w, const Eigen::Ref<const RowMatrixX2i>& edges,
+                        const char* what) {
+  if (w.size() != 0 && w.size() != edges.rows())
+    throw std::invalid_argument(std::string(what) + ": edge_weights must be empty or hold one weight per edge (" +
+                                std::to_string(edges.rows()) + "), got " + std::to_string(w.size()));
+  for (Index e = 0; e < w.size(); ++e)
+    if (!(w[e] >= 0.0) || !std::isfinite(w[e]))
+      throw std::invalid_argument(std::string(what) + ": edge_weights must be finite and >= 0");
+}
+
 // The connected pieces of each label (components of the edges inside a label, numbered
 // by first vertex), their sizes and labels, and each label's main piece: its largest,
 // the lowest-numbered among equals.
@@ -76,7 +86,10 @@ std::vector<char> dilate(const std::vector<char>& mask, const Adjacency& adjacen
 // (edges with one free end, first end then second, then edges with both ends free), so
 // the integer capacities, hence the cut, are the same.
 std::vector<Index> expand(const Eigen::Ref<const VectorXi>& lab, Index alpha, const Eigen::Ref<const CostMatrix>& cost,
-                          const Eigen::Ref<const RowMatrixX2i>& edges, const std::vector<char>& free, double lam) {
+                          const Eigen::Ref<const RowMatrixX2i>& edges, const std::vector<char>& free, double lam0,
+                          const Eigen::Ref<const Eigen::VectorXd>& edge_weights) {
+  const bool weighted = edge_weights.size() > 0;
+  const double lam = lam0;  // the integer scale; each edge's own weight is lam0 * edge_weights[e]
   const Index n = lab.size();
   std::vector<Index> idx, local(static_cast<size_t>(n), -1);
   for (Index v = 0; v < n; ++v)
@@ -98,8 +111,9 @@ std::vector<Index> expand(const Eigen::Ref<const VectorXi>& lab, Index alpha, co
       const Index a = edges(e, pass), b = edges(e, 1 - pass);
       if (!free[static_cast<size_t>(a)] || free[static_cast<size_t>(b)]) continue;
       const size_t i = static_cast<size_t>(local[static_cast<size_t>(a)]);
-      if (lab[a] != lab[b]) c0[i] += lam;
-      if (lab[b] != alpha) c1[i] += lam;
+      const double w = weighted ? lam0 * edge_weights[e] : lam0;
+      if (lab[a] != lab[b]) c0[i] += w;
+      if (lab[b] != alpha) c1[i] += w;
     }
   // edges with both ends free: A = lam [l_u != l_v], B = C = lam, D = 0
   std::vector<Index> tails, heads;
@@ -107,13 +121,14 @@ std::vector<Index> expand(const Eigen::Ref<const VectorXi>& lab, Index alpha, co
   for (Index e = 0; e < E; ++e) {
     const Index u = edges(e, 0), v = edges(e, 1);
     if (!free[static_cast<size_t>(u)] || !free[static_cast<size_t>(v)]) continue;
-    const double a_term = lab[u] != lab[v] ? lam : 0.0;
+    const double w = weighted ? lam0 * edge_weights[e] : lam0;
+    const double a_term = lab[u] != lab[v] ? w : 0.0;
     const Index bu = local[static_cast<size_t>(u)], bv = local[static_cast<size_t>(v)];
-    c1[static_cast<size_t>(bu)] += lam - a_term;  // (C - A) x_u
-    c0[static_cast<size_t>(bv)] += lam;           // (D - C) x_v
+    c1[static_cast<size_t>(bu)] += w - a_term;  // (C - A) x_u
+    c0[static_cast<size_t>(bv)] += w;           // (D - C) x_v
     tails.push_back(bu);
     heads.push_back(bv);
-    pair.push_back(2.0 * lam - a_term);  // (B + C - A - D) (1 - x_u) x_v -> arc u -> v
+    pair.push_back(2.0 * w - a_term);  // (B + C - A - D) (1 - x_u) x_v -> arc u -> v
   }
   // normalise the unaries, clip hopeless differences, scale to integers
   const double cap = 100.0 * lam, scale = 1000.0 / lam;
@@ -240,8 +255,10 @@ VectorXi enforce_connected(const Eigen::Ref<const VectorXi>& labels, const Eigen
 
 BoolVector alpha_expansion(const Eigen::Ref<const VectorXi>& labels, Index alpha,
                            const Eigen::Ref<const CostMatrix>& cost, const Eigen::Ref<const RowMatrixX2i>& edges,
-                           double smoothness, const Eigen::Ref<const BoolVector>& free) {
+                           double smoothness, const Eigen::Ref<const BoolVector>& free,
+                           const Eigen::Ref<const Eigen::VectorXd>& edge_weights) {
   check_inputs(labels, edges, cost, "alpha_expansion");
+  check_edge_weights(edge_weights, edges, "alpha_expansion");
   const Index n = labels.size();
   if (free.size() != n)
     throw std::invalid_argument("alpha_expansion: free must have one entry per vertex (" + std::to_string(n) +
@@ -258,14 +275,15 @@ BoolVector alpha_expansion(const Eigen::Ref<const VectorXi>& labels, Index alpha
   }
   BoolVector out = BoolVector::Zero(n);
   if (!any) return out;
-  for (const Index v : expand(labels, alpha, cost, edges, f, smoothness)) out[v] = true;
+  for (const Index v : expand(labels, alpha, cost, edges, f, smoothness, edge_weights)) out[v] = true;
   return out;
 }
 
 VectorXi expansion_round(const Eigen::Ref<const VectorXi>& labels, const Eigen::Ref<const CostMatrix>& cost,
                          const Eigen::Ref<const RowMatrixX2i>& edges, double smoothness, int band,
-                         const Eigen::Ref<const BoolVector>& valid) {
+                         const Eigen::Ref<const BoolVector>& valid, const Eigen::Ref<const Eigen::VectorXd>& edge_weights) {
   check_inputs(labels, edges, cost, "expansion_round");
+  check_edge_weights(edge_weights, edges, "expansion_round");
   const Index n = labels.size(), K = cost.cols();
   if (valid.size() != n)
     throw std::invalid_argument("expansion_round: valid must have one entry per vertex (" + std::to_string(n) +
@@ -287,7 +305,7 @@ VectorXi expansion_round(const Eigen::Ref<const VectorXi>& labels, const Eigen::
       any_free |= f != 0;
     }
     if (!any_free) continue;
-    for (const Index v : expand(lab, alpha, cost, edges, free, smoothness)) lab[v] = alpha;
+    for (const Index v : expand(lab, alpha, cost, edges, free, smoothness, edge_weights)) lab[v] = alpha;
   }
   return enforce_connected(lab, edges, cost);
 }

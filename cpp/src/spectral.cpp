@@ -130,11 +130,12 @@ VectorXi follow_owners(const VectorXi& pieces, const std::vector<Index>& owner) 
 // (smallest mean edge distance across their shared edges), smallest piece first.
 VectorXi absorb_small_pieces(const VectorXi& pieces, Index num_pieces,
                              const Eigen::Ref<const RowMatrixX2i>& edges,
-                             const Eigen::Ref<const Eigen::VectorXd>& distances, Index min_size) {
+                             const Eigen::Ref<const Eigen::VectorXd>& distances,
+                             const Eigen::Ref<const Eigen::VectorXd>& mass, double min_size) {
   std::vector<Index> owner(static_cast<size_t>(num_pieces));
   std::iota(owner.begin(), owner.end(), Index{0});
-  std::vector<Index> size(static_cast<size_t>(num_pieces), 0);
-  for (Index v = 0; v < pieces.size(); ++v) ++size[pieces[v]];
+  std::vector<double> size(static_cast<size_t>(num_pieces), 0.0);
+  for (Index v = 0; v < pieces.size(); ++v) size[pieces[v]] += mass[v];
   // Shared boundary per piece pair: (sum of distances, number of edges).
   std::vector<std::map<Index, std::pair<double, Index>>> border(static_cast<size_t>(num_pieces));
   for (Index e = 0; e < edges.rows(); ++e) {
@@ -328,9 +329,13 @@ SpectralResult spectral_split(const Eigen::Ref<const RowMatrixX2i>& edges,
   if (!(opt.shift < 0.0)) throw std::invalid_argument("shift must be < 0");
   SpectralResult result;
   result.labels = VectorXi::Zero(n);
-  const Index min_size = std::max<Index>(1, opt.min_cluster_vertices);
+  if (opt.vertex_mass.size() != 0 && opt.vertex_mass.size() != n) {
+    throw std::invalid_argument("vertex_mass must be empty or hold one value per vertex");
+  }
+  const Eigen::VectorXd mass = opt.vertex_mass.size() == n ? opt.vertex_mass : Eigen::VectorXd::Ones(n);
+  const double min_size = opt.min_cluster_size;
   const int wanted = opt.num_clusters > 0 ? opt.num_clusters : opt.max_clusters;
-  if (n < 2 * min_size || n < 3 || (opt.num_clusters > 0 && opt.num_clusters > n)) {
+  if (mass.sum() < 2.0 * min_size || n < 3 || (opt.num_clusters > 0 && opt.num_clusters > n)) {
     result.message = "too small to split";
     return result;
   }
@@ -380,7 +385,7 @@ SpectralResult spectral_split(const Eigen::Ref<const RowMatrixX2i>& edges,
   VectorXi pieces = connected_pieces(assignment, edges);
   const Index num_pieces = pieces.maxCoeff() + 1;
   result.pieces_before_absorption = num_pieces;
-  VectorXi merged = absorb_small_pieces(pieces, num_pieces, edges, edge_distances, min_size);
+  VectorXi merged = absorb_small_pieces(pieces, num_pieces, edges, edge_distances, mass, min_size);
   if (opt.min_cut_contrast > 0.0) {
     merged = join_low_contrast(merged, num_pieces, edges, edge_distances, opt.min_cut_contrast,
                                &result.pieces_joined_by_contrast);

@@ -47,7 +47,7 @@ TEST_CASE("three weakly joined blocks give three clusters at the cuts", "[spectr
   for (int width : {12, 60}) {  // dense and sparse (Spectra) paths
     const Grid g = make_grid(width, 10, {width / 3, 2 * width / 3}, 1e-5);
     SpectralOptions opt;
-    opt.min_cluster_vertices = 5;
+    opt.min_cluster_size = 5;
     const SpectralResult r = spectral_split(g.edges, g.weights, g.distances, g.n, opt);
     REQUIRE(r.converged);
     CHECK(r.chosen_k == 3);
@@ -66,8 +66,10 @@ TEST_CASE("three weakly joined blocks give three clusters at the cuts", "[spectr
 }
 
 TEST_CASE("a uniform grid is left whole", "[spectral]") {
+  // a strip's own spectrum has lambda_2 / lambda_1 = 4: only a gap far above that splits
   const Grid g = make_grid(40, 10, {}, 1.0);
   SpectralOptions opt;
+  opt.eigengap_threshold = 20.0;
   const SpectralResult r = spectral_split(g.edges, g.weights, g.distances, g.n, opt);
   CHECK(r.num_pieces == 1);
   CHECK(r.best_score < opt.eigengap_threshold);
@@ -78,13 +80,19 @@ TEST_CASE("small pieces are absorbed and forced K is honoured", "[spectral]") {
   // and must join its only neighbour, the middle block.
   const Grid g = make_grid(60, 10, {5, 30}, 1e-5);
   SpectralOptions opt;
-  opt.min_cluster_vertices = 100;
+  opt.min_cluster_size = 100;
   const SpectralResult r = spectral_split(g.edges, g.weights, g.distances, g.n, opt);
   CHECK(r.pieces_before_absorption == 3);
   CHECK(r.num_pieces == 2);
   CHECK(r.labels[0] == r.labels[10 * 10]);   // column 0 joined column 10 (middle)
   CHECK(r.labels[0] != r.labels[50 * 10]);   // not the right block
-  opt.min_cluster_vertices = 1;
+  // sizes are masses: the same block weighing 3 per vertex (150) is a part of its own
+  opt.vertex_mass = Eigen::VectorXd::Ones(g.n);
+  opt.vertex_mass.head(50).setConstant(3.0);
+  const SpectralResult heavy = spectral_split(g.edges, g.weights, g.distances, g.n, opt);
+  CHECK(heavy.num_pieces == 3);
+  opt.vertex_mass.resize(0);
+  opt.min_cluster_size = 1;
   opt.num_clusters = 2;
   const SpectralResult forced = spectral_split(g.edges, g.weights, g.distances, g.n, opt);
   CHECK(forced.chosen_k == 2);

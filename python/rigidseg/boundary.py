@@ -10,9 +10,10 @@ Two refinements are provided:
 
 * ``method="naive"``: every vertex moves to its own or an adjacent cluster with the lowest
   data cost; clusters are re-split into connected pieces; repeat.
-* ``method="graphcut"`` (default): the labels minimise the data cost plus a Potts
-  smoothness term ``smoothness * F * l^2 * #{mesh edges (u, v) with l_u != l_v}``
-  (``l^2`` the mean squared edge length of the reference frame, ``F`` the frames) with
+* ``method="graphcut"`` (default): the labels minimise the data cost, each vertex's
+  weighted by its share of the surface area, plus a Potts term of ``F tau^3`` per unit
+  length of boundary (each cut edge weighs its length; ``tau = smoothness * sqrt(area)``,
+  ``F`` the frames), an energy of the surface rather than of its triangulation, with
   alpha-expansion moves (Boykov, Veksler, Zabih 2001), each solved exactly as a minimum
   cut (Dinic's max-flow; the rounds run in C++, ``_core.expansion_round``), restricted to a band of ``band``
   rings around the expanding cluster so that the boundaries move locally; motions are
@@ -37,6 +38,7 @@ import numpy as np
 from scipy.sparse import coo_matrix, csr_matrix
 
 from rigidseg import _core
+from rigidseg.canonical import vertex_masses
 from rigidseg.evaluation import best_rigid_motions
 from rigidseg.truth import mesh_edges
 
@@ -44,6 +46,9 @@ __all__ = ["METHODS", "cluster_motions", "motion_costs", "refine_labels", "refin
            "enforce_connected"]
 
 METHODS = ("none", "naive", "graphcut")
+
+#: refine_labels' boundary price, as a length in square roots of the surface area: 0.5%
+SMOOTHNESS = 0.005
 
 
 def _relabel(labels: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
@@ -172,7 +177,9 @@ def _split_two(v: np.ndarray, members: np.ndarray, edges: np.ndarray, reference:
         part = new
     if part.min() == part.max():
         return None
-    return part.astype(bool)
+    # the principal direction's sign is arbitrary (rounding can flip it): the second
+    # part is always the one without the first member
+    return part.astype(bool) if part[0] == 0 else part == 0
 
 
 def _swap_candidates(v, lab, k, edges, reference, max_splits=4):
@@ -236,7 +243,7 @@ def _merge_rigid(v, lab, edges, reference, tol_sq):
 
 
 def expansion_round(lab: np.ndarray, cost: np.ndarray, edges: np.ndarray, lam: float, band: int,
-                    valid: np.ndarray) -> np.ndarray:
+                    valid: np.ndarray, edge_weights: Optional[np.ndarray] = None) -> np.ndarray:
     """One round of graph-cut reassignment (``_core.expansion_round``): an alpha
     expansion of every cluster into the ``valid`` vertices within ``band`` rings of it
     (data ``cost`` ``(n, K)``, Potts weight ``lam`` per cut edge, each expansion one
@@ -245,35 +252,43 @@ def expansion_round(lab: np.ndarray, cost: np.ndarray, edges: np.ndarray, lam: f
     return np.asarray(_core.expansion_round(np.ascontiguousarray(lab, dtype=np.int64),
                                             np.ascontiguousarray(cost, dtype=np.float64),
                                             np.ascontiguousarray(edges, dtype=np.int64), float(lam), int(band),
-                                            np.ascontiguousarray(valid, dtype=bool)))
+                                            np.ascontiguousarray(valid, dtype=bool),
+                                            np.zeros(0) if edge_weights is None else
+                                            np.ascontiguousarray(edge_weights, dtype=np.float64)))
 
 def _total_cost(v, lab, reference) -> float:
     r, t = cluster_motions(v, lab, reference)
     return float(motion_costs(v, r, t, reference)[np.arange(lab.size), lab].sum())
 
 
-def _refine_boundaries(v, lab, k, edges, adj, lam, method, iterations, band, reference, valid, min_moves=0):
+def _refine_boundaries(v, lab, k, edges, adj, lam, method, iterations, band, reference, valid, min_moves=0,
+                       weighting=None):
+    """Rounds of motion fitting and reassignment; ``weighting``: (vertex masses, edge
+    weights) of the graph cut's data and smoothness terms (None: 1 each)."""
     n = lab.shape[0]
+    mass, edge_weights = weighting if weighting is not None else (None, None)
     for _ in range(iterations):
         r, t = cluster_motions(v, lab, reference)
         cost = motion_costs(v, r, t, reference)
+        if mass is not None:
+            cost = cost * mass[:, None]
         cost[~valid] = 0.0
         old = lab.copy()
         if method == "naive" or lam == 0:
-            onehot = coo_matrix((np.ones(n), (np.arange(n), lab)), shape=(n, k)).tocsr()
+            onehot = coo_matrix((np.ones(n), (np.arange(n), lab)), shape=cost.shape).tocsr()
             near = (adj @ onehot).toarray() > 0
             near[np.arange(n), lab] = True
             lab = np.argmin(np.where(near, cost, np.inf), axis=1)
             lab = enforce_connected(lab, edges, cost)
         else:
-            lab = expansion_round(lab, cost, edges, lam, band, valid)
+            lab = expansion_round(lab, cost, edges, lam, band, valid, edge_weights)
         if int((lab != old).sum()) <= min_moves:
             break
     return lab
 
 
 def refine_labels(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray, *,
-                  method: str = "graphcut", smoothness: float = 0.05, iterations: int = 30,
+                  method: str = "graphcut", smoothness: float = SMOOTHNESS, iterations: int = 30,
                   band: int = 2, swaps: int = 0, merge_tolerance: float = 0.0,
                   reference: int = 0, edges: Optional[np.ndarray] = None,
                   converged: float = 0.0) -> np.ndarray:
@@ -292,8 +307,11 @@ def refine_labels(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray, *
     method : {"graphcut", "naive", "none"}
         See the module docstring; ``"none"`` returns the labels unchanged (the paper).
     smoothness : float
-        Potts weight per cut edge, in units of ``F * l^2`` (``l^2`` the mean squared edge
-        length of the reference frame; ``"graphcut"`` only).
+        The boundary's price (``"graphcut"`` only), as a length ``tau``, a fraction of the
+        square root of the reference frame's surface area: the energy is the data cost
+        weighted by each vertex's share of the area plus ``F tau^3`` per unit length of
+        boundary, so a region of size ``d`` changes cluster when that improves its rms
+        residual by about ``sqrt(tau^3 / d)``, whatever the triangulation.
     iterations : int
         Rounds of motion fitting + reassignment (stops early when nothing changes).
     converged : float
@@ -356,9 +374,16 @@ def refine_labels(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray, *
     adj = _adjacency(edges, n)
     ref = v[reference]
     edge_len_sq = float(np.mean(((ref[edges[:, 0]] - ref[edges[:, 1]]) ** 2).sum(axis=1)))
-    lam = smoothness * v.shape[0] * edge_len_sq
+    mass = vertex_masses(ref, faces)
+    area = float(mass.sum())
+    if not area > 0:
+        mass, area = np.full(n, edge_len_sq), edge_len_sq * n  # a point cloud: equal shares
+    lengths = np.linalg.norm(ref[edges[:, 0]] - ref[edges[:, 1]], axis=1)
+    scale = float(lengths.mean()) or 1.0
+    lam = v.shape[0] * (smoothness * np.sqrt(area)) ** 3 * scale  # per edge of mean length
+    weighting = (mass, lengths / scale)
     min_moves = int(converged * int(valid.sum()))
-    args = (k, edges, adj, lam, method, iterations, band, reference, valid, min_moves)
+    args = (k, edges, adj, lam, method, iterations, band, reference, valid, min_moves, weighting)
     lab = _refine_boundaries(v, lab, *args)
     if merge_tolerance > 0:
         merged = _merge_rigid(v, lab, edges, reference, merge_tolerance ** 2 * edge_len_sq)
@@ -371,9 +396,9 @@ def refine_labels(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray, *
                 keep[c] = np.bincount(old_lab[merged == c]).argmax()
             values = values[keep]
             lab = merged
-            args = (k, edges, adj, lam, method, iterations, band, reference, valid, min_moves)
+            args = (k, edges, adj, lam, method, iterations, band, reference, valid, min_moves, weighting)
             lab = _refine_boundaries(v, lab, *args)
-    trial_args = (k, edges, adj, lam, method, min(iterations, 10), band, reference, valid, min_moves)
+    trial_args = (k, edges, adj, lam, method, min(iterations, 10), band, reference, valid, min_moves, weighting)
     for _ in range(swaps):
         if k < 3:
             break
@@ -407,7 +432,7 @@ def refine_with_params(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarr
 
     Reads ``params.boundary`` (``"graphcut"``, ``"naive"``; anything else -- ``"none"``, or
     the pipeline's own per-window ``"motion"`` -- returns the labels unchanged) and
-    ``boundary_smoothness`` (0.05), ``boundary_iterations`` (30), ``boundary_band`` (2),
+    ``boundary_smoothness`` (:data:`SMOOTHNESS`), ``boundary_iterations`` (30), ``boundary_band`` (2),
     ``boundary_swaps`` (10), ``boundary_merge_tolerance`` (0), with those defaults when a
     field is absent. In time-varying mode (``time_varying=True``: one frame's window,
     label ids that must persist) split-merge moves and merging are off and at most 5
@@ -432,7 +457,7 @@ def refine_with_params(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarr
     if method not in ("graphcut", "naive"):
         return np.asarray(labels).astype(np.int64)
     iterations = int(getattr(params, "boundary_iterations", 30))
-    options = dict(method=method, smoothness=float(getattr(params, "boundary_smoothness", 0.05)),
+    options = dict(method=method, smoothness=float(getattr(params, "boundary_smoothness", SMOOTHNESS)),
                    iterations=min(iterations, 5) if time_varying else iterations,
                    band=int(getattr(params, "boundary_band", 2)),
                    swaps=0 if time_varying else int(getattr(params, "boundary_swaps", 10)),

@@ -40,9 +40,11 @@ class FrameContext:
     length_unit : float
         Unit of translations in distances.
     mean_edge : float
-        Mean edge length, the unit of residual tolerances.
-    min_vertices : int
-        Minimum cluster size in vertices.
+        The unit of residual tolerances (a length of the canonical frame).
+    min_mass : float
+        Minimum cluster size, in the units of ``mass``.
+    mass : (V,) float64 or None
+        Every vertex's mass (its share of the surface area); None: 1 per vertex.
     """
 
     frame: int
@@ -54,8 +56,13 @@ class FrameContext:
     weights: np.ndarray
     length_unit: float
     mean_edge: float
-    min_vertices: int
+    min_mass: float
     eps: float = 1e-3
+    mass: Optional[np.ndarray] = None
+
+    def masses(self, vertices: np.ndarray) -> np.ndarray:
+        """The masses of ``vertices`` (indices)."""
+        return np.ones(len(vertices)) if self.mass is None else self.mass[vertices]
 
     def motion_graph(self) -> Tuple[np.ndarray, np.ndarray]:
         """The edge distances and weights, computed now if they were deferred."""
@@ -157,8 +164,9 @@ def spectral_split(ctx: FrameContext, mask: np.ndarray, params: Params, num_clus
         local[ctx.edges[inside]], weights[inside], distances[inside], len(vertices),
         max_clusters=params.max_clusters, num_clusters=num_clusters,
         eigengap_mode=params.eigengap_mode, eigengap_threshold=params.eigengap_threshold,
-        min_cluster_vertices=ctx.min_vertices, seed=params.seed,
+        min_cluster_size=ctx.min_mass, seed=params.seed,
         kmeans_restarts=params.kmeans_restarts, min_cut_contrast=params.cut_contrast,
+        vertex_mass=ctx.masses(vertices),
     )
     return result, vertices
 
@@ -259,13 +267,16 @@ def refine(ctx: FrameContext, state: ClusterState, params: Params) -> None:
 
 def _refine_pass(ctx: FrameContext, state: ClusterState, params: Params, only=None) -> List[int]:
     ids, _, rms, _ = cluster_motions(ctx, state.labels)
-    sizes = np.bincount(dense_labels(state.labels)[1][state.labels >= 0], minlength=len(ids))
+    dense = dense_labels(state.labels)[1]
+    valid = state.labels >= 0
+    sizes = np.bincount(dense[valid], weights=ctx.masses(np.flatnonzero(valid)), minlength=len(ids))
+    counts = np.bincount(dense[valid], minlength=len(ids))
     created: List[int] = []
     for ci, cid in enumerate(ids):
         cid = int(cid)
         if only is not None and cid not in only:
             continue
-        if sizes[ci] < 2 * ctx.min_vertices or sizes[ci] < 3:
+        if sizes[ci] < 2 * ctx.min_mass or counts[ci] < 3:
             continue
         residual = float(rms[ci].max()) / ctx.mean_edge
         if params.skip_rigid or params.rigid_join:
@@ -275,7 +286,7 @@ def _refine_pass(ctx: FrameContext, state: ClusterState, params: Params, only=No
             before = state.confirmed.get(cid)
             # recheck_frames: a window where other parts move is new evidence at the same
             # residual, so an old confirmation expires
-            every = params.recheck_frames or 0  # None (auto) is 0 here: tracked_params sets it
+            every = params.recheck_frames or 0
             expired = every > 0 and ctx.frame - state.confirmed_at.get(cid, ctx.frame) >= every
             if (before is not None and params.recheck_growth > 0 and residual <= params.recheck_growth * before
                     and not expired):
@@ -397,7 +408,7 @@ def reassign_boundary(ctx: FrameContext, state: ClusterState, params: Params, sw
 
         other_cost, own_cost = cost(v, c), cost(v, own)
         better = other_cost < params.boundary_factor * own_cost
-        better &= (own_cost - other_cost) > (1e-3 * ctx.mean_edge) ** 2 * m
+        better &= (own_cost - other_cost) > (1.4e-5 * ctx.mean_edge) ** 2 * m  # gains under round-off do not count
         if not better.any():
             break
         # Each vertex goes to its best candidate.
@@ -406,11 +417,11 @@ def reassign_boundary(ctx: FrameContext, state: ClusterState, params: Params, sw
         first = np.r_[True, bv[1:] != bv[:-1]]
         state.labels[bv[first]] = ids[bc[first]]
         moved_total += int(first.sum())
-        enforce_connectivity(state, edges, ctx.min_vertices)
+        enforce_connectivity(state, edges)
     return moved_total
 
 
-def enforce_connectivity(state: ClusterState, edges: np.ndarray, min_vertices: int) -> None:
+def enforce_connectivity(state: ClusterState, edges: np.ndarray) -> None:
     """Keep each cluster id on its largest connected piece; other pieces join the
     neighbouring cluster they share the most edges with (pieces that are large enough
     and have no neighbour keep a new id)."""

@@ -50,7 +50,7 @@ class Params:
     eps : float
         Edge weight ``w = 1 / (d + eps)``.
     min_cluster_size : float
-        Smallest cluster, as a fraction of the frame's vertices (paper: 0.05).
+        Smallest cluster, as a fraction of the surface area (paper: 0.05, of the vertices).
     eigengap_mode : {"relative", "absolute"}
         ``relative``: split when lambda_K / lambda_{K-1} >= eigengap_threshold;
         ``absolute``: when lambda_K - lambda_{K-1} >= eigengap_threshold.
@@ -66,7 +66,7 @@ class Params:
         Skip the spectral split of a cluster that still moves rigidly.
     rigid_tolerance : float
         A cluster is rigid when its rms residual (worst window frame) is at most this
-        many mean edge lengths.
+        fraction of the square root of the surface area.
     recheck_growth : float
         A cluster confirmed whole is not re-split until its residual grows by this factor
         (0 disables the memory).
@@ -76,14 +76,14 @@ class Params:
         bring new evidence at the same residual; on re-triangulated meshes, without it,
         the wolf's body stays whole after two close misses (``docs/method.md``,
         "Triangulation"). None: 0 on dynamic meshes, 10 on the tracked points of
-        unconstrained sequences (``rigidseg.tracked.TRACKED_RECHECK_FRAMES``).
+        unconstrained sequences (:meth:`Params.resolve`).
     cut_contrast : float
         A split is kept only where it cuts a motion discontinuity: adjacent pieces whose
         shared edges' mean motion distance is under this multiple of the mean distance
         inside them are joined again. 0 disables the test (the paper's behaviour).
     rigid_join : bool
         After a split, adjacent pieces whose union still moves rigidly (rms residual at
-        most ``rigid_tolerance`` mean edge lengths over the window) are joined again
+        most ``rigid_tolerance`` over the window) are joined again
         (``false``: the paper's behaviour).
     split_passes : int
         Refinement passes per frame: pieces created by a split are examined again in
@@ -168,8 +168,8 @@ class Params:
         costs at most this factor times their two motions (squared residual over the
         window), ...
     window_merge_tolerance : float
-        ... or at most this many mean edge lengths more (rms per vertex and frame over the
-        window, and at most 1.5 times that in each frame:
+        ... or at most this fraction of the square root of the surface area more (rms per
+        vertex and frame over the window, and at most 1.5 times that in each frame:
         ``rigidseg.window_merge.WORST_FRAME_FACTOR``).
     window_merge_bridges : bool
         ``global-merge``: when no adjacent pair merges, two clusters that do not touch but
@@ -183,14 +183,20 @@ class Params:
         SOFT_EXTRA`` (0.5) mean edge lengths to their residual
         (``rigidseg.window_merge.merge_static``); 0: off. Smooth cheburashka time-varying
         FAE mean / worst 16.4 / 48.1 -> 8.2 / 34.1 with the gate. None: 2.5
-        (``rigidseg.window_merge.SOFT_RATIO``) on dynamic meshes, 0 on the tracked points
+        on dynamic meshes, 0 on the tracked points
         of unconstrained sequences, whose registration noise makes rigid parts look soft
-        (``rigidseg.tracked.TRACKED_WINDOW_SOFT_RATIO``).
+        (:meth:`Params.resolve`).
     window_merge_gate : float
         ``global-merge``: every merge that the tolerance does not cover must also explain
         each of the two clusters within this factor of its own motion's cost over the
         window, so a large deforming cluster does not take in a small part that moves
         against it; 0: off.
+    switch_cost : float
+        ``global-merge``: the cost of one change of a pair of clusters between moving
+        together and apart, in frames of disagreement with the windows' own decisions
+        (:mod:`rigidseg.temporal`): a change the windows agree on for at most
+        ``2 * switch_cost`` frames is a flicker and is removed. 0: every window decides
+        on its own.
     fit_rings : int
         Rings of neighbours in each per-vertex rigid fit (1: the paper's one-ring).
         Wider fits average out registration noise on unconstrained sequences (the
@@ -207,7 +213,7 @@ class Params:
         sequence (``rigidseg.sequence.merge_by_fit``), lowest factor first; 0 disables
         it. Undoes splits of soft parts that no joint justifies. None: 0 on dynamic
         meshes, 3 on the tracked points of unconstrained sequences
-        (``rigidseg.tracked.TRACKED_MERGE_GAIN``).
+        (:meth:`Params.resolve`).
     kmeans_restarts : int
         Seeded k-means++ restarts per split.
     seed : int
@@ -223,14 +229,14 @@ class Params:
     distance: str = "log"
     length_unit: str = "auto"
     eps: float = 1e-3
-    min_cluster_size: float = 0.01
+    min_cluster_size: float = 0.008
     eigengap_mode: str = "relative"
     eigengap_threshold: float = 3.0
     max_clusters: int = 12
     num_clusters: Optional[int] = None
     merge_threshold: float = 1e-3
     skip_rigid: bool = True
-    rigid_tolerance: float = 0.05
+    rigid_tolerance: float = 7e-4
     recheck_growth: float = 1.2
     recheck_frames: Optional[int] = None
     cut_contrast: float = 4.0
@@ -253,10 +259,11 @@ class Params:
     unconstrained_boundaries: str = "surface"
     time_varying_method: str = "global-merge"
     window_merge_ratio: float = 1.25
-    window_merge_tolerance: float = 0.1
+    window_merge_tolerance: float = 1.4e-3
     window_merge_bridges: bool = True
     window_merge_soft_ratio: Optional[float] = None
     window_merge_gate: float = 10.0
+    switch_cost: float = 2.5
     kmeans_restarts: int = 4
     seed: int = 0
     frames: Optional[str] = None
@@ -285,6 +292,7 @@ class Params:
         _choice("unconstrained_method", self.unconstrained_method, ("track", "transfer"))
         _choice("unconstrained_boundaries", self.unconstrained_boundaries, ("surface", "tracked"))
         _positive("window_merge_tolerance", self.window_merge_tolerance, allow_zero=True)
+        _positive("switch_cost", self.switch_cost, allow_zero=True)
         for name in ("sequence_refine_converged", "unconstrained_refine_converged"):
             _number(name, getattr(self, name), lambda v: 0 <= v < 1, "a fraction in [0, 1)")
         _positive("unconstrained_eigengap_threshold", self.unconstrained_eigengap_threshold, allow_zero=True)
@@ -359,6 +367,96 @@ class Params:
     def replace(self, **changes: Any) -> "Params":
         """A copy with some values changed (validated)."""
         return dataclasses.replace(self, **changes).validate()
+
+    def resolve(self, kind: str) -> "Params":
+        """Every value that depends on what is segmented, decided here and nowhere else.
+
+        Parameters
+        ----------
+        kind : {"dynamic", "tracked", "transfer"}
+            A dynamic mesh; the tracked points of an unconstrained sequence
+            (``unconstrained_method = "track"``); an unconstrained sequence segmented
+            frame by frame (``"transfer"``).
+
+        Returns
+        -------
+        Params
+            With no ``None`` or ``"auto"`` left in the fields that depend on ``kind``.
+            Resolving twice gives the same values.
+
+        Notes
+        -----
+        Registration noise compresses the spectrum and keeps boundary vertices moving, so
+        unconstrained input uses its own eigengap threshold and convergence fraction.
+        Frame 0 of an unconstrained sequence is an arbitrary triangulation, so the
+        tracked points recheck clusters left whole (``recheck_frames``) and merge by fit
+        (``sequence_merge_gain``); their registration noise makes rigid parts look soft,
+        so the window merges' soft test is off, and the skinning assignment (blends of
+        skin) does not apply to the registration's smoothing.
+
+        Examples
+        --------
+        >>> p = Params().resolve("tracked")
+        >>> p.recheck_frames, p.sequence_merge_gain, p.sequence_assign
+        (10, 3.0, 'rigid')
+        >>> Params().resolve("dynamic").window_merge_soft_ratio
+        2.5
+        """
+        if kind not in KINDS:
+            raise InputError(f"kind must be one of {', '.join(KINDS)}, got {kind!r}")
+        auto = AUTO[kind]
+        changes = {name: auto[name] for name in auto if getattr(self, name) is None}
+        changes["unconstrained_fit_rings"] = (self.fit_rings if self.unconstrained_fit_rings is None
+                                              else self.unconstrained_fit_rings)
+        if self.sequence_assign == "auto":
+            changes["sequence_assign"] = "skinning" if kind == "dynamic" else "rigid"
+        if kind != "dynamic":
+            changes.update(eigengap_threshold=self.unconstrained_eigengap_threshold,
+                           sequence_refine_converged=self.unconstrained_refine_converged)
+        if kind == "tracked":
+            changes.update(fit_rings=changes["unconstrained_fit_rings"], sequence="dynamic")
+        return self.replace(**changes)
+
+    @classmethod
+    def preset(cls, name: str, **changes: Any) -> "Params":
+        """The parameters of a named preset (:data:`PRESETS`), with ``changes`` on top.
+
+        ``"paper"`` is the method of Arcila et al. as the report describes it: the
+        frame-by-frame loop of merges (time-varying mode) and spectral splits on the
+        Shi-Malik Laplacian, the labels carried frame to frame, none of rigidseg's
+        additions (whole-sequence stage, boundary refinement, skinning assignment,
+        window merges, temporal smoothing), and the paper's 5% minimum cluster size.
+
+        Examples
+        --------
+        >>> Params.preset("paper").time_varying_method
+        'stream'
+        """
+        if name not in PRESETS:
+            raise InputError(f"preset must be one of {', '.join(sorted(PRESETS))}, got {name!r}")
+        return cls(**{**PRESETS[name], **changes}).validate()
+
+
+KINDS = ("dynamic", "tracked", "transfer")
+
+#: Params.resolve: the values of the fields left at None, per kind of input
+AUTO = {
+    "dynamic": {"recheck_frames": 0, "sequence_merge_gain": 0.0, "window_merge_soft_ratio": 2.5},
+    "tracked": {"recheck_frames": 10, "sequence_merge_gain": 3.0, "window_merge_soft_ratio": 0.0},
+    "transfer": {"recheck_frames": 0, "sequence_merge_gain": 0.0, "window_merge_soft_ratio": 0.0},
+}
+
+#: name -> the values that differ from the defaults
+PRESETS = {
+    "default": {},
+    "paper": {
+        "time_varying_method": "stream", "unconstrained_method": "transfer",
+        "min_cluster_size": 0.05, "skip_rigid": False, "rigid_join": False, "cut_contrast": 0.0,
+        "boundary": "none", "sequence_refine": "none", "sequence_split_gain": 0.0,
+        "sequence_merge_gain": 0.0, "sequence_assign": "rigid", "retry_eigengap_threshold": 0.0,
+        "switch_cost": 0.0, "recheck_growth": 0.0,
+    },
+}
 
 
 def parse_frames(text: str) -> slice:

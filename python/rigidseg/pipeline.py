@@ -14,12 +14,14 @@ from typing import Callable, Dict, List, Optional, Tuple
 import numpy as np
 
 from . import _core
+from .canonical import CanonicalSequence, Similarity, moment_diagonal, vertex_masses
 from .clustering import (ClusterState, FrameContext, apply_split, cluster_adjacency, dense_labels,
                          merge, reassign_boundary, refine, spectral_split)
 from .errors import InputError
 from .io import MeshSequence, load_sequence
 from .params import Params
-from .segmentation import FrameMotion, Segmentation
+from .progress import note, report
+from .segmentation import FrameMotion, LabelStore, Segmentation
 from .spill import TempSpill
 
 ProgressCallback = Callable[[int, int], None]
@@ -103,8 +105,9 @@ def segment(
         Shortcut for ``params.mode``.
     params : Params, optional
         Parameters; defaults to ``Params()``.
-    progress : callable(done, total), optional
-        Called after each frame.
+    progress : callable(done, total[, stage]), optional
+        Called after each frame, and with the stage named around the later stages when
+        it takes a third argument (:mod:`rigidseg.progress`).
     faces : (F, 3) array, optional
         Faces, when ``source`` is a vertex array.
     matches : path or list of PairMatch, optional
@@ -120,7 +123,8 @@ def segment(
         Options of the registration of an unconstrained sequence (default:
         ``MatchOptions()``).
     **overrides
-        Any :class:`Params` field, e.g. ``window=7``.
+        Any :class:`Params` field, e.g. ``window=7``, and ``preset="paper"`` to start from
+        a preset (:meth:`Params.preset`) instead of the defaults.
 
     Returns
     -------
@@ -135,20 +139,34 @@ def segment(
     >>> seg.num_clusters[0]
     2
     """
+    from threadpoolctl import threadpool_limits
+
+    # the C++ kernels use the cores (OpenMP); NumPy's BLAS threads on top of them only wait
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _segment(source, mode, params, progress, faces, matches, displacements, executor, match_options,
+                        overrides)
+
+
+def _segment(source, mode, params, progress, faces, matches, displacements, executor, match_options,
+             overrides) -> Segmentation:
     params = _checked_params(params, mode, overrides)
     seq = load_sequence(source, faces=faces, frames=params.frames)
     _check_input(seq, params, matches, displacements)
+    # every stage runs in the canonical frame (centred, unit area): no threshold sees units or placement
+    seq = CanonicalSequence(seq)
+    similarity = seq.similarity
     matching = {"matches": matches, "displacements": displacements, "executor": executor,
-                "match_options": match_options}
+                "match_options": match_options, "similarity": similarity}
     if matches is not None or displacements is not None:
         if params.sequence == "dynamic":
             raise InputError("matches and displacements are for unconstrained sequences "
                              "(use --sequence unconstrained or auto)")
-        return _unconstrained(seq, params, progress, reason=None, **matching)
+        return _in_input_units(_unconstrained(seq, params, progress, reason=None, **matching), similarity)
     if params.sequence == "unconstrained":
-        return _unconstrained(seq, params, progress, reason=None, **matching)
+        return _in_input_units(_unconstrained(seq, params, progress, reason=None, **matching), similarity)
     try:
-        return _check_cluster_count(_segment_dynamic(seq, params, progress, retry=True), params)
+        result = _segment_dynamic(seq, params.resolve("dynamic"), progress, retry=True)
+        result.params = params
     except ConnectivityChanged as change:
         if params.sequence == "dynamic":
             raise InputError(
@@ -156,7 +174,19 @@ def segment(
                 "and faces in every frame (use --sequence unconstrained or auto)"
             ) from None
         _refuse_corrupt_frame(seq, change)
-        return _unconstrained(seq, params, progress, reason=change, **matching)
+        note(f"treating the input as an unconstrained sequence: {change.where}: {change.why} "
+             "(sequence='auto'; give --sequence unconstrained to say so, or dynamic to make it an error)")
+        result = _unconstrained(seq, params, progress, reason=change, **matching)
+    return _in_input_units(_check_cluster_count(result, params), similarity)
+
+
+def _in_input_units(seg: Segmentation, similarity: Similarity) -> Segmentation:
+    """The result's motions and residuals mapped from the canonical frame to the input's."""
+    for m in seg.motions:
+        m.to_next = similarity.transforms_to_input(m.to_next)
+        m.residual = similarity.lengths_to_input(m.residual)
+    seg.global_transforms = similarity.transforms_to_input(seg.global_transforms)
+    return seg
 
 
 def _checked_params(params, mode: Optional[str], overrides: dict) -> Params:
@@ -167,6 +197,11 @@ def _checked_params(params, mode: Optional[str], overrides: dict) -> Params:
     from collections.abc import Mapping
 
     names = [f.name for f in dataclasses.fields(Params)]
+    preset = overrides.pop("preset", None)
+    if preset is not None:  # a named set of values (Params.preset), under params and the keywords
+        if params is not None:
+            raise InputError("give either params= or preset=, not both")
+        params = Params.preset(preset)
     for key in overrides:
         if key not in names:
             near = difflib.get_close_matches(key, names, n=1)
@@ -294,13 +329,13 @@ def _segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[Progr
         raise InputError(f"{seq.describe(0)}: the mesh has no edges")
     lengths = np.linalg.norm(V0[edges[:, 0]] - V0[edges[:, 1]], axis=1)
     mean_edge = float(lengths.mean())
-    diag = float(np.linalg.norm(V0.max(axis=0) - V0.min(axis=0)))
+    diag = moment_diagonal(V0, F0)
     if not (mean_edge > 0 and diag > 0):
         raise InputError(f"{seq.describe(0)}: the mesh is degenerate (all vertices coincide)")
     length_unit = resolve_length_unit(params, diag, mean_edge)
     state = ClusterState.from_components(edges, n)
-    num_valid = int((state.labels >= 0).sum())
-    min_vertices = max(1, int(np.ceil(params.min_cluster_size * num_valid)))
+    mass = vertex_masses(V0, F0)  # sizes are shares of the surface, not vertex counts
+    min_mass = params.min_cluster_size * float(mass.sum())
     # time-varying by merging the global clusters per window: the frame loop runs as in
     # global mode, then each frame's labels are its window's merges (_merge_per_window)
     merge_tv = params.mode == "time-varying" and params.time_varying_method == "global-merge"
@@ -322,7 +357,7 @@ def _segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[Progr
     motion_field = WindowDistances(topology, edges, params, length_unit)
     window: deque = deque()
     read_next = 0
-    labels_out: List[np.ndarray] = []
+    labels_out = LabelStore()  # a long sequence's labels stay on disk, not in memory
     motions_out: List[FrameMotion] = []
     distance_sum = np.zeros(len(edges))
     try:
@@ -344,8 +379,7 @@ def _segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[Progr
                     distance_sum += d
                 else:
                     d = distances  # deferred: computed only if a cluster is re-split
-                ctx = frame_context(k, seq.keys[k], ref, targets, edges, d, loop, length_unit,
-                                    mean_edge, num_valid)
+                ctx = frame_context(k, seq.keys[k], ref, targets, edges, d, loop, length_unit, mass)
                 segment_step(ctx, state, loop, timer)
                 if not is_global:
                     with timer("cluster_motion"):
@@ -355,8 +389,7 @@ def _segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[Progr
             if not is_global:
                 labels_out.append(state.labels.astype(np.int32))
             window.popleft()
-            if progress:
-                progress(k + 1, N)
+            report(progress, k + 1, N, "frames")
 
         global_ids = global_T = None
         if is_global:
@@ -369,11 +402,13 @@ def _segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[Progr
                 # boundaries, which may absorb a piece of a forced split: K once more.
                 with timer("num_clusters"):
                     _force_cluster_count(state, edges, V0, distance_sum / max(N - 1, 1), params,
-                                         min_vertices, length_unit, mean_edge, N - 1, seq.keys[-1])
+                                         length_unit, N - 1, seq.keys[-1])
             rigid_labels = None
             if refine_on:
+                report(progress, 0, 1, "whole-sequence stage")
                 with timer("sequence_refine"):
-                    rigid_labels = _refine_over_sequence(state, read, N, F0, edges, loop, min_vertices)
+                    rigid_labels = _refine_over_sequence(state, read, N, F0, edges, loop, mass, min_mass)
+                report(progress, 1, 1, "whole-sequence stage")
             # per-window merges are decided on the clusters the rigid fits gave (their
             # boundaries are the ones the motions fit; the skinning assignment's and the
             # surface refinement's clusters are less rigid, so union/parts ratios shrink
@@ -391,14 +426,18 @@ def _segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[Progr
             if params.num_clusters is not None and (refine_on or surface_refine is not None):
                 with timer("num_clusters"):
                     _force_cluster_count(state, edges, V0, distance_sum / max(N - 1, 1), params,
-                                         min_vertices, length_unit, mean_edge, N - 1, seq.keys[-1])
+                                         length_unit, N - 1, seq.keys[-1])
             if merge_tv:
+                report(progress, 0, 1, "window merges")
                 with timer("window_merge"):
-                    labels_out, motions_out = _merge_per_window(state, read, N, edges, params, mean_edge,
+                    labels_out, motions_out = _merge_per_window(state, read, N, edges, params,
                                                                 seq.keys, decide_on)
+                report(progress, 1, 1, "window merges")
             else:
+                report(progress, 0, 1, "cluster motions")
                 with timer("global_motion"):
                     global_ids, global_T, motions_out = _global_motions(read, N, state.labels)
+                report(progress, 1, 1, "cluster motions")
                 labels_out = [state.labels.astype(np.int32)] * N
     finally:
         frames.close()  # stop the read-ahead thread (OpenMesh reads must not overlap the fallback's)
@@ -487,20 +526,22 @@ def segment_step(ctx: FrameContext, state: ClusterState, params: Params, timer: 
 
 
 def frame_context(frame: int, key: str, reference: np.ndarray, targets: np.ndarray, edges: np.ndarray,
-                  distances: np.ndarray, params: Params, length_unit: float, mean_edge: float,
-                  num_valid_vertices: int) -> FrameContext:
+                  distances: np.ndarray, params: Params, length_unit: float,
+                  mass: np.ndarray) -> FrameContext:
     """Build a FrameContext from one window's motion distances (an array, or a callable
-    that computes them when a split first needs them)."""
-    min_vertices = max(1, int(np.ceil(params.min_cluster_size * num_valid_vertices)))
-    return FrameContext(frame, key, reference, targets, edges, distances, None, length_unit, mean_edge,
-                        min_vertices, params.eps)
+    that computes them when a split first needs them); ``mass``: every vertex's share of
+    the frame's surface area (canonical units, so residual tolerances are fractions of
+    the square root of the area)."""
+    return FrameContext(frame, key, reference, targets, edges, distances, None, length_unit, 1.0,
+                        params.min_cluster_size * float(mass.sum()), params.eps, mass)
 
 
 def _in_memory(seq: MeshSequence) -> bool:
     from .io import ArraySequence, _Subsequence
 
-    base = seq.parent if isinstance(seq, _Subsequence) else seq
-    return isinstance(base, ArraySequence)
+    while isinstance(seq, (_Subsequence, CanonicalSequence)):
+        seq = seq.parent if isinstance(seq, _Subsequence) else seq.base
+    return isinstance(seq, ArraySequence)
 
 
 def frame_motion(ref: np.ndarray, nxt: np.ndarray, labels: np.ndarray) -> FrameMotion:
@@ -532,48 +573,55 @@ def _global_motions(read, N: int, labels: np.ndarray):
 
 
 def _merge_per_window(state: ClusterState, read, N: int, edges: np.ndarray, params: Params,
-                      mean_edge: float, keys, decide_on: Optional[np.ndarray] = None
+                      keys, decide_on: Optional[np.ndarray] = None
                       ) -> Tuple[List[np.ndarray], List[FrameMotion]]:
     """Time-varying labels from the global clusters: in each frame's window (k .. k+w-1)
     the clusters that do not move against each other merge (``rigidseg.window_merge.
-    merge_static``); the last frame keeps the previous frame's labels. Events record
-    where the grouping changes: a merge when two clusters start moving together, a split
-    when they stop.
+    merge_static``), the windows' groupings are made coherent in time
+    (``rigidseg.temporal.smooth_groupings``, ``Params.switch_cost``), and the last frame
+    keeps the previous frame's labels. Events record where the grouping changes: a merge
+    when two clusters start moving together, a split when they stop.
 
     ``decide_on``: the labels whose motions decide the merges (default: the clusters
     themselves). Clusters after the skinning assignment, and surface-refined clusters of
     an unconstrained sequence, are merged as the rigid-fit clusters before them are:
-    those are the boundaries the motions fit (deciding on the refined ones merged more
-    parts: re-meshed horse worst frame 29% -> 45%)."""
-    from .window_merge import SOFT_RATIO, merge_static
+    those are the boundaries the motions fit."""
+    from .temporal import smooth_groupings
+    from .window_merge import merge_static
 
     w = params.window
-    # None (auto) is on here: tracked_params sets the tracked points' own value
-    soft_ratio = SOFT_RATIO if params.window_merge_soft_ratio is None else params.window_merge_soft_ratio
+    soft_ratio = params.window_merge_soft_ratio
     base = state.labels.copy()
     decide = base if decide_on is None else np.asarray(decide_on, dtype=np.int64)
     global_ids = np.union1d(dense_labels(decide)[0], dense_labels(base)[0])
-    labels_out: List[np.ndarray] = []
-    motions_out: List[FrameMotion] = []
-    previous: Dict[int, int] = {}
+    owners: List[Dict[int, int]] = []
     window: deque = deque()
     nxt = 0
-    for k in range(N):
+    for k in range(N - 1):  # the last frame has no later frame in its window
         while nxt < min(k + w, N):
             window.append(np.array(read(nxt)))
             nxt += 1
-        if len(window) >= 2:
-            ref = window[0]
-            targets = np.concatenate(list(window)[1:], axis=0)
-            _, merges = merge_static(ref, targets, decide, edges, params.window_merge_ratio,
-                                     params.window_merge_tolerance, mean_edge,
-                                     bridges=params.window_merge_bridges,
-                                     soft_ratio=soft_ratio, gate=params.window_merge_gate)
-            owner = {int(c): int(c) for c in global_ids}  # global cluster -> this frame's cluster
-            for keep, gone in merges:
-                for c, o in owner.items():
-                    if o == gone:
-                        owner[c] = keep
+        targets = np.concatenate(list(window)[1:], axis=0)
+        _, merges = merge_static(window[0], targets, decide, edges, params.window_merge_ratio,
+                                 params.window_merge_tolerance, 1.0,
+                                 bridges=params.window_merge_bridges,
+                                 soft_ratio=soft_ratio, gate=params.window_merge_gate)
+        owner = {int(c): int(c) for c in global_ids}  # global cluster -> this frame's cluster
+        for keep, gone in merges:
+            for c, o in owner.items():
+                if o == gone:
+                    owner[c] = keep
+        owners.append(owner)
+        window.popleft()
+    sizes = {int(c): float((base == c).sum()) for c in global_ids}
+    owners = smooth_groupings(owners, sizes, params.switch_cost)
+    labels_out = LabelStore()
+    motions_out: List[FrameMotion] = []
+    previous: Dict[int, int] = {}
+    current = np.array(read(0))
+    for k in range(N):
+        if k < N - 1:
+            owner = owners[k]
             labels = base.copy()
             for c, o in owner.items():
                 if o != c:
@@ -587,17 +635,18 @@ def _merge_per_window(state: ClusterState, read, N: int, edges: np.ndarray, para
                                          "cluster": previous[gone], "into": [previous[gone], gone],
                                          "reason": "moving"})
             previous = owner
-            motions_out.append(frame_motion(ref, window[1], labels))
-        else:  # last frame: no later frame in its window
-            labels = labels_out[-1].astype(np.int64)
+            following = np.array(read(k + 1))
+            motions_out.append(frame_motion(current, following, labels))
+            current = following
+        else:
+            labels = labels_out[len(labels_out) - 1].astype(np.int64)
             motions_out.append(FrameMotion(cluster_ids=dense_labels(labels)[0]))
         labels_out.append(labels.astype(np.int32))
-        window.popleft()
     return labels_out, motions_out
 
 
 def _refine_over_sequence(state: ClusterState, read, N: int, faces: np.ndarray, edges: np.ndarray,
-                          params: Params, min_vertices: int) -> None:
+                          params: Params, mass: np.ndarray, min_mass: float) -> Optional[np.ndarray]:
     """Global mode's whole-sequence stage (``rigidseg.sequence``), on at most
     ``sequence_refine_frames`` evenly spaced frames: small clusters absorbed, clusters
     split where a cut divides their rigid cost by ``sequence_split_gain``, adjacent
@@ -617,6 +666,7 @@ def _refine_over_sequence(state: ClusterState, read, N: int, faces: np.ndarray, 
     inner = edges[valid[edges[:, 0]] & valid[edges[:, 1]]]
     sub_edges = remap[inner]
     labels = state.labels[valid].copy()
+    sub_mass = mass[valid]
 
     def log(event: dict) -> None:
         state.events.append({"frame": N - 1, "key": "", **event})
@@ -638,18 +688,18 @@ def _refine_over_sequence(state: ClusterState, read, N: int, faces: np.ndarray, 
 
     # Refine first: the split test needs clean boundaries (a ragged boundary leaves
     # vertices of the neighbour inside, and no cut of the cluster is then near rigid).
-    labels = absorb_small(sub, refine(labels, swaps=10), sub_edges, min_vertices, log)
+    labels = absorb_small(sub, refine(labels, swaps=10), sub_edges, min_mass, log, sub_mass)
     changed = labels
     if params.sequence_split_gain > 0:
-        changed = split_by_gain(sub, changed, sub_edges, min_vertices, params.sequence_split_gain,
-                                new_id, log)
-    merge_gain = params.sequence_merge_gain or 0.0  # None (auto) is off here: tracked_params sets it
+        changed = split_by_gain(sub, changed, sub_edges, min_mass, params.sequence_split_gain,
+                                new_id, log, sub_mass)
+    merge_gain = params.sequence_merge_gain
     if merge_gain > 0:
         changed = merge_by_fit(sub, changed, sub_edges, merge_gain, log)
     if not np.array_equal(changed, labels):
-        labels = absorb_small(sub, refine(changed, swaps=0), sub_edges, min_vertices, log)
+        labels = absorb_small(sub, refine(changed, swaps=0), sub_edges, min_mass, log, sub_mass)
     rigid_labels = None
-    if params.sequence_assign != "rigid":  # "auto" reaches here for dynamic meshes only
+    if params.sequence_assign == "skinning":
         from .skin_assignment import skinning_labels
 
         rigid_labels = state.labels.copy()
@@ -660,15 +710,14 @@ def _refine_over_sequence(state: ClusterState, read, N: int, faces: np.ndarray, 
         moved = int((assigned != labels).sum())
         if moved:
             log({"type": "refine", "moved": moved, "reason": "skinning"})
-        labels = absorb_small(sub, assigned, sub_edges, min_vertices, log)
+        labels = absorb_small(sub, assigned, sub_edges, min_mass, log, sub_mass)
     state.labels = state.labels.copy()
     state.labels[valid] = labels
     return rigid_labels
 
 
 def _force_cluster_count(state: ClusterState, edges: np.ndarray, V0: np.ndarray, mean_distance: np.ndarray,
-                         params: Params, min_vertices: int, length_unit: float, mean_edge: float,
-                         frame: int, key: str) -> bool:
+                         params: Params, length_unit: float, frame: int, key: str) -> bool:
     """Global mode with ``num_clusters``: merge or split until exactly K clusters.
     Returns whether anything changed.
 
@@ -679,8 +728,7 @@ def _force_cluster_count(state: ClusterState, edges: np.ndarray, V0: np.ndarray,
     K = params.num_clusters
     events_before = len(state.events)
     weights = 1.0 / (mean_distance + params.eps)
-    ctx = FrameContext(frame, key, V0, V0, edges, mean_distance, weights, length_unit, mean_edge,
-                       min(min_vertices, 3), params.eps)
+    ctx = FrameContext(frame, key, V0, V0, edges, mean_distance, weights, length_unit, 1.0, 3.0, params.eps)
     failed = set()
     forced = params.replace(cut_contrast=0.0)
     while True:

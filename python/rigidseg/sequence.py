@@ -14,7 +14,7 @@ This stage looks at the clusters over the whole sequence (on evenly spaced frame
 the data cost of :mod:`rigidseg.boundary`: the squared distance between each vertex's
 trajectory and its cluster's best rigid motion from frame 0.
 
-1. **Absorb**: a cluster with fewer than ``min_vertices`` vertices joins the adjacent
+1. **Absorb**: a cluster smaller than the minimum size joins the adjacent
    cluster whose motion explains it best.
 2. **Split**: each cluster is cut in two by 2-motion k-means (connected pieces), and the
    cut is kept when it divides the cluster's cost by at least ``gain``. The test is a
@@ -37,7 +37,11 @@ import numpy as np
 from .boundary import _cluster_cost, _split_two, cluster_motions, motion_costs
 from .clustering import cluster_adjacency, dense_labels
 
-__all__ = ["absorb_small", "split_by_gain", "merge_by_fit", "union_fit_factor"]
+__all__ = ["absorb_small", "split_by_gain", "merge_by_fit", "union_fit_factor", "ISLAND_FRACTION"]
+
+#: absorb_small: a mesh component smaller than this share of the minimum cluster size is
+#: a sliver, not a part
+ISLAND_FRACTION = 0.1
 
 
 def _own_costs(frames: np.ndarray, dense: np.ndarray, k: int) -> Tuple[np.ndarray, np.ndarray]:
@@ -47,31 +51,36 @@ def _own_costs(frames: np.ndarray, dense: np.ndarray, k: int) -> Tuple[np.ndarra
     return cost, own
 
 
-def absorb_small(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, min_vertices: int,
-                 log: Optional[Callable[[dict], None]] = None) -> np.ndarray:
-    """Join every cluster under ``min_vertices`` vertices to its best adjacent cluster.
+def absorb_small(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, min_size: float,
+                 log: Optional[Callable[[dict], None]] = None, mass: Optional[np.ndarray] = None) -> np.ndarray:
+    """Join every cluster smaller than ``min_size`` to the adjacent cluster that explains it best.
 
     Parameters
     ----------
     frames : numpy.ndarray ``(F, n, 3)``; frame 0 is the reference.
     labels : numpy.ndarray ``(n,)`` cluster ids (any values; every vertex labelled).
     edges : numpy.ndarray ``(E, 2)`` mesh edges.
-    min_vertices : int
+    min_size : float
+        In units of ``mass`` (vertices without it).
     log : callable, optional
         Called with ``{"type": "merge", "cluster": kept, "with": gone, "reason": "small"}``.
+    mass : numpy.ndarray ``(n,)``, optional
+        Every vertex's mass (e.g. its share of the surface area); 1 each by default.
 
     Returns
     -------
     numpy.ndarray ``(n,)`` labels with the same id values (the absorbing cluster's id kept).
-    A small cluster with no neighbour (its own mesh component) stays.
+    A cluster with no neighbour is a mesh component of its own, a separate part of the
+    model (an eye, a tooth) however small; only a sliver under ``ISLAND_FRACTION`` of the
+    minimum size (a mesher's stray triangles) joins the cluster whose motion explains it
+    best.
     """
     labels = np.asarray(labels, dtype=np.int64).copy()
-    stuck = set()
+    kept = set()
     while True:
         ids, dense = dense_labels(labels)
-        size = np.bincount(dense, minlength=ids.size)
-        small = [c for c in np.argsort(size, kind="stable")
-                 if size[c] < min_vertices and int(ids[c]) not in stuck]
+        size = np.bincount(dense, weights=mass, minlength=ids.size)
+        small = [c for c in np.argsort(size, kind="stable") if size[c] < min_size and int(ids[c]) not in kept]
         if not small or ids.size < 2:
             return labels
         c = int(small[0])
@@ -79,8 +88,10 @@ def absorb_small(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, min_
         near = np.unique(np.concatenate([b[a == c], a[b == c]]))
         near = near[near != c]
         if near.size == 0:
-            stuck.add(int(ids[c]))
-            continue
+            if size[c] >= ISLAND_FRACTION * min_size:
+                kept.add(int(ids[c]))
+                continue
+            near = np.flatnonzero(np.arange(ids.size) != c)
         members = dense == c
         # only the small cluster's vertices under its neighbours' motions are needed
         r, t = cluster_motions(frames, dense)
@@ -91,9 +102,9 @@ def absorb_small(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, min_
             log({"type": "merge", "cluster": int(ids[best]), "with": int(ids[c]), "reason": "small"})
 
 
-def split_by_gain(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, min_vertices: int,
+def split_by_gain(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, min_size: float,
                   gain: float, new_id: Callable[[], int],
-                  log: Optional[Callable[[dict], None]] = None) -> np.ndarray:
+                  log: Optional[Callable[[dict], None]] = None, mass: Optional[np.ndarray] = None) -> np.ndarray:
     """Split clusters in two while a cut divides a cluster's rigid cost by ``gain``.
 
     Parameters
@@ -101,14 +112,16 @@ def split_by_gain(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, min
     frames : numpy.ndarray ``(F, n, 3)``; frame 0 is the reference.
     labels : numpy.ndarray ``(n,)`` cluster ids.
     edges : numpy.ndarray ``(E, 2)``.
-    min_vertices : int
-        Both pieces of a cut must have at least this many vertices.
+    min_size : float
+        Both pieces of a cut must have at least this mass (``mass``; vertices without it).
     gain : float
         Required ratio of the cluster's cost to the summed cost of its two pieces (> 1).
     new_id : callable
         Returns a fresh cluster id for the smaller piece (the larger keeps the id).
     log : callable, optional
         Called with ``{"type": "split", "cluster": id, "into": [id, new], "gain": ratio}``.
+    mass : numpy.ndarray ``(n,)``, optional
+        Every vertex's mass; 1 each by default.
 
     Returns
     -------
@@ -125,10 +138,11 @@ def split_by_gain(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, min
             cid = int(ids[c])
             members = np.nonzero(dense == c)[0]
             key = hash(members.tobytes())
-            if members.size < 2 * min_vertices or own[c] <= 0 or rejected.get(cid) == key:
+            weight = np.ones(members.size) if mass is None else mass[members]
+            if weight.sum() < 2 * min_size or own[c] <= 0 or rejected.get(cid) == key:
                 continue
             part = _split_two(frames, members, edges, 0)
-            if part is not None and min(int(part.sum()), int((~part).sum())) >= min_vertices:
+            if part is not None and min(weight[part].sum(), weight[~part].sum()) >= min_size:
                 first = np.zeros(dense.size, dtype=bool)
                 first[members[part]] = True
                 second = np.zeros(dense.size, dtype=bool)
@@ -136,7 +150,7 @@ def split_by_gain(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, min
                 after = _cluster_cost(frames, first, 0) + _cluster_cost(frames, second, 0)
                 ratio = own[c] / after if after > 0 else np.inf
                 if ratio >= gain:
-                    smaller = first if first.sum() <= second.sum() else second
+                    smaller = first if weight[part].sum() <= weight[~part].sum() else second
                     fresh = int(new_id())
                     labels[smaller] = fresh
                     if log:

@@ -47,8 +47,7 @@ from .params import Params
 from .segmentation import FrameMotion, Segmentation
 from .spill import TempSpill
 
-__all__ = ["segment_tracked", "tracked_fit_rings", "tracked_params", "TRACKED_RECHECK_FRAMES", "TRACKED_MERGE_GAIN",
-           "TRACKED_WINDOW_SOFT_RATIO"]
+__all__ = ["segment_tracked", "tracked_fit_rings"]
 
 
 class _ArraySpill(TempSpill):
@@ -182,53 +181,14 @@ def _refine_on_surfaces(tracked: _TrackedFrames, labels: np.ndarray) -> np.ndarr
     return refine_on_surfaces(np.asarray(tracked.tracked[0]), tracked.faces, labels, frames)
 
 
-#: ``recheck_frames`` and ``sequence_merge_gain`` of the tracked points when left at None.
-#: Measured (``bench/bench_unconstrained.py --seeds 1,2,3 --methods track``, mean FAE
-#: global / time-varying, off -> on): horse 23.7 / 23.5 -> 21.0 / 20.4, wolf 37.3 / 16.6
-#: -> 32.2 / 16.0, cylinder 28.5 / 29.6 -> 29.4 / 28.3; the same re-triangulations with
-#: exact motion (``bench/bench_triangulation.py``) show why: see docs/method.md.
-TRACKED_RECHECK_FRAMES = 10
-TRACKED_MERGE_GAIN = 3.0
-
-#: ``window_merge_soft_ratio`` of the tracked points when left at None: off. Registration
-#: noise makes rigid parts look soft to the soft test of the window merges: on the
-#: re-meshed rigid figure the tracked clusters' own residual is 0.14 mean edge lengths
-#: at the median (48% of them over its 0.15), against 0.00 as a dynamic mesh. Measured (same bench,
-#: time-varying mean FAE, on -> off, the gate at 10 in both): cylinder 32.5 -> 28.3, wolf
-#: 16.4 -> 16.0, horse 21.1 -> 21.1.
-TRACKED_WINDOW_SOFT_RATIO = 0.0
-
-
 def tracked_fit_rings(params: Params) -> int:
     """Rings of the per-vertex fits of the ``track`` method."""
-    return params.fit_rings if params.unconstrained_fit_rings is None else params.unconstrained_fit_rings
-
-
-def tracked_params(params: Params) -> Params:
-    """The parameters of the dynamic pipeline run on the tracked points: registration noise
-    compresses the spectrum and keeps boundary vertices moving, hence the unconstrained
-    eigengap threshold and convergence fraction, and wider per-vertex fits that average
-    it out (``unconstrained_fit_rings``); ``sequence_assign="auto"`` keeps the
-    rigid assignment there (see ``Params.sequence_assign``); ``recheck_frames`` and
-    ``sequence_merge_gain`` left at None are on there (``TRACKED_RECHECK_FRAMES``,
-    ``TRACKED_MERGE_GAIN``): frame 0 of an unconstrained sequence is an arbitrary
-    triangulation of the surface; ``window_merge_soft_ratio`` left at None is off
-    (``TRACKED_WINDOW_SOFT_RATIO``)."""
-    return params.replace(eigengap_threshold=params.unconstrained_eigengap_threshold, sequence="dynamic",
-                          fit_rings=tracked_fit_rings(params),
-                          recheck_frames=(TRACKED_RECHECK_FRAMES if params.recheck_frames is None
-                                          else params.recheck_frames),
-                          sequence_merge_gain=(TRACKED_MERGE_GAIN if params.sequence_merge_gain is None
-                                               else params.sequence_merge_gain),
-                          window_merge_soft_ratio=(TRACKED_WINDOW_SOFT_RATIO if params.window_merge_soft_ratio is None
-                                                   else params.window_merge_soft_ratio),
-                          sequence_refine_converged=params.unconstrained_refine_converged,
-                          sequence_assign="rigid" if params.sequence_assign == "auto" else params.sequence_assign)
+    return params.resolve("tracked").fit_rings
 
 
 def segment_tracked(seq: MeshSequence, params: Params, progress=None, *, matches=None, displacements=None,
                     executor: Optional[Executor] = None, match_options: Optional[MatchOptions] = None,
-                    ahead: Optional[int] = None) -> Segmentation:
+                    ahead: Optional[int] = None, similarity=None) -> Segmentation:
     """Segment an unconstrained sequence on frame 0's tracked vertices (see the module).
 
     Parameters are those of :func:`rigidseg.unconstrained.segment_unconstrained`.
@@ -256,12 +216,12 @@ def segment_tracked(seq: MeshSequence, params: Params, progress=None, *, matches
         raise InputError(f"{seq.describe(0)}: the mesh is degenerate (all vertices coincide)")
     workers = os.cpu_count() or 1
     source = _PairSource(store, matches, displacements, executor, match_options,
-                         (ahead if ahead is not None else workers) + 1)
+                         (ahead if ahead is not None else workers) + 1, similarity)
     spill = _ArraySpill()
     tracked = None
     try:
         tracked = _TrackedFrames(seq, store, source, spill, timer, progress, surface_picks(N, params))
-        inner = tracked_params(params)
+        inner = params.resolve("tracked")
         surface = None
         if params.unconstrained_boundaries == "surface":
             surface = lambda labels: _refine_on_surfaces(tracked, labels)  # noqa: E731

@@ -76,6 +76,7 @@ from typing import Callable, Dict, Iterator, List, Optional, Sequence, Tuple, Un
 import numpy as np
 
 from . import _core
+from .canonical import Similarity, moment_diagonal, vertex_masses
 from .clustering import ClusterState, dense_labels
 from .errors import InputError
 from .io import MeshSequence, check_mesh
@@ -188,8 +189,11 @@ class _PairSource:
     """Pair matches k -> k+1, requested in increasing k, checked against the frames."""
 
     def __init__(self, store: _FrameStore, matches: MatchesLike, displacements: DisplacementsLike,
-                 executor: Optional[Executor], options: Optional[MatchOptions], ahead: int):
+                 executor: Optional[Executor], options: Optional[MatchOptions], ahead: int,
+                 similarity: Optional[Similarity] = None):
         self.store = store
+        # the user's matches and displacements are in input units, the frames canonical
+        self.similarity = similarity or Similarity.identity()
         self.n_pairs = len(store) - 1
         self._close = []
         self._iter: Optional[Iterator[PairMatch]] = None
@@ -226,13 +230,16 @@ class _PairSource:
                 for name in (f"registered_{k}", f"forward_{k}", f"backward_{k}"):
                     if name not in keys:
                         raise InputError(f"{path}: missing array {name!r}")
-                return PairMatch(z[f"registered_{k}"], z[f"forward_{k}"], z[f"backward_{k}"])
+                return PairMatch(self.similarity.points(z[f"registered_{k}"]), z[f"forward_{k}"],
+                                 z[f"backward_{k}"])
             return get
         matches = list(matches)
         if len(matches) < self.n_pairs:
             raise InputError(f"matches: {len(matches)} pairs for a sequence of {self.n_pairs + 1} frames "
                              f"(needs {self.n_pairs})")
-        return lambda k: matches[k]
+        sim = self.similarity
+        return lambda k: PairMatch(sim.points(matches[k].registered), matches[k].forward, matches[k].backward,
+                                   None if matches[k].source is None else sim.points(matches[k].source))
 
     def _from_displacements(self, displacements):
         if isinstance(displacements, (str, Path)):
@@ -257,7 +264,7 @@ class _PairSource:
         store = self.store
 
         def get(k):
-            d = np.asarray(read(k), dtype=np.float64)
+            d = self.similarity.vectors(read(k))
             v = store.get(k).vertices
             if d.shape != v.shape:
                 raise InputError(f"{self.where}: disp_{k} should have shape {v.shape} (frame {k}'s vertices), "
@@ -425,8 +432,8 @@ def _min_vertices(params: Params, on_edge: np.ndarray) -> int:
 # --------------------------------------------------------------------------- the loop
 def segment_unconstrained(seq: MeshSequence, params: Params, progress=None, *, matches: MatchesLike = None,
                           displacements: DisplacementsLike = None, executor: Optional[Executor] = None,
-                          match_options: Optional[MatchOptions] = None, ahead: Optional[int] = None
-                          ) -> Segmentation:
+                          match_options: Optional[MatchOptions] = None, ahead: Optional[int] = None,
+                          similarity: Optional[Similarity] = None) -> Segmentation:
     """Segment an unconstrained mesh sequence (each frame its own connectivity).
 
     Parameters
@@ -447,6 +454,9 @@ def segment_unconstrained(seq: MeshSequence, params: Params, progress=None, *, m
     ahead : int, optional
         Registrations kept submitted beyond the ones the current window needs
         (default: the CPU count).
+    similarity : Similarity, optional
+        Maps input units to the frames' (canonical) units: ``matches`` and
+        ``displacements`` are given in input units.
 
     Returns
     -------
@@ -460,19 +470,20 @@ def segment_unconstrained(seq: MeshSequence, params: Params, progress=None, *, m
         from .tracked import segment_tracked
 
         return segment_tracked(seq, params, progress, matches=matches, displacements=displacements,
-                               executor=executor, match_options=match_options, ahead=ahead)
+                               executor=executor, match_options=match_options, ahead=ahead,
+                               similarity=similarity)
     timer = Timer()
     N, w = len(seq), params.window
     is_global = params.mode == "global"
     # registration noise compresses the spectrum: the splits use their own threshold
-    loop = params.replace(eigengap_threshold=params.unconstrained_eigengap_threshold)
+    loop = params.resolve("transfer")
     store = _FrameStore(seq, timer, params.fit_rings)
 
     first = store.topology(0)
     V0 = first.vertices
     lengths = np.linalg.norm(V0[first.edges[:, 0]] - V0[first.edges[:, 1]], axis=1)
     mean_edge = float(lengths.mean())
-    diag = float(np.linalg.norm(V0.max(axis=0) - V0.min(axis=0)))
+    diag = moment_diagonal(V0, first.faces)
     if not (mean_edge > 0 and diag > 0):
         raise InputError(f"{seq.describe(0)}: the mesh is degenerate (all vertices coincide)")
     length_unit = resolve_length_unit(params, diag, mean_edge)
@@ -482,7 +493,7 @@ def segment_unconstrained(seq: MeshSequence, params: Params, progress=None, *, m
     # iter_matches keeps `ahead` pairs submitted from the one the window waits for: the
     # window's last pair plus `workers` more run while this thread segments.
     pairs_ahead = (ahead if ahead is not None else workers) + 1
-    source = _PairSource(store, matches, displacements, executor, match_options, pairs_ahead)
+    source = _PairSource(store, matches, displacements, executor, match_options, pairs_ahead, similarity)
     spill = _PairSpill() if is_global else None
     pairs: Dict[int, PairMatch] = {}
     labels_out: List[np.ndarray] = []
@@ -503,9 +514,8 @@ def segment_unconstrained(seq: MeshSequence, params: Params, progress=None, *, m
                 with timer("motion"):
                     d = _core.window_edge_distances(fr.topology, fr.vertices, targets, fr.edges,
                                                     params.distance, length_unit, True)
-                num_valid = int((state.labels >= 0).sum())
                 ctx = frame_context(k, seq.keys[k], fr.vertices, targets, fr.edges, d, loop, length_unit,
-                                    mean_edge, num_valid)
+                                    vertex_masses(fr.vertices, fr.faces))
                 segment_step(ctx, state, loop, timer)
                 if not is_global:
                     with timer("cluster_motion"):

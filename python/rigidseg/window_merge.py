@@ -39,27 +39,22 @@ WORST_FRAME_FACTOR = 1.5
 BRIDGE_RATIO = 10.0
 
 
-#: ``Params.window_merge_soft_ratio`` on dynamic meshes (None). Measured (smooth
-#: cheburashka time-varying FAE mean / worst): 2 gives 9.2 / 44.3, 2.25 8.8 / 34.1, 2.5-3
-#: 8.1-8.2 / 34.1; 3.5 breaks the smooth cylinder (42.9% worst frame, 0 at 2.5).
-SOFT_RATIO = 2.5
-
 #: merge_static, soft test (``soft_ratio`` > 0): a pair whose extra cost under one motion
 #: is at most this many mean edge lengths (rms per vertex over the window's frames) may
 #: merge up to ``soft_ratio``. Measured (smooth cheburashka time-varying FAE mean / worst,
 #: soft ratio 2.5): 0.35 gives 8.7 / 44.3, 0.4-0.6 8.1-8.2 / 29.5-34.1.
-SOFT_EXTRA = 0.5
+SOFT_EXTRA = 7e-3
 
 #: ... if both clusters deform by at least this much on their own (their own rigid fits'
 #: residual, mean edge lengths rms per vertex and frame; 0.13-0.17 measured the same) ...
-SOFT_LEVEL = 0.15
+SOFT_LEVEL = 2.1e-3
 
 #: ... or the two together do (their summed own cost per vertex and frame, rms), then
 #: with a tighter gate (``SOFT_COMBINED_GATE``): a pair of one rigid and one soft cluster
 #: qualifies this way, the rigid side moving against the soft one (the smooth cylinder's
 #: two lower parts: its worst frame 0 -> 21% without the tighter gate). 0.18-0.22 measured
 #: within 0.2 points; 0.25 loses merges (cheburashka 8.9% mean).
-SOFT_COMBINED = 0.2
+SOFT_COMBINED = 2.8e-3
 
 #: The gate of the pairs that qualify by ``SOFT_COMBINED`` only (see ``gate`` of
 #: merge_static). Cheburashka mean / worst: 4.5 gives 9.2 / 34.1, 6 8.4 / 36.2.

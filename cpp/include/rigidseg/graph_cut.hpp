@@ -48,12 +48,16 @@ VectorXi enforce_connected(const Eigen::Ref<const VectorXi>& labels, const Eigen
 /// @param edges      @c size = [#E, 2]
 /// @param smoothness Potts weight per cut edge, > 0
 /// @param free       @c size = [n]; none of them labelled alpha
+/// @param edge_weights @c size = [#E] (each edge's Potts weight is smoothness times its
+///                   weight, e.g. a length, so the cut's cost measures the boundary's
+///                   length whatever the triangulation) or empty (1 per edge)
 /// @return 1 for the vertices that switch, @c size = [n]
 /// @throws std::invalid_argument on inconsistent sizes, indices out of range,
 ///         smoothness <= 0 or a free vertex labelled alpha
 BoolVector alpha_expansion(const Eigen::Ref<const VectorXi>& labels, Index alpha,
                            const Eigen::Ref<const CostMatrix>& cost, const Eigen::Ref<const RowMatrixX2i>& edges,
-                           double smoothness, const Eigen::Ref<const BoolVector>& free);
+                           double smoothness, const Eigen::Ref<const BoolVector>& free,
+                           const Eigen::Ref<const Eigen::VectorXd>& edge_weights = Eigen::VectorXd());
 
 /// One round of graph-cut reassignment, then enforce_connected.
 ///
@@ -67,11 +71,13 @@ BoolVector alpha_expansion(const Eigen::Ref<const VectorXi>& labels, Index alpha
 /// @param smoothness Potts weight per cut edge, > 0
 /// @param band       rings around alpha's vertices that may switch, >= 0
 /// @param valid      @c size = [n]; vertices that are not valid never switch
+/// @param edge_weights as alpha_expansion
 /// @return the new labels, @c size = [n]
 /// @throws std::invalid_argument on inconsistent sizes, indices out of range,
 ///         smoothness <= 0 or band < 0
 VectorXi expansion_round(const Eigen::Ref<const VectorXi>& labels, const Eigen::Ref<const CostMatrix>& cost,
                          const Eigen::Ref<const RowMatrixX2i>& edges, double smoothness, int band,
-                         const Eigen::Ref<const BoolVector>& valid);
+                         const Eigen::Ref<const BoolVector>& valid,
+                         const Eigen::Ref<const Eigen::VectorXd>& edge_weights = Eigen::VectorXd());
 
 }  // namespace rigidseg

@@ -25,8 +25,11 @@ struct SpectralOptions {
   int max_clusters = 12;             ///< largest K the eigengap may choose (>= 2)
   int num_clusters = 0;              ///< > 0 forces K (no eigengap test)
   EigengapMode eigengap_mode = EigengapMode::Relative;
-  double eigengap_threshold = 20.0;  ///< split only if the best score reaches it
-  Index min_cluster_vertices = 1;    ///< pieces smaller than this are absorbed
+  double eigengap_threshold = 3.0;   ///< split only if the best score reaches it
+  /// Mass of every vertex (e.g. its share of the surface area, so that sizes do not
+  /// depend on the triangulation); empty: every vertex weighs 1.
+  Eigen::VectorXd vertex_mass;
+  double min_cluster_size = 1.0;     ///< pieces of less mass than this are absorbed
   /// Adjacent pieces whose shared boundary is no motion discontinuity are joined again:
   /// contrast = median distance on their shared edges / median distance on the edges
   /// inside them; pairs under this contrast merge (lowest first). 0 disables the test.
