@@ -217,7 +217,7 @@ class _PairSource:
                 path = path / MATCHES_FILE
             if not path.is_file():
                 raise InputError(f"{path}: no such file (write it with `rigidseg match INPUT --out DIR`)")
-            z = np.load(path)
+            z = np.load(path, allow_pickle=False)
             self._close.append(z)
             self.where = str(path)
             keys = set(z.files)
@@ -246,7 +246,7 @@ class _PairSource:
             path = Path(displacements)
             if not path.is_file():
                 raise InputError(f"{path}: no such file")
-            z = np.load(path)
+            z = np.load(path, allow_pickle=False)
             self._close.append(z)
             self.where = str(path)
             names = {x for x in z.files if x.startswith("disp_") and x[5:].isdigit()}

@@ -163,7 +163,7 @@ def write_abc(npz, out):
     """An Alembic file of the frames of ``npz`` (``vertices``, ``faces``; optional
     ``labels`` (frames, V) stored as a per-frame ``cluster`` attribute and ``fps``)."""
     empty_scene()
-    z = np.load(npz)
+    z = np.load(npz, allow_pickle=False)
     V, F = z["vertices"], z["faces"]
     scene = bpy.context.scene
     scene.render.fps = int(round(float(z["fps"]))) if "fps" in z else 24
