@@ -143,6 +143,14 @@ class MatchOptions:
             raise InputError(f"max_distance_factor must be > 0, got {self.max_distance_factor}")
         return self
 
+    @classmethod
+    def from_params(cls, params, **changes) -> "MatchOptions":
+        """The options recorded in a :class:`rigidseg.Params` (its ``match_*`` fields), with
+        ``changes`` (e.g. ``threads``) on top; so summary.json holds the registration too."""
+        values = {f.name: getattr(params, f"match_{f.name}") for f in dataclasses.fields(cls)
+                  if hasattr(params, f"match_{f.name}")}
+        return cls(**{**values, **changes}).validate()
+
     def to_core(self):
         from . import _core
 

@@ -6,7 +6,7 @@ import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Mapping, Optional
+from typing import Any, Callable, Mapping, Optional, Tuple
 
 from .errors import InputError
 
@@ -17,6 +17,7 @@ MOTIONS = ("cumulative", "incremental")
 LENGTH_UNITS = ("auto", "bbox", "edge")
 EIGENGAP_MODES = ("relative", "absolute")
 BOUNDARY_MODES = ("motion", "none")
+PREDICTIONS = ("velocity", "none")
 
 
 @dataclass
@@ -220,6 +221,33 @@ class Params:
         Seed of k-means++; the same input and seed give identical labels.
     frames : str or None
         ``START:STOP:STEP`` selection of input frames (Python slice semantics).
+    match_patch_radii : tuple of float
+        Registration of unconstrained sequences (the ``match_`` fields are
+        :class:`rigidseg.matching.MatchOptions`): patch radii, coarse to fine, as fractions
+        of sqrt(surface area); 0 is a rigid level. ``rigidseg segment`` registers with
+        these fields; from Python, pass ``match_options=MatchOptions.from_params(params)``
+        to :func:`rigidseg.segment`.
+    match_iterations_per_level : int
+        Registration: ICP iterations (correspondence updates) per level.
+    match_rigidity_weight : float
+        Registration: weight of the rigidity term relative to the data term.
+    match_robust_rigidity : float
+        Registration: Cauchy scale of a robust rigidity term, in medians of the patch
+        pairs' disagreement, so patches either side of an articulation may move apart
+        (0: quadratic).
+    match_point_to_point_weight : float
+        Registration: point-to-point share of the data term (the rest is point-to-plane).
+    match_target_to_source_weight : float
+        Registration: weight of the target-to-source pairs relative to the
+        source-to-target pairs (0: none).
+    match_max_normal_angle_deg : float
+        Registration: a pair's weight falls to 0 at this angle between its normals (degrees).
+    match_max_distance_factor : float
+        Registration: a pair's weight falls to 0 at this distance, in the level's patch radius.
+    match_prediction : {"velocity", "none"}
+        Registration: pair k also starts from pair k-1's motion and keeps the start that
+        fits better (``velocity``), or the pairs are registered independently, in parallel
+        (``none``, the paper's).
     """
 
     mode: str = "time-varying"
@@ -267,6 +295,16 @@ class Params:
     kmeans_restarts: int = 4
     seed: int = 0
     frames: Optional[str] = None
+    # the registration of unconstrained sequences: rigidseg.matching.MatchOptions without "match_"
+    match_patch_radii: Tuple[float, ...] = (0.0, 0.2, 0.1, 0.05, 0.025)
+    match_iterations_per_level: int = 4
+    match_rigidity_weight: float = 0.3
+    match_robust_rigidity: float = 0.0
+    match_point_to_point_weight: float = 0.1
+    match_target_to_source_weight: float = 0.5
+    match_max_normal_angle_deg: float = 60.0
+    match_max_distance_factor: float = 1.0
+    match_prediction: str = "velocity"
 
     def validate(self) -> "Params":
         """Check every value; raise :class:`InputError` naming the first bad parameter."""
@@ -331,7 +369,24 @@ class Params:
             raise InputError(f"window_merge_bridges must be true or false, got {self.window_merge_bridges!r}")
         if self.frames is not None:
             parse_frames(self.frames)
+        self._validate_match()
         return self
+
+    def _validate_match(self) -> None:
+        """The registration's fields (``match_*``)."""
+        radii = self.match_patch_radii
+        if (not isinstance(radii, (list, tuple)) or not radii
+                or not all(_finite(r) and r >= 0 for r in radii)):
+            raise InputError(f"match_patch_radii must be a non-empty list of non-negative numbers, got {_shown(radii)}")
+        self.match_patch_radii = tuple(radii)  # a JSON list read back gives equal Params
+        _int("match_iterations_per_level", self.match_iterations_per_level, 1, 1000)
+        for name in ("match_rigidity_weight", "match_robust_rigidity", "match_point_to_point_weight",
+                     "match_target_to_source_weight"):
+            _positive(name, getattr(self, name), allow_zero=True)
+        _number("match_max_normal_angle_deg", self.match_max_normal_angle_deg, lambda v: 0 < v <= 180,
+                "a number in (0, 180]")
+        _positive("match_max_distance_factor", self.match_max_distance_factor)
+        _choice("match_prediction", self.match_prediction, PREDICTIONS)
 
     def to_dict(self) -> dict:
         """Plain dict, as stored in summary.json."""
@@ -473,6 +528,73 @@ def parse_frames(text: str) -> slice:
     if len(values) == 3 and values[2] is not None and values[2] <= 0:
         raise InputError(f"frames STEP must be positive, got {text!r}")
     return slice(*values)
+
+
+def field_type(name: str) -> Tuple[type, bool]:
+    """The type of the :class:`Params` field ``name`` without ``Optional``, and whether it may be None."""
+    import typing
+
+    hint = typing.get_type_hints(Params)[name]
+    args = [a for a in typing.get_args(hint) if a is not type(None)]
+    if typing.get_origin(hint) in (tuple, Tuple):
+        return tuple, False
+    return (args[0] if args else hint), type(None) in typing.get_args(hint)
+
+
+def unknown_name(name: str, where: str = "parameter") -> InputError:
+    """The error for a name that is no :class:`Params` field, naming the nearest field."""
+    import difflib
+
+    near = difflib.get_close_matches(name, [f.name for f in dataclasses.fields(Params)], n=1)
+    hint = f"; did you mean {near[0]!r}?" if near else ""
+    return InputError(f"unknown {where} {name!r}{hint} (the parameters are the fields of rigidseg.Params)")
+
+
+def parse_value(name: str, text: str) -> Any:
+    """The text ``text`` (a command line's ``--set name=text``) as a value of field ``name``.
+
+    Integers, numbers, ``true``/``false``, comma-separated numbers for a tuple, ``none``
+    for a field that may be None; strings as they are. The value's range is checked
+    later, by :meth:`Params.validate`.
+
+    Examples
+    --------
+    >>> parse_value("window", "7"), parse_value("skip_rigid", "false"), parse_value("recheck_frames", "none")
+    (7, False, None)
+    >>> parse_value("match_patch_radii", "0,0.1")
+    (0.0, 0.1)
+    """
+    if name not in {f.name for f in dataclasses.fields(Params)}:
+        raise unknown_name(name)
+    kind, optional = field_type(name)
+    text = str(text).strip()
+    if optional and text.lower() in ("none", "null"):
+        return None
+    what = {bool: "true or false", int: "an integer", float: "a number",
+            tuple: "comma-separated numbers"}.get(kind, "a string")
+    try:
+        if kind is bool:
+            words = {"true": True, "yes": True, "on": True, "1": True, "false": False, "no": False, "off": False,
+                     "0": False}
+            return words[text.lower()]
+        if kind is int:
+            return int(text)
+        if kind is float:
+            return float(text)
+        if kind is tuple:
+            return tuple(float(x) for x in text.strip("[]()").split(",") if x.strip())
+    except (KeyError, ValueError):
+        raise InputError(f"{name} must be {what}{' or none' if optional else ''}, got {_shown(text)}") from None
+    return text
+
+
+def parse_assignment(text: str) -> Tuple[str, Any]:
+    """``NAME=VALUE`` as ``(name, value)`` (:func:`parse_value`); ``-`` in NAME may stand for ``_``."""
+    name, sep, value = str(text).partition("=")
+    name = name.strip().replace("-", "_")
+    if not sep or not name:
+        raise InputError(f"--set takes NAME=VALUE, got {_shown(text)}")
+    return name, parse_value(name, value)
 
 
 #: Most rings in a per-vertex fit (the neighbourhoods, and their memory, grow with the square).
