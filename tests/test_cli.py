@@ -59,8 +59,8 @@ def test_existing_output_refused_then_overwritten_and_params_rerun(frames_dir, t
 
 def test_boolean_switches_reach_the_params(frames_dir, tmp_path):
     out = tmp_path / "r"
-    r = run_cli("segment", frames_dir, "--out", out, "--no-window-merge-bridges", "--no-skip-rigid",
-                "--sequence-assign", "rigid", "--quiet")
+    r = run_cli("segment", frames_dir, "--out", out, "--set", "window_merge_bridges=false", "--set",
+                "skip_rigid=false", "--set", "sequence_assign=rigid", "--quiet")
     assert r.returncode == 0, r.stderr
     params = json.loads((out / "summary.json").read_text())["params"]
     assert params["window_merge_bridges"] is False and params["skip_rigid"] is False
@@ -123,33 +123,55 @@ def test_differing_connectivity_and_window(tmp_path):
     for i in range(3):
         write_obj(ok / f"f{i}.obj", TET_V + i, TET_F)
     one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--window", "9"), "window 9", "3 frames")
-    one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--min-cluster-size", "2"), "min_cluster_size")
+    one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--set", "min_cluster_size=2"), "min_cluster_size")
     one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--num-clusters", "3"), "global mode")
-    one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--sequence-split-gain", "0.5"),
+    one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--set", "sequence_split_gain=0.5"),
                    "sequence_split_gain", "0.5")
-    one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--sequence-merge-gain", "0.5"),
+    one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--set", "sequence_merge_gain=0.5"),
                    "sequence_merge_gain", "0.5")
-    one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--recheck-frames", "-2"), "recheck_frames")
-    one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--window-merge-soft-ratio", "0.5"),
+    one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--set", "recheck_frames=-2"), "recheck_frames")
+    one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--set", "window_merge_soft_ratio=0.5"),
                    "window_merge_soft_ratio", "0.5")
-    one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--window-merge-gate", "1"), "window_merge_gate")
-    one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--fit-rings", "0"), "fit_rings")
-    one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--unconstrained-fit-rings", "0"),
+    one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--set", "window_merge_gate=1"), "window_merge_gate")
+    one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--set", "fit_rings=0"), "fit_rings")
+    one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--set", "unconstrained_fit_rings=0"),
                    "unconstrained_fit_rings")
-    one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--unconstrained-method", "chain"),
+    one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--set", "unconstrained_method=chain"),
                    "unconstrained_method", "chain")
-    one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--unconstrained-boundaries", "icp"),
+    one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--set", "unconstrained_boundaries=icp"),
                    "unconstrained_boundaries", "icp")
-    one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--sequence-refine", "magic"),
+    one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--set", "sequence_refine=magic"),
                    "sequence_refine")
-    one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--sequence-assign", "weights"),
+    one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--set", "sequence_assign=weights"),
                    "sequence_assign", "weights")
+    one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--set", "match_prediction=linear"),
+                   "match_prediction", "linear")
+    one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--set", "windw=3"), "windw", "'window'")
+    one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--set", "window=three"), "window", "integer")
     # argparse's own errors are one line too
-    one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--prediction", "linear"),
-                   "--prediction", "linear")
+    one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--window"), "--window")
     one_line_error(run_cli("match", ok, "--out", tmp_path / "o", "--prediction", "linear"),
                    "rigidseg match", "--prediction", "linear")
     one_line_error(run_cli("segment", ok), "--out")
+
+
+def test_segment_help_is_short_and_help_all_lists_every_parameter():
+    import dataclasses
+
+    r = run_cli("segment", "--help")
+    assert r.returncode == 0
+    options = {line.split()[0].rstrip(",") for line in r.stdout.splitlines() if line.startswith("  -")}
+    assert len(options - {"-h"}) <= 15, sorted(options)
+    assert {"--out", "--mode", "--window", "--preset", "--params", "--set", "--help-all"} <= options
+    r = run_cli("segment", "--help-all")
+    assert r.returncode == 0
+    lines = r.stdout.splitlines()
+    for f in dataclasses.fields(rigidseg.Params):  # each with its default
+        shown = ("none" if f.default is None else str(f.default).lower() if isinstance(f.default, bool)
+                 else ",".join(map(str, f.default)) if isinstance(f.default, tuple) else str(f.default))
+        assert any(l.startswith(f"  {f.name} = {shown}") for l in lines), f.name
+    for flag in ("--matches", "--displacements", "--export-meshes", "--progress", "--merge-threshold"):
+        assert flag in r.stdout
 
 
 def test_non_triangle_faces_that_cannot_be_triangulated(tmp_path):

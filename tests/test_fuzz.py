@@ -81,22 +81,23 @@ def corpus(tmp_path_factory):
     return root
 
 
-CHOICES = {"--mode": ["global", "time-varying"], "--sequence": ["auto", "dynamic", "unconstrained"],
-           "--eigengap-mode": ["relative", "absolute"], "--distance": ["log", "frobenius", "residual"],
-           "--motion": ["cumulative", "incremental"], "--length-unit": ["auto", "bbox", "edge"],
-           "--sequence-refine": ["graphcut", "naive", "none"], "--sequence-assign": ["auto", "skinning", "rigid"],
-           "--unconstrained-method": ["track", "transfer"], "--unconstrained-boundaries": ["surface", "tracked"],
-           "--time-varying-method": ["global-merge", "stream"], "--boundary": ["motion", "none"],
-           "--frames": ["1:5", "::2", "2:", "0:0", "5:1", "-3:", "1", "::-1", "0:99999999999999999999", "a:b"]}
+CHOICES = {"mode": ["global", "time-varying"], "sequence": ["auto", "dynamic", "unconstrained"],
+           "eigengap_mode": ["relative", "absolute"], "distance": ["log", "frobenius", "residual"],
+           "motion": ["cumulative", "incremental"], "length_unit": ["auto", "bbox", "edge"],
+           "sequence_refine": ["graphcut", "naive", "none"], "sequence_assign": ["auto", "skinning", "rigid"],
+           "unconstrained_method": ["track", "transfer"], "unconstrained_boundaries": ["surface", "tracked"],
+           "time_varying_method": ["global-merge", "stream"], "boundary": ["motion", "none"],
+           "match_prediction": ["velocity", "none"],
+           "frames": ["1:5", "::2", "2:", "0:0", "5:1", "-3:", "1", "::-1", "0:99999999999999999999", "a:b"]}
 
 
-def flag_value(flag, flag_type, rng: random.Random) -> str:
-    """A value for ``flag``: mostly of its type or among its choices (so the range checks
-    and the pipeline see it), sometimes anything."""
+def flag_value(name, flag_type, rng: random.Random) -> str:
+    """A value for the parameter ``name``: mostly of its type or among its choices (so the
+    range checks and the pipeline see it), sometimes anything."""
     if rng.random() < 0.2:
         return rng.choice(WEIRD_FLAGS)
-    if flag in CHOICES:
-        return rng.choice(CHOICES[flag] + ["bogus"])
+    if name in CHOICES:
+        return rng.choice(CHOICES[name] + ["bogus"])
     if flag_type is int:
         return str(rng.choice([0, 1, 2, 3, 5, 7, 40, -1, -5, 100000, 2 ** 31, 10 ** 24, 2 ** 63]))
     return rng.choice(["0", "0.5", "1", "1.01", "2", "3", "1e-9", "-1", "1e9", "1e308", "nan", "inf", "0.49"])
@@ -287,7 +288,13 @@ def vertex_count(path: Path):
 
 def make_cases(corpus: Path, work: Path):
     cases = []
-    flags = [(f[0], f[2]) for f in __import__("rigidseg.commands.segment", fromlist=["FLAGS"]).FLAGS]
+    import dataclasses
+
+    from rigidseg.commands.segment import MAIN
+    from rigidseg.params import Params, field_type
+
+    own_flag = {field: flag for flag, field, _, _ in MAIN}  # the others: --set NAME=VALUE
+    fields = [(f.name, field_type(f.name)[0]) for f in dataclasses.fields(Params)]
     for kind, count in CASES_PER_KIND.items():
         for n in range(count):
             rng = random.Random(f"{kind}-{n}")
@@ -364,8 +371,9 @@ def make_cases(corpus: Path, work: Path):
                     (case / "p.json").write_text(json.dumps(params))
                     argv += ["--params", str(case / "p.json")]
                 for _ in range(rng.randrange(1, 4)):
-                    flag, flag_type = rng.choice(flags)
-                    argv += [flag, flag_value(flag, flag_type, rng)]
+                    name, flag_type = rng.choice(fields)
+                    value = flag_value(name, flag_type, rng)
+                    argv += [own_flag[name], value] if name in own_flag else ["--set", f"{name}={value}"]
                 if rng.random() < 0.3:
                     argv += ["--mode", "global"]
                 inputs = sorted((corpus / "obj").iterdir())

@@ -11,7 +11,7 @@ import pytest
 
 from rigidseg.synthetic import articulated_figure
 
-MODES = [("global",), ("time-varying",), ("time-varying", "--time-varying-method", "stream")]
+MODES = [("global",), ("time-varying",), ("time-varying", "--set", "time_varying_method=stream")]
 
 
 @pytest.fixture(scope="module")

@@ -24,7 +24,7 @@ message for a usage error.
 
 
 def add_parser(sub) -> None:
-    from .segment import FLAGS
+    from .segment import add_parameter_options
 
     p = sub.add_parser("batch", help="segment every sequence of a dataset (resumable, on Dask)",
                        description="Segment every sequence of a folder or manifest, one task each, on a "
@@ -46,14 +46,8 @@ def add_parser(sub) -> None:
                         help="record a sequence running longer as failed (its worker process is replaced)")
     engine.add_argument("--verify", action="store_true",
                         help="reuse a result only if its inputs' contents (SHA-256) are unchanged")
-    params = p.add_argument_group("parameters (every sequence; a manifest's columns override them)")
-    for flag, field, kind, text in FLAGS:
-        params.add_argument(flag, dest=field, type=kind, default=None, help=text)
-    params.add_argument("--no-skip-rigid", dest="skip_rigid", action="store_false", default=None,
-                        help="run the spectral split on every cluster, even rigid ones")
-    params.add_argument("--no-window-merge-bridges", dest="window_merge_bridges", action="store_false",
-                        default=None, help="time-varying global-merge: merge touching clusters only")
-    params.add_argument("--params", help="start from the parameters of an earlier run (its summary.json)")
+    add_parameter_options(p, p.add_argument_group("parameters (every sequence; a manifest's columns override them; "
+                                                  "every parameter: rigidseg segment --help-all)"))
     p.add_argument("--export-meshes", action="store_true", help="also write meshes/<frame>.ply in each result")
     p.add_argument("--progress", action="store_true", default=None, help="show the progress bar even when not a terminal")
     p.add_argument("--quiet", action="store_true", help="print only errors")

@@ -1,111 +1,283 @@
-"""``rigidseg segment``: segment a sequence and write the result folder."""
+"""``rigidseg segment``: segment a sequence and write the result folder.
+
+A few parameters have flags of their own (:data:`MAIN`); every :class:`rigidseg.Params`
+field is reachable through ``--set NAME=VALUE`` and ``--params FILE``, and listed by
+``--help-all``. The flags of earlier releases (:data:`DEPRECATED`) still work for one
+release, as ``--set``, with a warning.
+"""
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import sys
 
 from ..params import Params
 
 EXAMPLES = """examples:
   rigidseg segment capture/ --out result/
   rigidseg segment 'frames/*.ply' --out result/ --mode global --num-clusters 12
-  rigidseg segment capture/ --out again/ --params result/summary.json --overwrite
+  rigidseg segment capture/ --out result/ --set min_cluster_size=0.02 --set distance=frobenius
+  rigidseg segment capture/ --out paper/ --preset paper          # the method as the report describes it
+  rigidseg segment capture/ --out again/ --params result/summary.json --overwrite   # the same labels
   rigidseg segment take.abc --out result/ --mode global          # Alembic, FBX: through Blender
   rigidseg segment shot.usdc --out result/ --fps 12              # USD: with the usd extra
   rigidseg segment cache.pc2 --mesh body.obj --out result/
   rigidseg match capture/ --out matches/ && rigidseg segment capture/ --matches matches/ --out result/
+
+Every parameter, with its default, and the options not shown here (--matches,
+--displacements, --export-meshes, --progress): rigidseg segment --help-all
 """
 
-# CLI flag -> Params field, with the type argparse converts to.
-FLAGS = [
-    ("--mode", "mode", str, "time-varying | global"),
-    ("--sequence", "sequence", str, "auto | dynamic | unconstrained"),
-    ("--window", "window", int, "frames per time window (default 5)"),
-    ("--min-cluster-size", "min_cluster_size", float, "smallest cluster, fraction of the vertices"),
-    ("--merge-threshold", "merge_threshold", float, "T_merge (time-varying mode)"),
-    ("--eigengap-threshold", "eigengap_threshold", float, "leave a cluster whole under this eigengap score"),
-    ("--eigengap-mode", "eigengap_mode", str, "relative | absolute"),
-    ("--unconstrained-eigengap-threshold", "unconstrained_eigengap_threshold", float,
-     "eigengap threshold of unconstrained sequences (default 2.0: registration noise compresses the spectrum)"),
-    ("--unconstrained-fit-rings", "unconstrained_fit_rings", int,
-     "rings of each per-vertex rigid fit on tracked points (default: --fit-rings; 2 averages registration noise on soft bodies)"),
-    ("--max-clusters", "max_clusters", int, "most parts one spectral split may create"),
-    ("--num-clusters", "num_clusters", int, "global mode: end with exactly K clusters"),
-    ("--distance", "distance", str, "log | frobenius | residual"),
-    ("--motion", "motion", str, "cumulative (paper) | incremental (consecutive frames, faster)"),
-    ("--length-unit", "length_unit", str, "auto | bbox | edge"),
-    ("--eps", "eps", float, "edge weight 1/(d + eps)"),
-    ("--rigid-tolerance", "rigid_tolerance", float, "skip splitting clusters this rigid (mean edge lengths)"),
-    ("--cut-contrast", "cut_contrast", float, "keep a split only across a motion discontinuity this strong (0: paper)"),
-    ("--sequence-refine", "sequence_refine", str, "global mode: graphcut | naive | none (paper) whole-sequence boundary refinement"),
-    ("--sequence-assign", "sequence_assign", str,
-     "global mode: auto (default: skinning for dynamic meshes, rigid for unconstrained ones) | skinning (each "
-     "vertex to the cluster whose motion dominates its skinning blend) | rigid"),
-    ("--sequence-split-gain", "sequence_split_gain", float, "global mode: cut a cluster whose rigid residual a cut divides by this (0: paper)"),
-    ("--sequence-merge-gain", "sequence_merge_gain", float,
-     "global mode: merge adjacent clusters while one rigid motion explains each within this factor of its own (0: off, default)"),
-    ("--recheck-frames", "recheck_frames", int,
-     "try a cluster left whole again after this many frames even if its residual did not grow (0: off, default)"),
-    ("--window-merge-soft-ratio", "window_merge_soft_ratio", float,
-     "time-varying global-merge: clusters that both deform merge up to this ratio of one motion's cost to their own (default 2.5; 0: off)"),
-    ("--window-merge-gate", "window_merge_gate", float,
-     "time-varying global-merge: a merge must explain each cluster within this factor of its own motion (default 10; 0: off)"),
-    ("--retry-eigengap-threshold", "retry_eigengap_threshold", float,
-     "a non-rigid dynamic mesh left in one cluster is segmented again at this eigengap threshold (0: never)"),
-    ("--unconstrained-method", "unconstrained_method", str, "track (default: segment frame 0's tracked vertices) | transfer (the paper's frame-by-frame loop)"),
-    ("--unconstrained-boundaries", "unconstrained_boundaries", str,
-     "track: surface (default: clusters aligned onto each frame's surface decide the boundaries) | tracked"),
-    ("--time-varying-method", "time_varying_method", str, "global-merge (default) | stream (the paper's frame-by-frame loop)"),
-    ("--fit-rings", "fit_rings", int, "rings of neighbours per vertex rigid fit (default 1, the paper's one-ring)"),
-    ("--boundary", "boundary", str, "motion | none (the paper: no boundary reassignment)"),
-    ("--frames", "frames", str, "START:STOP:STEP selection of frames"),
-    ("--seed", "seed", int, "k-means++ seed"),
+#: The parameters with a flag of their own: (flag, Params field, metavar, help).
+MAIN = [
+    ("--mode", "mode", "MODE", "time-varying (default: one segmentation per frame) | global (one for the sequence)"),
+    ("--sequence", "sequence", "KIND", "auto (default) | dynamic (one connectivity) | unconstrained (each frame its own)"),
+    ("--num-clusters", "num_clusters", "K", "global mode: end with exactly K clusters"),
+    ("--window", "window", "N", "frames per time window (default 5)"),
+    ("--frames", "frames", "START:STOP:STEP", "selection of the input frames"),
+    ("--seed", "seed", "N", "k-means++ seed (default 0; the same input and seed give the same labels)"),
 ]
+
+#: Flags of earlier releases, now ``--set FIELD=VALUE``: flag -> field (removed in the next release).
+DEPRECATED = {f"--{name.replace('_', '-')}": name for name in (
+    "min_cluster_size", "merge_threshold", "eigengap_threshold", "eigengap_mode", "unconstrained_eigengap_threshold",
+    "unconstrained_fit_rings", "max_clusters", "distance", "motion", "length_unit", "eps", "rigid_tolerance",
+    "cut_contrast", "sequence_refine", "sequence_assign", "sequence_split_gain", "sequence_merge_gain",
+    "recheck_frames", "window_merge_soft_ratio", "window_merge_gate", "retry_eigengap_threshold",
+    "unconstrained_method", "unconstrained_boundaries", "time_varying_method", "fit_rings", "boundary")}
+DEPRECATED["--prediction"] = "match_prediction"
+#: Switches of earlier releases: flag -> (field, value as --set takes it).
+DEPRECATED_SWITCHES = {"--no-skip-rigid": ("skip_rigid", "false"),
+                       "--no-window-merge-bridges": ("window_merge_bridges", "false")}
+
+#: Options of segment that --help leaves to --help-all: (flag, metavar, help).
+OTHER = [
+    ("--matches", "DIR", "unconstrained sequences: read DIR/matches.npz (from `rigidseg match`) instead of "
+                         "registering the frames (recorded in summary.json by path and sha256)"),
+    ("--displacements", "FILE.npz", "unconstrained sequences: per-vertex displacements disp_k of frame k towards "
+                                    "k+1 (external motion, e.g. scene flow) instead of the registration (recorded "
+                                    "as --matches is)"),
+    ("--export-meshes", None, "also write meshes/<frame>.ply coloured by cluster"),
+    ("--progress", None, "show the progress bar even when not a terminal"),
+]
+
+
+class _ParamAction(argparse.Action):
+    """Appends ``(field, text, flag)`` to ``args.param_changes``, in command-line order (a
+    later value of a field wins); ``field`` None: the text is ``NAME=VALUE`` (``--set``)."""
+
+    def __init__(self, option_strings, dest, field=None, const_text=None, deprecated=False, **kwargs):
+        self.field, self.const_text, self.deprecated = field, const_text, deprecated
+        super().__init__(option_strings, dest, **kwargs)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        text = self.const_text if self.const_text is not None else values
+        if self.deprecated:
+            shown = text if self.const_text is not None else "VALUE"
+            print(f"{parser.prog}: warning: {option_string} is deprecated and goes in the next release; "
+                  f"use --set {self.field}={shown}", file=sys.stderr)
+        namespace.param_changes = list(getattr(namespace, "param_changes", None) or []) + [
+            (self.field, text, option_string)]
+
+
+class _HelpAll(argparse.Action):
+    def __init__(self, option_strings, dest, **kwargs):
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, **kwargs)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        parser.print_help()
+        print("\n" + help_all())
+        parser.exit()
+
+
+def add_parameter_options(p, group=None) -> None:
+    """The parameter options of ``segment`` (and ``batch``): MAIN, --preset, --params,
+    --set, and the deprecated flags, hidden."""
+    g = group or p
+    p.set_defaults(param_changes=[])
+    for flag, field, metavar, text in MAIN:
+        g.add_argument(flag, action=_ParamAction, field=field, dest="param_changes", metavar=metavar, help=text)
+    g.add_argument("--preset", metavar="NAME",
+                   help="start from a named set of parameters: paper (the report's method, none of rigidseg's "
+                        "additions) or default")
+    g.add_argument("--params", metavar="FILE",
+                   help="start from the parameters of an earlier run: its summary.json (segment: and its "
+                        "--matches/--displacements file, checked by hash), or any JSON {\"params\": {...}}")
+    g.add_argument("--set", action=_ParamAction, dest="param_changes", metavar="NAME=VALUE",
+                   help="set any parameter (repeatable; on top of --preset/--params; see --help-all)")
+    for flag, field in DEPRECATED.items():
+        p.add_argument(flag, action=_ParamAction, field=field, deprecated=True, dest="param_changes",
+                       help=argparse.SUPPRESS)
+    for flag, (field, text) in DEPRECATED_SWITCHES.items():
+        p.add_argument(flag, action=_ParamAction, field=field, const_text=text, deprecated=True, nargs=0,
+                       dest="param_changes", help=argparse.SUPPRESS)
 
 
 def add_parser(sub) -> None:
     p = sub.add_parser("segment", help="segment a mesh sequence into rigid parts",
                        description="Segment a folder (or glob) of mesh frames into rigidly moving parts.",
                        epilog=EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--help-all", action=_HelpAll, help="also list every parameter with its default, and the "
+                                                       "options not shown here")
     p.add_argument("input", help="folder of OBJ/PLY/OFF/STL frames, a glob pattern, or one file: .npz, .npy, "
                                  ".pc2, .mdd, .gltf/.glb, .anime, .usd/.usda/.usdc/.usdz, .abc, .fbx")
-    p.add_argument("--mesh", help="mesh file with the faces of .npy/.pc2/.mdd frames "
+    p.add_argument("--out", required=True, help="result folder (refused if it exists, unless --overwrite)")
+    add_parameter_options(p)
+    p.add_argument("--mesh", metavar="FILE", help="mesh file with the faces of .npy/.pc2/.mdd frames "
                                   "(default: a mesh file of the same stem beside them)")
-    p.add_argument("--fps", dest="input_fps", type=float,
+    p.add_argument("--fps", dest="input_fps", type=float, metavar="FPS",
                    help="glTF/USD/Alembic/FBX input: sample the animation at this rate "
                         "(default: its keyframes, or every frame)")
-    p.add_argument("--out", required=True, help="result folder (refused if it exists, unless --overwrite)")
-    for flag, field, kind, text in FLAGS:
-        p.add_argument(flag, dest=field, type=kind, default=None, help=text)
-    p.add_argument("--no-skip-rigid", dest="skip_rigid", action="store_false", default=None,
-                   help="run the spectral split on every cluster, even rigid ones (the paper's behaviour)")
-    p.add_argument("--no-window-merge-bridges", dest="window_merge_bridges", action="store_false", default=None,
-                   help="time-varying global-merge: merge touching clusters only (no merges across a band "
-                        "of soft skin between two parts moving together)")
-    p.add_argument("--matches", metavar="DIR",
-                   help="unconstrained sequences: read DIR/matches.npz (from `rigidseg match`) "
-                        "instead of registering the frames")
-    p.add_argument("--displacements", metavar="FILE.npz",
-                   help="unconstrained sequences: per-vertex displacements disp_k of frame k "
-                        "towards k+1 (external motion, e.g. scene flow) instead of the registration")
-    p.add_argument("--prediction", choices=("velocity", "none"), default=None,
-                   help="unconstrained sequences: also start each pair's registration from the "
-                        "previous pair's motion, keeping the start that fits better (velocity, the "
-                        "default), or register the pairs independently and in parallel (none, the paper's)")
-    p.add_argument("--params", help="start from the parameters of an earlier run (its summary.json)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing result folder")
-    p.add_argument("--export-meshes", action="store_true", help="also write meshes/<frame>.ply coloured by cluster")
-    p.add_argument("--progress", action="store_true", default=None, help="show the progress bar even when not a terminal")
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
+    for flag, metavar, _ in OTHER:
+        if metavar is None:
+            p.add_argument(flag, action="store_true", default=None if flag == "--progress" else False,
+                           help=argparse.SUPPRESS)
+        else:
+            p.add_argument(flag, metavar=metavar, help=argparse.SUPPRESS)
     p.set_defaults(run=run)
 
 
+def help_all(width: int = 100) -> str:
+    """The text ``--help-all`` adds to ``--help``: the other options, every parameter with
+    its default and the first sentence of its description in :class:`Params`' docstring,
+    and the deprecated flags."""
+    import textwrap
+
+    from ..params import AUTO, PRESETS
+
+    lines = ["other options:"]
+    for flag, metavar, text in OTHER:
+        lines.append(f"  {flag}{' ' + metavar if metavar else ''}")
+        lines += textwrap.wrap(text, width, initial_indent=" " * 8, subsequent_indent=" " * 8)
+    lines += ["", f"parameters (--set NAME=VALUE; --params FILE; --preset {' | '.join(PRESETS)}), with their "
+                  "defaults:"]
+    docs = _field_docs()
+    for f in dataclasses.fields(Params):
+        kind, text = docs.get(f.name, ("", ""))
+        default = _shown_default(f.default)
+        if f.default is None and all(f.name in AUTO[k] for k in AUTO):
+            default += " (by input kind: " + ", ".join(f"{k} {_shown_default(AUTO[k][f.name])}" for k in AUTO) + ")"
+        lines.append(f"  {f.name} = {default}" + (f"   [{kind}]" if kind else ""))
+        lines += textwrap.wrap(text, width, initial_indent=" " * 8, subsequent_indent=" " * 8)
+    lines += ["", "deprecated flags (they go in the next release; each is a --set):"]
+    old = [f"{flag} -> --set {field}=VALUE" for flag, field in DEPRECATED.items()]
+    old += [f"{flag} -> --set {field}={text}" for flag, (field, text) in DEPRECATED_SWITCHES.items()]
+    lines += ["  " + line for line in old]
+    return "\n".join(lines)
+
+
+def _shown_default(value) -> str:
+    if value is None:
+        return "none"
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, tuple):
+        return ",".join(repr(v) for v in value)
+    return str(value)
+
+
+def _field_docs() -> dict:
+    """field -> (type, first sentence of its description), from the numpydoc of Params."""
+    import inspect
+    import re
+
+    doc = inspect.cleandoc(Params.__doc__ or "")
+    body = doc.split("Attributes\n----------\n", 1)[-1]
+    out, name, kind, text = {}, None, "", []
+    for line in body.splitlines() + ["END : end"]:
+        head = re.match(r"^(\w+) : (.*)$", line)
+        if head or not line.startswith(" "):
+            if name:
+                words = " ".join(" ".join(text).split())
+                first = re.split(r"(?<!e\.g)(?<!i\.e)\.\s+(?=[A-Z0-9`(\"])", words, maxsplit=1)[0]
+                out[name] = (kind, first if first.endswith("...") else first.rstrip(".") + ".")
+            name, kind, text = (head.group(1), head.group(2), []) if head else (None, "", [])
+        else:
+            text.append(line.strip())
+    return out
+
+
 def params_from_args(args) -> Params:
-    """Params of --params (or the defaults), overridden by every flag given explicitly."""
-    params = Params.from_summary(args.params) if args.params else Params()
-    changes = {f.name: getattr(args, f.name) for f in dataclasses.fields(Params)
-               if getattr(args, f.name, None) is not None}
+    """Params of --params or --preset (or the defaults), with the parameter flags and
+    --set values in command-line order on top (each parsed with its field's type)."""
+    from ..errors import InputError
+    from ..params import parse_assignment, parse_value
+
+    if getattr(args, "params", None) and getattr(args, "preset", None):
+        raise InputError("give either --params or --preset, not both (--set changes values on top of either)")
+    if getattr(args, "params", None):
+        params = Params.from_summary(args.params)
+    elif getattr(args, "preset", None):
+        params = Params.preset(args.preset)
+    else:
+        params = Params()
+    changes = {}
+    for field, text, _flag in getattr(args, "param_changes", None) or []:
+        name, value = parse_assignment(text) if field is None else (field, parse_value(field, text))
+        changes[name] = value
     return params.replace(**changes)
+
+
+def motion_input(args):
+    """``(matches, displacements, record)``: the file given by --matches/--displacements, or
+    the one recorded in --params' summary.json (an error if its content changed since),
+    and its record for summary.json (``kind``, ``path``, ``sha256``; None without one)."""
+    from pathlib import Path
+
+    from ..errors import InputError
+    from ..matching import MATCHES_FILE
+
+    if args.matches and args.displacements:
+        raise InputError("give either --matches or --displacements, not both")
+    if args.matches or args.displacements:
+        kind = "matches" if args.matches else "displacements"
+        given = Path(args.matches or args.displacements)
+        path = given / MATCHES_FILE if kind == "matches" and given.is_dir() else given
+        # a missing file is named by the loader
+        record = {"kind": kind, "path": str(path.resolve()), "sha256": _sha256(path)} if path.is_file() else None
+        return args.matches, args.displacements, record
+    record = _recorded(args.params) if args.params else None
+    if record is None:
+        return None, None, None
+    kind, path = record["kind"], Path(record["path"])
+    if not path.is_file():
+        raise InputError(f"{path}: no such file (the {kind} recorded in {args.params}; give --{kind} FILE to use "
+                         "another)")
+    if _sha256(path) != record["sha256"]:
+        raise InputError(f"{path}: its content (sha256) differs from the {kind} recorded in {args.params}: the "
+                         f"labels would differ; give --{kind} {path} to use it as it is now")
+    return (str(path), None, record) if kind == "matches" else (None, str(path), record)
+
+
+def _recorded(summary_path):
+    """The ``motion_input`` record of a summary.json (None when it has none)."""
+    import json
+    from pathlib import Path
+
+    from ..errors import InputError
+
+    path = Path(summary_path)
+    path = path / "summary.json" if path.is_dir() else path
+    record = json.loads(path.read_text()).get("motion_input")  # readable: Params.from_summary read it
+    if record is None:
+        return None
+    ok = isinstance(record, dict) and record.get("kind") in ("matches", "displacements")
+    ok = ok and all(isinstance(record.get(k), str) for k in ("path", "sha256"))
+    if not ok:
+        raise InputError(f"{path}: 'motion_input' must hold kind (matches or displacements), path and sha256")
+    return record
+
+
+def _sha256(path) -> str:
+    import hashlib
+
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
 
 
 def run(args) -> int:
@@ -113,29 +285,27 @@ def run(args) -> int:
 
     from ..atomic import check_output, disk_errors
     from ..errors import InputError
+    from ..matching import MatchOptions
     from ..pipeline import segment
     from ..progress import ProgressBar
     from ..readers import open_input
 
     params = params_from_args(args)
+    matches, displacements, record = motion_input(args)
     out = check_output(args.out, overwrite=args.overwrite)  # before the computation, not after it
     sequence = open_input(args.input, faces=args.mesh, fps=args.input_fps)
     source = Path(sequence.source)
     if source.is_absolute() and (out.resolve() == source or out.resolve() in source.parents):
         raise InputError(f"{out}: is the input or holds it; the result would replace the input frames")
-    if args.matches and args.displacements:
-        raise InputError("give either --matches or --displacements, not both")
-    match_options = None
-    if args.prediction is not None:
-        from ..matching import MatchOptions
-
-        match_options = MatchOptions(prediction=args.prediction)
     with disk_errors(), ProgressBar(enabled=args.progress) as bar:
-        seg = segment(sequence, params=params, progress=bar,
-                      matches=args.matches, displacements=args.displacements, match_options=match_options)
+        seg = segment(sequence, params=params, progress=bar, matches=matches, displacements=displacements,
+                      match_options=MatchOptions.from_params(params))
         # view, render and export open the input the same way
         seg.input_options = {k: v for k, v in (("mesh", str(Path(args.mesh).resolve()) if args.mesh else None),
                                                ("fps", args.input_fps)) if v is not None}
+        if record is not None:  # inside the atomic save: a result never lacks the record of its motion
+            summary = seg.summary
+            seg.summary = lambda: {**summary(), "motion_input": record}
         seg.save(out, overwrite=args.overwrite, export_meshes=args.export_meshes,
                  sequence=sequence.select(params.frames))
     if not args.quiet:
