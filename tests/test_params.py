@@ -209,3 +209,31 @@ def test_match_fields_are_the_registration_options():
     changed = matching.MatchOptions.from_params(p.replace(match_prediction="none", match_rigidity_weight=0.5),
                                                 threads=1)
     assert (changed.prediction, changed.rigidity_weight, changed.threads) == ("none", 0.5, 1)
+
+
+def test_segment_registers_with_the_match_fields(monkeypatch):
+    """rigidseg.segment hands the registration the match_* fields it was given (the same
+    options the command line records), unless match_options is passed."""
+    from rigidseg import remesh, unconstrained
+    from rigidseg.matching import MatchOptions
+    from rigidseg.synthetic import articulated_figure
+
+    seen = []
+
+    class Seen(Exception):
+        pass
+
+    def spy(seq, params, progress, **matching):
+        seen.append(matching["match_options"])
+        raise Seen
+
+    monkeypatch.setattr(unconstrained, "segment_unconstrained", spy)
+    fig = articulated_figure(num_vertices=300, num_frames=2, seed=1)
+    frames = [remesh.retriangulate(v, fig.faces, 280 + 20 * k, seed=k) for k, v in enumerate(fig.vertices)]
+    frames = [(fr.vertices, fr.faces) for fr in frames]
+    for kwargs, want in [({"match_prediction": "none", "match_rigidity_weight": 0.7},
+                          MatchOptions(prediction="none", rigidity_weight=0.7)),
+                         ({"match_options": MatchOptions(iterations_per_level=2)}, MatchOptions(iterations_per_level=2))]:
+        with pytest.raises(Seen):
+            rigidseg.segment(frames, sequence="unconstrained", window=2, **kwargs)
+        assert seen[-1] == want

@@ -1,7 +1,10 @@
 find_package(Catch2 2 CONFIG REQUIRED)
+# Catch2's main, compiled once for every test executable (it is the slowest file to build).
+add_library(rigidseg_test_main OBJECT test_main.cpp)
+target_link_libraries(rigidseg_test_main PRIVATE Catch2::Catch2)
 # One executable per stage; each registers with ctest.
 function(rigidseg_cpp_test name)
-  add_executable(${name} ${name}.cpp test_main.cpp)
+  add_executable(${name} ${name}.cpp $<TARGET_OBJECTS:rigidseg_test_main>)
   target_link_libraries(${name} PRIVATE rigidseg_core Catch2::Catch2)
   add_test(NAME ${name} COMMAND ${name})
 endfunction()

@@ -224,9 +224,8 @@ class Params:
     match_patch_radii : tuple of float
         Registration of unconstrained sequences (the ``match_`` fields are
         :class:`rigidseg.matching.MatchOptions`): patch radii, coarse to fine, as fractions
-        of sqrt(surface area); 0 is a rigid level. ``rigidseg segment`` registers with
-        these fields; from Python, pass ``match_options=MatchOptions.from_params(params)``
-        to :func:`rigidseg.segment`.
+        of sqrt(surface area); 0 is a rigid level. :func:`rigidseg.segment` registers
+        with these fields unless it is given ``match_options``.
     match_iterations_per_level : int
         Registration: ICP iterations (correspondence updates) per level.
     match_rigidity_weight : float

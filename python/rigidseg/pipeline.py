@@ -120,8 +120,8 @@ def segment(
         Runs the registrations of an unconstrained sequence (default: a local thread
         pool), e.g. a Dask ``client.get_executor()``.
     match_options : rigidseg.matching.MatchOptions, optional
-        Options of the registration of an unconstrained sequence (default:
-        ``MatchOptions()``).
+        Options of the registration of an unconstrained sequence (default: the
+        ``match_*`` fields of the parameters, ``MatchOptions.from_params``).
     **overrides
         Any :class:`Params` field, e.g. ``window=7``, and ``preset="paper"`` to start from
         a preset (:meth:`Params.preset`) instead of the defaults.
@@ -150,6 +150,10 @@ def segment(
 def _segment(source, mode, params, progress, faces, matches, displacements, executor, match_options,
              overrides) -> Segmentation:
     params = _checked_params(params, mode, overrides)
+    if match_options is None:  # the registration's options are Params' match_* fields
+        from .matching import MatchOptions
+
+        match_options = MatchOptions.from_params(params)
     seq = load_sequence(source, faces=faces, frames=params.frames)
     _check_input(seq, params, matches, displacements)
     # every stage runs in the canonical frame (centred, unit area): no threshold sees units or placement
