@@ -172,3 +172,22 @@ def test_retried_cheburashka_meets_the_rigid_target(shared_data):
     anim, gt = _skinned(shared_data, "cheburashka", "poses-3", rigid=True)
     seg = rigidseg.segment(anim.vertices, faces=anim.faces, mode="global")
     assert ev.frame_assignment_error(seg.labels[0].astype(np.int64), gt.global_labels) <= 0.02
+
+
+def test_retry_when_nothing_was_split_besides_a_separate_piece(shared_data):
+    # The same cheburashka with a copy of one part as a separate piece of mesh (as
+    # re-triangulations and captures make): two clusters without any split, still a
+    # case for the retry.
+    anim, gt = _skinned(shared_data, "cheburashka", "poses-3", rigid=True)
+    part = gt.global_labels == 1
+    copied = np.flatnonzero(part)
+    index = np.full(part.size, -1)
+    index[copied] = anim.vertices.shape[1] + np.arange(copied.size)
+    faces = anim.faces[part[anim.faces].all(axis=1)]
+    vertices = np.concatenate([anim.vertices, anim.vertices[:, copied]], axis=1)
+    seg = rigidseg.segment(vertices, faces=np.concatenate([anim.faces, index[faces]]), mode="global")
+    assert seg.events and seg.events[0]["type"] == "retry"
+    labels = seg.labels[0].astype(np.int64)[: part.size]
+    off = rigidseg.segment(anim.vertices, faces=anim.faces, mode="global", retry_eigengap_threshold=0)
+    assert ev.frame_assignment_error(labels, gt.global_labels) < \
+        0.25 * ev.frame_assignment_error(off.labels[0].astype(np.int64), gt.global_labels)

@@ -312,8 +312,8 @@ def _segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[Progr
     """The dynamic pipeline. ``surface_refine`` (unconstrained ``track`` only) refines the
     sequence-wide labels after the whole-sequence stage, before the per-window merges.
 
-    ``retry`` (dynamic meshes): a result of one cluster that a window found moving
-    non-rigidly (a spectral split was tried on it at a residual over ``rigid_tolerance``
+    ``retry`` (dynamic meshes): a result of one cluster per connected component (nothing
+    split) that a window found moving non-rigidly (a spectral split was tried on it at a residual over ``rigid_tolerance``
     mean edge lengths and left it whole: ``ClusterState.confirmed``) is segmented again
     at ``retry_eigengap_threshold``, and that result is kept if it has more clusters. A
     mesh with several parts whose windows never reach the eigengap threshold (the
@@ -338,6 +338,7 @@ def _segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[Progr
         raise InputError(f"{seq.describe(0)}: the mesh is degenerate (all vertices coincide)")
     length_unit = resolve_length_unit(params, diag, mean_edge)
     state = ClusterState.from_components(edges, n)
+    components = int(np.unique(state.labels[state.labels >= 0]).size)
     mass = vertex_masses(V0, F0)  # sizes are shares of the surface, not vertex counts
     min_mass = params.min_cluster_size * float(mass.sum())
     # time-varying by merging the global clusters per window: the frame loop runs as in
@@ -457,11 +458,14 @@ def _segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[Progr
         timings=timer.seconds, version=__version__,
     )
     moved_non_rigidly = any(r > params.rigid_tolerance for r in state.confirmed.values())
-    if retry and params.retry_eigengap_threshold > 0 and max(result.num_clusters) == 1 and moved_non_rigidly:
+    # nothing was split: one cluster per connected component at most (a stray island of
+    # the mesh must not count as a part found)
+    unsplit = max(result.num_clusters) <= components
+    if retry and params.retry_eigengap_threshold > 0 and unsplit and moved_non_rigidly:
         again = _segment_dynamic(seq, params.replace(eigengap_threshold=params.retry_eigengap_threshold), None)
-        if max(again.num_clusters) > 1:
+        if max(again.num_clusters) > max(result.num_clusters):
             again.params = params
-            again.events.insert(0, {"frame": 0, "key": seq.keys[0], "type": "retry", "reason": "one cluster, not rigid",
+            again.events.insert(0, {"frame": 0, "key": seq.keys[0], "type": "retry", "reason": "nothing split, not rigid",
                                     "eigengap_threshold": params.retry_eigengap_threshold})
             return again
     return result
