@@ -1,4 +1,4 @@
-"""Boundary refinement: better vertex assignment around articulations (issue 3).
+"""Boundary refinement: better vertex assignment around articulations.
 
 The paper names its main limitation (vertices near articulations are wrongly assigned)
 and its future work (improve their assignment). Given a segmentation, every cluster's
@@ -317,8 +317,7 @@ def refine_labels(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray, *
     converged : float
         Also stop when a round moves at most this fraction of the vertices (0: only when
         none moves). On noisy motion (unconstrained sequences) the last rounds move a
-        few boundary vertices back and forth: 30 rounds of which the last 20 move under
-        0.5% of the vertices were measured on re-meshed horse frames.
+        few boundary vertices back and forth.
     band : int
         Rings around a cluster that one expansion may take (``"graphcut"``).
     swaps : int

@@ -255,8 +255,7 @@ def refine(ctx: FrameContext, state: ClusterState, params: Params) -> None:
     passes = max(1, params.split_passes)
     if ctx.frame == 0 and params.mode == "time-varying":
         # Frame 0's labels are reported, and no earlier frame began its splits: pieces
-        # are examined again until stable (a single pass left the cylinder's first
-        # frame at 2 of 4 parts, FAE 43%).
+        # are examined again until stable.
         passes = max(passes, FIRST_FRAME_PASSES)
     todo = None
     for _ in range(passes):

@@ -1,4 +1,4 @@
-"""Segmentation quality measures (paper Section 6.2.2, issue 3).
+"""Segmentation quality measures (paper Section 6.2.2).
 
 * **FAE** (frame assignment error): per frame, the fraction of vertices not assigned to
   the correct cluster. The correspondence is a one-to-one assignment of computed to
@@ -266,7 +266,7 @@ def motions_from_moments(mass: np.ndarray, source_sum: np.ndarray, target_sum: n
 
 
 def rigid_reconstruction_error(vertices: np.ndarray, labels) -> float:
-    """ERMS of a global segmentation of a dynamic mesh (issue 3's normalisation).
+    """ERMS of a global segmentation of a dynamic mesh.
 
     ``1000 * sqrt(sum_f sum_v ||v - v_rec||^2 / (3 F n)) / diag``, ``diag`` the
     bounding-box diagonal of frame 0 and ``v_rec`` the frame-0 vertex moved by the best

@@ -22,7 +22,7 @@ PREDICTIONS = ("velocity", "none")
 
 @dataclass
 class Params:
-    """Parameters of a segmentation run (defaults: see docs/method.md for why).
+    """Parameters of a segmentation run (defaults: docs/parameters.md; why: docs/decisions.md).
 
     Attributes
     ----------
@@ -74,10 +74,8 @@ class Params:
     recheck_frames : int or None
         A cluster confirmed whole is also tried again this many frames later, whether its
         residual grew or not (0: only when it grows). Windows in which other parts move
-        bring new evidence at the same residual; on re-triangulated meshes, without it,
-        the wolf's body stays whole after two close misses (``docs/method.md``,
-        "Triangulation"). None: 0 on dynamic meshes, 10 on the tracked points of
-        unconstrained sequences (:meth:`Params.resolve`).
+        bring new evidence at the same residual. None: 0 on dynamic meshes, 10 on the
+        tracked points of unconstrained sequences (:meth:`Params.resolve`).
     cut_contrast : float
         A split is kept only where it cuts a motion discontinuity: adjacent pieces whose
         shared edges' mean motion distance is under this multiple of the mean distance
@@ -111,38 +109,29 @@ class Params:
         that dominates them; ``rigid`` keeps the rigid-fit boundaries; ``auto`` (default)
         is ``skinning`` for dynamic meshes and ``rigid`` for the tracked points of an
         unconstrained sequence (whose blends near joints are the registration's
-        smoothing, not skin: measured no better there, and slower).
+        smoothing, not skin).
     retry_eigengap_threshold : float
-        A dynamic mesh that ends in one cluster although a window found it moving
-        non-rigidly (by more than ``rigid_tolerance``) is segmented again with this
-        eigengap threshold (0: never; the paper has no retry).
+        A dynamic mesh in which nothing was split (one cluster per connected piece of
+        mesh) although a window found it moving non-rigidly (by more than
+        ``rigid_tolerance``) is segmented again with this eigengap threshold (0: never;
+        the paper has no retry).
     sequence_refine_frames : int
         Most frames the whole-sequence stage reads (bounds its memory).
     sequence_refine_converged : float
         The whole-sequence refinement stops when a round moves at most this fraction of
-        the vertices (0: only when none moves). Its last rounds move a few boundary
-        vertices back and forth; 0.001 changes the shared characters' global FAE by at
-        most 0.2 points and saves up to 15% of global mode's time (wolf 5.5 -> 4.8 s).
+        the vertices (0: only when none moves): its last rounds move a few boundary
+        vertices back and forth.
     unconstrained_refine_converged : float
         ``sequence_refine_converged`` of unconstrained sequences (``track``), whose
-        registration noise keeps more vertices moving: 0.005 (FAE unchanged or lower on
-        the re-meshed wolf, horse and cylinder; the stage 2x faster on 15k vertices).
+        registration noise keeps more vertices moving.
     unconstrained_eigengap_threshold : float
-        ``eigengap_threshold`` of unconstrained sequences. Registration noise compresses
-        the spectrum: on re-meshed horse-gallop frames the eigengap score is 2.1-2.9 with
-        the registration, 4.2-4.4 with exact correspondences, so at 3.0 the horse stays
-        one cluster; at 2.0 it gets 18-19 (2.5 is not enough).
+        ``eigengap_threshold`` of unconstrained sequences, whose registration noise
+        compresses the spectrum (``docs/decisions.md``).
     unconstrained_fit_rings : int or None
         ``fit_rings`` of the ``track`` method (its tracked points and each frame's own
         fits); None: ``fit_rings``. Wider fits average the registration noise out of the
-        motion distances. Mean FAE over three re-meshings (``bench/bench_unconstrained.py --seeds 1,2,3
-        --methods track --params '{"unconstrained_fit_rings": R}'``), global /
-        time-varying, at 1 / 2 / 3 rings: horse-gallop 23.7 / 18.6 / 22.2 (global), wolf
-        37.3 / 26.4 / 23.8 and 16.6 / 12.4 / 13.3, cylinder 28.5 / 32.8 / 17.8 and
-        29.6 / 28.9 / 19.6. But on the re-meshed procedural figure (rigid parts, sharp
-        joints) 2 rings cut its rigid torso in three (its registration bends it a little,
-        which wider fits see): 15 clusters for 10 parts and FAE 0.24 against 0.06, so the
-        default stays ``fit_rings`` (1); set 2 for soft-bodied captures.
+        motion distances but see the registration's small bends of rigid parts; 2 suits
+        soft-bodied captures.
     unconstrained_method : {"track", "transfer"}
         Unconstrained sequences: ``track`` follows frame 0's vertices through every
         registration and segments those trajectories as a dynamic mesh (every stage of
@@ -181,12 +170,10 @@ class Params:
     window_merge_soft_ratio : float or None
         ``global-merge``: two adjacent clusters that both deform on their own (soft skin)
         merge up to this ratio if one motion adds at most ``rigidseg.window_merge.
-        SOFT_EXTRA`` (0.5) mean edge lengths to their residual
-        (``rigidseg.window_merge.merge_static``); 0: off. Smooth cheburashka time-varying
-        FAE mean / worst 16.4 / 48.1 -> 8.2 / 34.1 with the gate. None: 2.5
-        on dynamic meshes, 0 on the tracked points
-        of unconstrained sequences, whose registration noise makes rigid parts look soft
-        (:meth:`Params.resolve`).
+        SOFT_EXTRA`` (7e-3 square roots of the area) to their residual
+        (``rigidseg.window_merge.merge_static``); 0: off. None: 2.5 on dynamic meshes, 0
+        on the tracked points of unconstrained sequences, whose registration noise makes
+        rigid parts look soft (:meth:`Params.resolve`).
     window_merge_gate : float
         ``global-merge``: every merge that the tolerance does not cover must also explain
         each of the two clusters within this factor of its own motion's cost over the
@@ -200,10 +187,8 @@ class Params:
         on its own.
     fit_rings : int
         Rings of neighbours in each per-vertex rigid fit (1: the paper's one-ring).
-        Wider fits average out registration noise on unconstrained sequences (the
-        re-meshed cylinder's time-varying FAE falls from 37% to 25% at 3 rings) but blur
-        the motion across joints that are a few rings wide (the 1500-vertex figure with
-        exact correspondences goes from under 10% to 66%), so the default stays 1.
+        Wider fits average out noise but blur the motion across joints that are a few
+        rings wide.
     sequence_split_gain : float
         Global mode: after the frame loop, a cluster is cut in two (2-motion k-means over
         the sequence) when the cut divides its rigid residual by at least this factor

@@ -313,12 +313,11 @@ def _segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[Progr
     sequence-wide labels after the whole-sequence stage, before the per-window merges.
 
     ``retry`` (dynamic meshes): a result of one cluster per connected component (nothing
-    split) that a window found moving non-rigidly (a spectral split was tried on it at a residual over ``rigid_tolerance``
-    mean edge lengths and left it whole: ``ClusterState.confirmed``) is segmented again
-    at ``retry_eigengap_threshold``, and that result is kept if it has more clusters. A
-    mesh with several parts whose windows never reach the eigengap threshold (the
-    cheburashka's poses-1 and poses-3: 52.5% FAE) is split then; a rigid mesh is not
-    retried."""
+    split) that a window found moving non-rigidly (a spectral split was tried on it at a
+    residual over ``rigid_tolerance`` and left it whole: ``ClusterState.confirmed``) is
+    segmented again at ``retry_eigengap_threshold``, and that result is kept if it has
+    more clusters: a mesh whose windows never reach the eigengap threshold is split
+    then; a rigid mesh is not retried."""
     timer = Timer()
     N, w = len(seq), params.window
     frames = seq.iter_frames(prefetch=w + 1)

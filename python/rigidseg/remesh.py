@@ -1,4 +1,4 @@
-"""Unconstrained test sequences with ground truth, made from dynamic meshes (issue 4).
+"""Unconstrained test sequences with ground truth, made from dynamic meshes.
 
 Every frame of a dynamic mesh (one connectivity for the whole sequence) is re-meshed on its
 own, so that consecutive frames share no vertices, like a multi-view reconstruction:

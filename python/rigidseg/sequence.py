@@ -1,4 +1,4 @@
-"""Whole-sequence stage of global mode: absorb, split, refine (issue 3).
+"""Whole-sequence stage of global mode: absorb, split, refine.
 
 The paper's global mode only ever splits, window by window, with the one-ring motion
 distances of that window. Two failures follow on articulated data, both measured on the

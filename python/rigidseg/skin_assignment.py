@@ -5,7 +5,7 @@ segmentation then gives such a band a cluster of its own (over the whole sequenc
 blend fits it better than either bone), and parts that are one bone end up split into a
 core and bands: on the smooth cheburashka, the body's 3,200 vertices (weights about
 0.5 body, 0.5 shoulder near the arms) became four clusters. Ground truth built from
-skinning weights (issue 3's optimal segmentation: each vertex to its largest-weight
+skinning weights (the optimal segmentation: each vertex to its largest-weight
 bone) counts those bands as the bone that dominates them.
 
 This stage estimates that directly: starting from the segmentation's clusters as bones,
@@ -90,10 +90,7 @@ def _fit_bones(rest: np.ndarray, targets: np.ndarray, weights: np.ndarray, rotat
 
 #: Candidate bones of a vertex: clusters within this many steps of its dominant one.
 #: Two, because a band between a part and a joint's far side is often not adjacent to
-#: the bone that moves it: the smooth cheburashka's 909-vertex body band touches the
-#: body but not the shoulder, so with adjacent clusters only it keeps a bone of its own
-#: (FAE 26.1%); with two steps the body and the shoulder blend it (16.1%); three give
-#: 16.3% (wolf: 7.6%, 6.9%, 6.9%).
+#: the bone that moves it (``docs/decisions.md``).
 CANDIDATE_RINGS = 2
 
 
@@ -148,7 +145,7 @@ def skinning_labels(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, *
     from the one that holds most of that cluster's own vertices) keeps its cluster
     first: two bones can carry the same motion (the pieces of one joint set, or parts that never move against each
     other), and candidates two steps away would otherwise take over a whole part that
-    touches neither (the rigid cheburashka's 89-vertex part: FAE 0.8% -> 2.1%).
+    touches neither.
 
     Parameters
     ----------

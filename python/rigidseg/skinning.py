@@ -8,7 +8,7 @@ The shared characters (``data/skinned/NAME/``, see its README) come as
 * ``poses-K/*.obj`` + ``*.Tmat`` example poses (one 4x3 block ``[R^T; t^T]`` per bone).
 
 :func:`make_animation` turns one ``poses-K`` folder into a smooth animation with
-ground truth (issue 3): the key poses are the identity (rest) then the folder's poses in
+ground truth: the key poses are the identity (rest) then the folder's poses in
 natural order; between consecutive keys A and B every bone moves as
 ``T(s) = T_A expm(s logm(T_A^-1 T_B))`` for ``s = 0, 0.1, ..., 0.9`` and the last pose
 ends the sequence once (``10 n + 1`` frames for ``n`` poses). The rest mesh is skinned
@@ -459,7 +459,7 @@ def interpolate_keys(keys: np.ndarray, steps: int = 10) -> np.ndarray:
     keys : numpy.ndarray
         ``(K, B, 4, 4)`` key poses (``K >= 1``).
     steps : int
-        Frames per key step (10 in issue 3).
+        Frames per key step.
 
     Returns
     -------
@@ -551,7 +551,7 @@ class Animation:
 
 def make_animation(character: Union[Character, PathLike], poses: str, *,
                    rigid: bool = False, steps: int = 10) -> Animation:
-    """Make the smooth animation of one ``poses-K`` folder (issue 3).
+    """Make the smooth animation of one ``poses-K`` folder.
 
     Parameters
     ----------

@@ -22,9 +22,7 @@ partly with its neighbour. Here, instead:
 A cluster never appears; one may vanish when its neighbours explain its vertices better
 (the spurious cluster that registration noise cuts out of a rigid part).
 
-Measured (``bench/bench_unconstrained.py``, docs/method.md): on the re-meshed 1500-vertex
-procedural figure with its registration, global FAE 0.22 -> 0.08 worst frame and 11 -> 10
-clusters; re-meshed wolf 29.3% -> 26.0%, horse-gallop 25.3% -> 23.0% (global, mean).
+Its effect is measured by ``bench/bench_unconstrained.py`` (``unconstrained_boundaries``).
 """
 from __future__ import annotations
 
@@ -52,7 +50,7 @@ MAX_FIT_POINTS = 1000
 #: alone lets a cylinder's part slide along its axis; the re-meshed cylinder drifted).
 TANGENTIAL_WEIGHT = 0.1
 #: Weight of the distance to the tracked positions. Small: a larger pull brings back the
-#: registration's smoothing (the figure's FAE 0.04 at 1e-3, 0.07 at 1e-2, 0.13 at 0.1).
+#: registration's smoothing.
 TRACKED_WEIGHT = 1e-3
 #: Pairs whose normals' cosine is below this are not matched (thin parts close together).
 NORMAL_COS = 0.5

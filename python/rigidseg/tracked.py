@@ -4,9 +4,7 @@ The paper (Sections 4-5) segments an unconstrained sequence frame by frame: each
 clusters are refined with the motion of its own window, then carried to the next frame
 through the nearest-vertex maps (:mod:`rigidseg.unconstrained`, ``"transfer"``). Every
 decision then sees only w-1 registrations, and a registration smooths the motion at
-articulations (its rigidity term), so the windows' motion distances are weak and noisy:
-on the re-meshed wolf the loop reaches 40% FAE in global mode where the same animation as
-a dynamic mesh gets 12%.
+articulations (its rigidity term), so the windows' motion distances are weak and noisy.
 
 This method instead follows frame 0's vertices through the whole sequence, by chaining
 every registration as the window chain of :func:`rigidseg.matching.window_positions`
@@ -23,10 +21,8 @@ points near its vertices, through the same transfer as the paper's
 frame k first, then each unlabelled vertex of frame k from its nearest tracked point; a
 cluster that lands on two components of frame k is split there).
 
-Trade-offs, measured in ``bench/bench_unconstrained.py``: tracking errors add up along
-the chain (on re-meshed wolf the median error after 60 pairs is 0.8 mean edge lengths,
-the 90th percentile 1.9), so labels near boundaries degrade in late frames of long
-sequences; the tracked positions take ``frames x V_0 x 24`` bytes (72 MB for 200 frames
+Trade-offs (``bench/bench_unconstrained.py``): tracking errors add up along the chain,
+so labels near boundaries degrade in late frames of long sequences; the tracked positions take ``frames x V_0 x 24`` bytes (72 MB for 200 frames
 of 15k vertices), in a memory-mapped temporary file. Frame 0 defines the vertices that
 are tracked: a part missing from frame 0 gets labels only from the transfer (a ``new``
 cluster where no tracked point lands).
@@ -153,10 +149,7 @@ class _TrackedFrames(ArraySequence):
 
 
 #: Most frames the surface refinement aligns onto (evenly spaced after frame 0); each
-#: costs one ICP and one cost evaluation per round. Measured (FAE mean, global / time-
-#: varying): re-meshed wolf 26.0 / 15.7 at 8 frames, 25.3 / 15.4 at 16, 26.4 / 15.7 at all
-#: 60; horse 23.0 / 22.4, 23.1 / 22.4, 23.2 / 22.5; the 12-frame figure 0.081 worst at 8,
-#: 0.085 at all 11.
+#: costs one ICP and one cost evaluation per round, and more frames add nothing measurable.
 SURFACE_FRAMES = 8
 
 

@@ -1,6 +1,6 @@
 """Optimal (ground-truth) rigid segmentations of skinned animations, paper Section 6.2.1.
 
-Definitions (issue 3):
+Definitions:
 
 * every vertex is attached to one bone: its largest-weight bone by default, or the
   paper's rule (``rule="deepest"``: among the bones influencing it, the one furthest
@@ -248,9 +248,7 @@ def oracle_bones(vertices: np.ndarray, transforms: np.ndarray,
     The cost of bone ``b`` for vertex ``v`` is
     ``sum_f || T_b(f) T_b(0)^-1 x_v(0) - x_v(f) ||^2`` over the window's frames ``f``:
     the bone's motion from the first frame of the sequence (the rest pose of a skinned
-    animation) applied to the vertex's first position. (Measuring the motion from the
-    window's own first frame instead reproduces the issue's numbers less well:
-    cylinder ``poses-1`` time-varying mean 5.0% against 0.3%.)
+    animation) applied to the vertex's first position.
 
     Parameters
     ----------

@@ -1,4 +1,4 @@
-"""The frame loop for unconstrained mesh sequences (paper Sections 4-5, issue 4).
+"""The frame loop for unconstrained mesh sequences (paper Sections 4-5).
 
 This is ``unconstrained_method = "transfer"``, the paper's loop; the default, ``"track"``
 (:mod:`rigidseg.tracked`), reuses its pair source, frame store and :func:`carry_labels`.

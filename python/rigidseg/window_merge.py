@@ -1,4 +1,4 @@
-"""Time-varying labels from the global clusters: the per-window merge (issue 3).
+"""Time-varying labels from the global clusters: the per-window merge.
 
 ``time_varying_method = "global-merge"``: a frame's optimal time-varying segmentation is
 made of joint sets over its window (parts whose relative motion stays constant there),
@@ -20,44 +20,28 @@ __all__ = ["merge_static"]
 
 
 #: merge_static: the union's extra residual in any one frame of the window may exceed the
-#: tolerance by this factor (rms). Measured (time-varying FAE mean / worst frame): at 1.5
-#: wolf smooth 7.2 / 21.4, wolf rigid 0.6 / 7.3, cheburashka smooth 26.5 / 68.7; without
-#: the bound (as at 2.0) 7.9 / 36.7, 1.4 / 32.3, 26.5 / 68.7. The per-frame bound alone
-#: (0.12-0.15, no average) either raised the smooth wolf's mean (10.2% at 0.12) or merged
-#: slow parts of the rigid procedural figure (0.15).
+#: tolerance by this factor (rms): a merge must hold in every frame, not only on average.
 WORST_FRAME_FACTOR = 1.5
 
-
 #: merge_static, bridges: one rigid motion may explain two clusters that move together and
-#: the smaller band between them at most this factor worse than their own three motions.
-#: A safety net against a rigid part moving between two still ones, which gives orders of
-#: magnitude more (1e10 on the rigid wolf; its own cost is zero); the bands of smooth skin
-#: merged on the shared animations give 1.6-6. Measured (time-varying FAE worst / mean):
-#: at 1.8 the smooth wolf keeps a band apart (21.4 / 6.8); 2.2-2.6 give 11.5 / 5.8 and
-#: cheburashka smooth 68.7 / 25.0; 3.5-100 the same and cheburashka 68.7 / 24.1; the
-#: rigid variants and the cylinder are unchanged over the whole range.
+#: the smaller band between them at most this factor worse than their own three motions;
+#: a rigid part moving between two still ones gives orders of magnitude more.
 BRIDGE_RATIO = 10.0
 
-
-#: merge_static, soft test (``soft_ratio`` > 0): a pair whose extra cost under one motion
-#: is at most this many mean edge lengths (rms per vertex over the window's frames) may
-#: merge up to ``soft_ratio``. Measured (smooth cheburashka time-varying FAE mean / worst,
-#: soft ratio 2.5): 0.35 gives 8.7 / 44.3, 0.4-0.6 8.1-8.2 / 29.5-34.1.
+#: merge_static, soft test (``soft_ratio`` > 0): a pair whose union adds at most this
+#: length (square roots of the surface area, rms per vertex and frame of the window) may
+#: merge up to ``soft_ratio``: on soft skin a part deforms as much as it moves.
 SOFT_EXTRA = 7e-3
 
 #: ... if both clusters deform by at least this much on their own (their own rigid fits'
-#: residual, mean edge lengths rms per vertex and frame; 0.13-0.17 measured the same) ...
+#: residual, same unit) ...
 SOFT_LEVEL = 2.1e-3
 
-#: ... or the two together do (their summed own cost per vertex and frame, rms), then
-#: with a tighter gate (``SOFT_COMBINED_GATE``): a pair of one rigid and one soft cluster
-#: qualifies this way, the rigid side moving against the soft one (the smooth cylinder's
-#: two lower parts: its worst frame 0 -> 21% without the tighter gate). 0.18-0.22 measured
-#: within 0.2 points; 0.25 loses merges (cheburashka 8.9% mean).
+#: ... or the two together do (their summed own residual), then within the tighter gate
+#: ``SOFT_COMBINED_GATE``: a rigid part moving against a soft one qualifies this way only.
 SOFT_COMBINED = 2.8e-3
 
-#: The gate of the pairs that qualify by ``SOFT_COMBINED`` only (see ``gate`` of
-#: merge_static). Cheburashka mean / worst: 4.5 gives 9.2 / 34.1, 6 8.4 / 36.2.
+#: The gate of the pairs that qualify by ``SOFT_COMBINED`` only (see ``gate`` of merge_static).
 SOFT_COMBINED_GATE = 5.0
 
 
@@ -73,12 +57,11 @@ def merge_static(reference: np.ndarray, targets: np.ndarray, labels: np.ndarray,
     adjacent clusters merge when one rigid motion explains their union almost as well as
     their own two motions: the union's cost (squared residual summed over the window's
     frames and vertices) is at most ``ratio`` times the sum of their costs, or exceeds
-    it by at most ``tolerance`` mean edge lengths rms per vertex and frame over the window
+    it by at most ``tolerance`` length units rms per vertex and frame over the window
     and by at most ``WORST_FRAME_FACTOR`` times that in each of its frames (which also
     merges exactly rigid parts, whose costs are zero). The per-frame bound catches parts
-    that start moving against each other in the window's last frame, which the truth
-    separates already and the window's average hid (the smooth wolf's worst frame 36.7%
-    -> 21.4%, the rigid wolf's 32.3% -> 7.3%, means lower). The pair adding the least cost per
+    that start moving against each other in the window's last frame, which the window's
+    average hides. The pair adding the least cost per
     vertex merges first, then costs are re-fitted, until no pair qualifies.
 
     ``bridges``: on smooth skin, the global segmentation has clusters of their own for
@@ -90,12 +73,12 @@ def merge_static(reference: np.ndarray, targets: np.ndarray, labels: np.ndarray,
     explains the three at most ``BRIDGE_RATIO`` times worse than their own motions.
 
     ``soft_ratio`` (0: off): on soft skin a part deforms as much as it moves against a
-    neighbour, and parts that the truth joins pass the ratio test at 1.3-3 (the smooth
-    cheburashka's head deforms by 0.4-1.9 mean edge lengths after its own rigid fit).
-    A pair whose two clusters both deform (own residual at least ``SOFT_LEVEL`` mean
-    edge lengths rms), or whose summed own residual reaches ``SOFT_COMBINED``, merges
-    up to ``soft_ratio`` if the union adds at most ``SOFT_EXTRA`` mean edge lengths
-    (rms per vertex over the window's frames).
+    neighbour, and parts that move together pass the ratio test only at 1.3-3. A pair
+    whose two clusters both deform (own residual at least ``SOFT_LEVEL`` square roots of
+    the area, rms), or whose summed own residual reaches ``SOFT_COMBINED``, merges up to
+    ``soft_ratio`` if the union adds at most ``SOFT_EXTRA`` (rms per vertex over the
+    window's frames). The three constants are in square roots of the surface area: the
+    pipeline works in the canonical frame (unit area) and passes ``mean_edge = 1``.
 
     ``gate`` (0: off): a merge that the tolerance does not cover must also explain each
     side within ``gate`` times its own cost (the union's motion applied to each side's
@@ -113,8 +96,9 @@ def merge_static(reference: np.ndarray, targets: np.ndarray, labels: np.ndarray,
     labels : numpy.ndarray ``(n,)`` cluster ids (-1: no face).
     edges : numpy.ndarray ``(E, 2)``.
     ratio : float (>= 1)
-    tolerance : float (mean edge lengths)
-    mean_edge : float
+    tolerance : float (in units of ``mean_edge``)
+    mean_edge : float (the length unit; 1 in the canonical frame, where the soft test's
+        constants apply)
     bridges : bool
     soft_ratio : float (0: off; otherwise >= 1, and only above ``ratio`` does it add merges)
     gate : float (0 or > 1)
