@@ -308,7 +308,7 @@ def rigid_reconstruction_error(vertices: np.ndarray, labels) -> float:
         r, t = best_rigid_motions(v[0], q, lab)
         rec = np.einsum("fnij,nj->fni", r[:, lab], v[0], optimize=True) + t[:, lab]
         total += float(((rec - q) ** 2).sum())
-    return 1000.0 * np.sqrt(total / (3.0 * v.shape[0] * v.shape[1])) / diag
+    return float(1000.0 * np.sqrt(total / (3.0 * v.shape[0] * v.shape[1])) / diag)
 
 
 @dataclasses.dataclass
