@@ -123,3 +123,29 @@ def test_a_result_that_declares_a_million_frames_fails_within_the_baseline(tmp_p
     r = run_limited(["view", tmp_path / "r", "--out", tmp_path / "v.html"], baseline_kb + 4 * size_kb + 16 * 1024)
     lines = [line for line in r.stderr.splitlines() if not line.startswith("VmPeak")]
     assert r.returncode == 2 and len(lines) == 1 and "has no labels" in lines[0], r.stderr[-2000:]
+
+
+def test_no_room_for_the_tracked_positions_is_a_one_line_error(monkeypatch, tmp_path):
+    """The tracked points' file reserves its blocks first: a full temporary disk is an
+    error naming the folder and the size, before any work, not a SIGBUS later."""
+    import errno
+    import os
+
+    import rigidseg
+    from rigidseg import remesh
+    from rigidseg.errors import InputError
+    from rigidseg.synthetic import articulated_figure
+
+    def full(fd, offset, length):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(os, "posix_fallocate", full, raising=False)
+    monkeypatch.setenv("TMPDIR", str(tmp_path))
+    import tempfile
+    monkeypatch.setattr(tempfile, "tempdir", None)
+    fig = articulated_figure(num_vertices=300, num_frames=3, seed=1)
+    frames = [remesh.retriangulate(v, fig.faces, 280 + 20 * k, seed=k) for k, v in enumerate(fig.vertices)]
+    with pytest.raises(InputError, match=r"no room for the tracked positions \(\d+ MB\).*TMPDIR") as info:
+        rigidseg.segment([(f.vertices, f.faces) for f in frames], sequence="unconstrained", window=3)
+    assert "\n" not in str(info.value)
+    assert list(tmp_path.iterdir()) == []  # nothing left behind

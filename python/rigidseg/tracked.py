@@ -80,13 +80,26 @@ class _TrackedFrames(ArraySequence):
 
         import tempfile
 
+        from rigidseg.errors import InputError
+
         first = store.edges(0)
         self.faces = first.faces
         # the tracked positions live in a temporary file (memory-mapped): long captures
         # need frames x V_0 x 24 bytes, which the page cache holds only as far as it can
         fd, self._path = tempfile.mkstemp(prefix="rigidseg-tracked-", suffix=".f64")
+        shape = (len(seq),) + first.vertices.shape
+        nbytes = 8 * int(np.prod(shape))
+        try:
+            # the blocks are reserved now: a full disk is an error here, not a SIGBUS later
+            if hasattr(os, "posix_fallocate"):
+                os.posix_fallocate(fd, 0, nbytes)
+        except OSError as exc:
+            os.close(fd)
+            os.unlink(self._path)
+            raise InputError(f"{tempfile.gettempdir()}: no room for the tracked positions "
+                             f"({nbytes / 2**20:.0f} MB): {exc.strerror}; set TMPDIR to a larger disk") from None
         os.close(fd)
-        self.tracked = np.memmap(self._path, dtype=np.float64, mode="w+", shape=(len(seq),) + first.vertices.shape)
+        self.tracked = np.memmap(self._path, dtype=np.float64, mode="w+", shape=shape)
         self.tracked[0] = first.vertices
         self.done = 0  # frames whose tracked positions and records exist
         self.keys, self.source = list(seq.keys), seq.source
