@@ -47,7 +47,7 @@ def transformed(frames, log_scale: float, shift: float, rotate: bool):
 
 def datasets(data, only, unconstrained: bool):
     """Yield (name, frames list, faces or per-frame faces, global truth or None)."""
-    from rigidseg.synthetic import articulated_figure
+    from rigidseg.datasets.synthetic import articulated_figure
 
     fig = articulated_figure(num_vertices=1500, num_frames=12)
     soft = articulated_figure(num_vertices=1500, num_frames=16, seed=3, blend=0.12)
@@ -55,8 +55,8 @@ def datasets(data, only, unconstrained: bool):
              ("skinned figure", list(soft.vertices), soft.faces, soft.parts)]
     if data is not None:
         from rigidseg.io import load_sequence
-        from rigidseg.skinning import make_animation, read_character
-        from rigidseg.truth import ground_truth
+        from rigidseg.datasets.skinning import make_animation, read_character
+        from rigidseg.evaluation.truth import ground_truth
 
         for character, poses in [("cylinder", "poses-1"), ("wolf", "poses-1")]:
             anim = make_animation(read_character(data / "skinned" / character), poses)
@@ -66,7 +66,7 @@ def datasets(data, only, unconstrained: bool):
         seq = load_sequence(str(data / "horse-gallop"), frames="0:48:2")
         cands.append(("horse-gallop", [seq.read(i)[0] for i in range(len(seq))], seq.read(0)[1], None))
     if unconstrained:
-        from rigidseg import remesh
+        from rigidseg.datasets import remesh
 
         small = articulated_figure(num_vertices=800, num_frames=8, seed=1)
         frames = [remesh.retriangulate(v, small.faces, 760 + 30 * k, seed=k, oversample=3)

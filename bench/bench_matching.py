@@ -25,9 +25,10 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from bench_common import machine_info, write_json
-from rigidseg import _core, remesh
-from rigidseg.matching import MatchOptions, match_pair, predicted_positions
-from rigidseg.skinning import read_obj
+from rigidseg import _core
+from rigidseg.datasets import remesh
+from rigidseg.unconstrained.matching import MatchOptions, match_pair, predicted_positions
+from rigidseg.datasets.skinning import read_obj
 
 
 def cpd(src, tgt, n=3000, seed=0):

@@ -1,7 +1,7 @@
 """Segmentation quality on every shared dataset, rigidseg against baselines (issue 3).
 
 Datasets: horse-gallop and pdance (dynamic meshes, no ground truth: ERMS only) and the smooth
-animations made from each skinned character (``rigidseg.skinning``), with the
+animations made from each skinned character (``rigidseg.datasets.skinning``), with the
 character's smooth weights and with rigid weights. rigidseg runs in both modes with one
 parameter set (the defaults unless ``--params``); the baselines run with rigidseg's
 global cluster count K:
@@ -41,7 +41,7 @@ from bench_common import machine_info, write_json  # noqa: E402
 # (character, pose folder): the sequences whose oracle numbers the issue quotes
 SKINNED = [("cylinder", "poses-1"), ("cheburashka", "poses-2"), ("wolf", "poses-1")]
 
-# rigidseg.boundary options of the 'rigidseg+refine' rows
+# rigidseg.dynamic.boundary options of the 'rigidseg+refine' rows
 DEFAULT_REFINE = {"method": "graphcut", "smoothness": 0.05, "iterations": 30, "band": 2, "swaps": 10}
 
 
@@ -112,10 +112,10 @@ def events_per_frame(seg) -> float:
 
 
 def posthoc_refine(vertices, faces, labels, mode, window, options):
-    """rigidseg.boundary applied after the pipeline (global: whole sequence; time-varying:
+    """rigidseg.dynamic.boundary applied after the pipeline (global: whole sequence; time-varying:
     each frame over its window k .. k+window-1)."""
-    from rigidseg.boundary import refine_labels
-    from rigidseg.truth import mesh_edges
+    from rigidseg.dynamic.boundary import refine_labels
+    from rigidseg.dynamic.boundary import mesh_edges
 
     edges = mesh_edges(faces)
     if mode == "global":
@@ -148,7 +148,7 @@ def merge_ceiling(global_labels: np.ndarray, tv_truth) -> np.ndarray:
     (time-varying mode's ``global-merge`` only merges them): in each frame every global
     cluster joins the optimal cluster holding most of its vertices. Its FAE against the
     optimal segmentation separates the merge decisions' error from the global clusters'."""
-    from rigidseg.clustering import dense_labels
+    from rigidseg.dynamic.clustering import dense_labels
 
     out = np.empty((len(tv_truth), global_labels.size), dtype=np.int64)
     ids, dense = dense_labels(global_labels)
@@ -255,13 +255,13 @@ def main(argv=None) -> int:
                          "issue's oracle numbers are quoted for)")
     ap.add_argument("--params", default="{}", help="JSON object of Params overrides")
     ap.add_argument("--refine", default=json.dumps(DEFAULT_REFINE),
-                    help="JSON options of rigidseg.boundary.refine_labels for the "
+                    help="JSON options of rigidseg.dynamic.boundary.refine_labels for the "
                          "'rigidseg+refine' rows (applied after the pipeline); 'off' to skip them")
     args = ap.parse_args(argv)
 
     import rigidseg
-    from rigidseg.skinning import make_animation, read_character
-    from rigidseg.truth import ground_truth
+    from rigidseg.datasets.skinning import make_animation, read_character
+    from rigidseg.evaluation.truth import ground_truth
 
     data = pathlib.Path(args.data)
     if not data.is_dir():

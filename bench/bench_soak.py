@@ -1,7 +1,7 @@
 """Soak: a long, lazily generated sequence through time-varying mode, with the peak
 memory measured at 100 and at 1,000 frames (issue 19, target 3).
 
-The sequence is the procedural articulated figure (``rigidseg.synthetic``) at about 15k
+The sequence is the procedural articulated figure (``rigidseg.datasets.synthetic``) at about 15k
 vertices, each frame computed when it is read (a :class:`rigidseg.MeshSequence`, never
 held whole in memory); the result is written with ``Segmentation.save``. Each run is a
 child process of its own, so its peak resident memory (``VmHWM``) is its own.

@@ -189,7 +189,7 @@ def main(argv=None) -> int:
     if args.child:
         child_segment(*args.child)
         return 0
-    from rigidseg.synthetic import articulated_figure
+    from rigidseg.datasets.synthetic import articulated_figure
 
     repeats = 1 if args.quick else args.repeats
     frames = 60 if args.quick else 200

@@ -2,7 +2,7 @@
 
 Each skinned character (smooth and rigid weights) and horse-gallop is segmented on its
 own mesh and on re-triangulated copies, in both modes, with one parameter set. Every
-vertex of a copy is a point of the original surface (``rigidseg.remesh``), so it moves
+vertex of a copy is a point of the original surface (``rigidseg.datasets.remesh``), so it moves
 exactly as the surface does and the optimal segmentation is carried through: whatever
 changes between the rows is the triangulation's doing. Copies (``--copies``):
 
@@ -52,7 +52,7 @@ HORSE_FRAMES = "0:48:2"
 def add_slivers(frame, count: int, rng: np.random.Generator):
     """``frame`` with ``count`` tiny triangles of three new vertices each, apart from the
     mesh (islands), every vertex a point of the original surface near an existing one."""
-    from rigidseg.remesh import RemeshedFrame
+    from rigidseg.datasets.remesh import RemeshedFrame
 
     if count == 0:
         return frame
@@ -78,7 +78,7 @@ def add_slivers(frame, count: int, rng: np.random.Generator):
 
 def copies_of(V: np.ndarray, faces: np.ndarray, names, seed: int = 100):
     """[(name, RemeshedFrame)] of the first frame of ``V``."""
-    from rigidseg import remesh
+    from rigidseg.datasets import remesh
 
     out = []
     for c, name in enumerate(names):
@@ -91,10 +91,10 @@ def copies_of(V: np.ndarray, faces: np.ndarray, names, seed: int = 100):
 
 def datasets(data: pathlib.Path, only, names):
     """Yield (dataset, weights, mesh name, frames, faces, global truth, tv truth, scored mask)."""
-    from rigidseg import remesh
+    from rigidseg.datasets import remesh
     from rigidseg.io import load_sequence
-    from rigidseg.skinning import make_animation, read_character
-    from rigidseg.truth import ground_truth
+    from rigidseg.datasets.skinning import make_animation, read_character
+    from rigidseg.evaluation.truth import ground_truth
 
     for character, poses in CHARACTERS:
         if only and not any(o in character for o in only):

@@ -1,14 +1,14 @@
 """Unconstrained sequences (issue 4): segmentation quality of re-meshed animations against
 the same animation as a dynamic mesh, and whole-pipeline speed.
 
-Datasets (every frame re-triangulated on its own by ``rigidseg.remesh.retriangulate`` at
+Datasets (every frame re-triangulated on its own by ``rigidseg.datasets.remesh.retriangulate`` at
 0.8-1.25x the original vertex count, truth carried through):
 
 * horse-gallop (no ground truth): the unconstrained labels are compared with the dynamic
   result mapped through the re-meshing truth (each new vertex takes the dynamic label of
   its source point), "FAE vs dynamic";
-* skinned animations (``rigidseg.skinning``, default cylinder/poses-1 and wolf/poses-1)
-  with their optimal segmentation (``rigidseg.truth``): FAE of the dynamic run and of the
+* skinned animations (``rigidseg.datasets.skinning``, default cylinder/poses-1 and wolf/poses-1)
+  with their optimal segmentation (``rigidseg.evaluation.truth``): FAE of the dynamic run and of the
   unconstrained run, both against the truth carried through the re-meshing.
 
 Both modes, default parameters, each unconstrained method of ``--methods`` (``track``, the
@@ -49,7 +49,7 @@ sys.path.insert(0, str(HERE))
 
 
 def remeshed(frames, faces, seed=0, size=None):
-    from rigidseg import remesh
+    from rigidseg.datasets import remesh
 
     out = []
     for k, v in enumerate(frames):
@@ -104,7 +104,7 @@ class Registrations:
         self.unc, self.log, self.name, self.cache = unc, log, name, {}
 
     def __call__(self, method):
-        from rigidseg.matching import MatchOptions, match_sequence
+        from rigidseg.unconstrained.matching import MatchOptions, match_sequence
 
         options = {**MATCH_OPTIONS, **METHOD_MATCH.get(method, {})}
         key = json.dumps(options, sort_keys=True)
@@ -118,7 +118,7 @@ class Registrations:
 
 def run(seq, method=None, **kw):
     import rigidseg
-    from rigidseg.matching import MatchOptions
+    from rigidseg.unconstrained.matching import MatchOptions
 
     if "faces" not in kw:  # unconstrained runs only
         options = {**MATCH_OPTIONS, **METHOD_MATCH.get(method, {})}
@@ -139,7 +139,7 @@ def run_ceiling(method, frs, V, F, mode):
       chaining of displacements along the sequence and the transfer;
     * ``true-traj``: frame 0's re-meshed vertices with their true positions in every frame
       segmented as a dynamic mesh with the parameters the ``track`` method gives its
-      tracked points (``rigidseg.tracked.tracked_params``), each frame's vertex then
+      tracked points (``rigidseg.unconstrained.tracked.tracked_params``), each frame's vertex then
       labelled from the nearest of those points: perfect tracking; what is left is the
       re-meshed geometry itself and those parameters;
     * ``remeshed-dynamic``: the same trajectories segmented with the dynamic meshes' own
@@ -152,7 +152,7 @@ def run_ceiling(method, frs, V, F, mode):
     from scipy.spatial import cKDTree
 
     import rigidseg
-    from rigidseg import remesh
+    from rigidseg.datasets import remesh
 
     t0 = time.perf_counter()
     if method == "exact-disp":
@@ -162,7 +162,7 @@ def run_ceiling(method, frs, V, F, mode):
         labels = seg.labels
     else:
         from rigidseg.params import Params
-        from rigidseg.tracked import tracked_params
+        from rigidseg.unconstrained.tracked import tracked_params
 
         tracks = np.stack([remesh.true_positions(frs[0], V[k], F) for k in range(len(frs))])
         inner = Params(mode=mode, **PARAMS)
@@ -183,7 +183,7 @@ def _run_method(method, unc, frs, V, F, mode, registrations):
 
 
 def bench_horse(data, frames_sel, log, seed=1):
-    from rigidseg import remesh
+    from rigidseg.datasets import remesh
     from rigidseg.io import load_sequence
 
     seq = load_sequence(str(data / "horse-gallop"), frames=frames_sel)
@@ -213,9 +213,9 @@ def bench_horse(data, frames_sel, log, seed=1):
 
 
 def bench_skinned(data, name, log, seed=2):
-    from rigidseg import remesh
-    from rigidseg.skinning import make_animation
-    from rigidseg.truth import ground_truth
+    from rigidseg.datasets import remesh
+    from rigidseg.datasets.skinning import make_animation
+    from rigidseg.evaluation.truth import ground_truth
 
     character, poses = name.split("/")
     anim = make_animation(data / "skinned" / character, poses)

@@ -32,14 +32,14 @@ def synthetic_result(num_vertices: int, num_frames: int):
     """A global result of the articulated figure labelled by its parts, with each part's
     fitted motion to the next frame (no segmentation run: the viewer is measured)."""
     import rigidseg
-    from rigidseg.pipeline import _global_motions
+    from rigidseg.dynamic.stages import global_motions
     from rigidseg.params import Params
     from rigidseg.segmentation import Segmentation
-    from rigidseg.synthetic import articulated_figure
+    from rigidseg.datasets.synthetic import articulated_figure
 
     fig = articulated_figure(num_vertices=num_vertices, num_frames=num_frames)
     labels = fig.parts.astype(np.int32)
-    ids, T, motions = _global_motions(lambda k: fig.vertices[k], num_frames, labels)
+    ids, T, motions = global_motions(lambda k: fig.vertices[k], num_frames, labels)
     seg = Segmentation(keys=[f"frame_{k:05d}" for k in range(num_frames)], labels=[labels] * num_frames,
                        num_clusters=[len(np.unique(labels))] * num_frames, motions=motions, events=[],
                        params=Params(), mode="global", sequence="dynamic", global_cluster_ids=ids,
@@ -49,7 +49,7 @@ def synthetic_result(num_vertices: int, num_frames: int):
 
 def horse_result(data: Path, scratch: Path):
     import rigidseg
-    from rigidseg.readers import sequence_for_result
+    from rigidseg.io import sequence_for_result
 
     seg = rigidseg.segment(data / "horse-gallop", mode="global")
     return seg, sequence_for_result(seg)
@@ -58,7 +58,7 @@ def horse_result(data: Path, scratch: Path):
 def measure(name, seg, seq, scratch: Path, binary: str, seconds: float, repeats: int) -> dict:
     import canvas_view_baseline
     from chromium import PLAY_FPS, Browser
-    from rigidseg.view import write_view
+    from rigidseg.viz.view import write_view
 
     pages = {
         "canvas": canvas_view_baseline.write_view(seg, seq, scratch / f"{name}-canvas.html", max_faces=10**7,

@@ -6,10 +6,10 @@ A self-contained HTML viewer of a segmentation: one file, offline, no server.
 The page holds the meshes of every frame (quantised to 16 bits, base64) and a small
 hand-written canvas renderer (flat shading, painter's algorithm, drag to turn, wheel to
 zoom), so it needs no CDN, no WebGL and no plotting library. It shows each frame
-coloured by cluster (the colours of :func:`rigidseg.export.cluster_colors`, the same
+coloured by cluster (the colours of :func:`rigidseg.colors.cluster_colors`, the same
 for an id in every frame and in the PNG/PLY outputs), play/pause, a frame slider, the
 cluster count, a legend (click a cluster to highlight it), and the plots of
-:mod:`rigidseg.plots` (click a plot to go to a frame).
+:mod:`rigidseg.viz.plots` (click a plot to go to a frame).
 
 Large sequences stay usable: meshes with more than ``max_faces`` faces are decimated for
 display (vertex clustering on a grid, the same for every frame of a dynamic mesh) and
@@ -18,8 +18,8 @@ sequences longer than ``max_frames`` are strided; the page says so.
 Examples
 --------
 >>> import os, tempfile, rigidseg
->>> from rigidseg.synthetic import two_boxes
->>> from rigidseg.view import write_view
+>>> from rigidseg.datasets.synthetic import two_boxes
+>>> from rigidseg.viz.view import write_view
 >>> V, F, _ = two_boxes(num_frames=6)
 >>> seg = rigidseg.segment(V, faces=F)
 >>> path = write_view(seg, rigidseg.load_sequence(V, faces=F), os.path.join(tempfile.mkdtemp(), "view.html"))
@@ -38,7 +38,7 @@ from typing import Dict, Optional, Tuple, Union
 import numpy as np
 
 from rigidseg.errors import InputError
-from rigidseg.export import cluster_colors
+from rigidseg.colors import cluster_colors
 
 MAX_FACES = 20000
 MAX_FRAMES = 150
@@ -125,7 +125,7 @@ class _Reducer:
 def view_data(seg, sequence, truth=None, max_faces: int = MAX_FACES, max_frames: int = MAX_FRAMES,
               up: str = "y", title: Optional[str] = None) -> Dict[str, object]:
     """The JSON-ready content of the page (see :func:`build_view`)."""
-    from rigidseg.plots import plot_data
+    from rigidseg.viz.plots import plot_data
 
     if len(sequence) != len(seg):
         raise InputError(f"the sequence has {len(sequence)} frames, the result {len(seg)}")
@@ -205,9 +205,9 @@ def build_view(seg, sequence, truth=None, max_faces: int = MAX_FACES, max_frames
     ----------
     seg : Segmentation
     sequence : MeshSequence
-        The result's frames, in its order (:func:`rigidseg.readers.sequence_for_result`).
+        The result's frames, in its order (:func:`rigidseg.io.sequence_for_result`).
     truth : array or truth.npz path, optional
-        Adds the FAE plot (:func:`rigidseg.plots.truth_labels`).
+        Adds the FAE plot (:func:`rigidseg.viz.plots.truth_labels`).
     max_faces : int
         Meshes with more faces are decimated for display.
     max_frames : int

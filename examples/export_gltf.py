@@ -9,8 +9,8 @@ from pathlib import Path
 
 import rigidseg
 from rigidseg.evaluation import rigid_reconstruction_error
-from rigidseg.exports import write_gltf, write_labels, write_motions
-from rigidseg.synthetic import articulated_figure
+from rigidseg.export.writers import write_gltf, write_labels, write_motions
+from rigidseg.datasets.synthetic import articulated_figure
 
 out = Path(sys.argv[1] if len(sys.argv) > 1 else tempfile.mkdtemp())
 figure = articulated_figure(num_vertices=1500, num_frames=16, blend=0.05)

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 import rigidseg
-from rigidseg.synthetic import two_boxes
+from rigidseg.datasets.synthetic import two_boxes
 
 out = Path(sys.argv[1] if len(sys.argv) > 1 else tempfile.mkdtemp())
 V, F, _ = two_boxes(num_frames=8)

@@ -7,10 +7,10 @@ import tempfile
 from pathlib import Path
 
 import rigidseg
-from rigidseg.plots import save_plots
-from rigidseg.render import render_result
-from rigidseg.synthetic import articulated_figure
-from rigidseg.view import write_view
+from rigidseg.viz.plots import save_plots
+from rigidseg.viz.render import render_result
+from rigidseg.datasets.synthetic import articulated_figure
+from rigidseg.viz.view import write_view
 
 out = Path(sys.argv[1] if len(sys.argv) > 1 else tempfile.mkdtemp())
 figure = articulated_figure(num_vertices=1500, num_frames=16)

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 import rigidseg
-from rigidseg.anime import AnimeSequence, read_anime, write_anime
+from rigidseg.io.anime import AnimeSequence, read_anime, write_anime
 from rigidseg.cli import main
 from rigidseg.errors import InputError
-from rigidseg.synthetic import articulated_figure
+from rigidseg.datasets.synthetic import articulated_figure
 
 
 def _anime_bytes(rest, faces, offsets, counts=None) -> bytes:
@@ -127,7 +127,7 @@ def test_missing_file_and_cli_error_are_one_line(tmp_path, capsys):
 def test_module_example_holds():
     import doctest
 
-    import rigidseg.anime
+    import rigidseg.io.anime
 
-    result = doctest.testmod(rigidseg.anime)
+    result = doctest.testmod(rigidseg.io.anime)
     assert result.attempted > 0 and result.failed == 0

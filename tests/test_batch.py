@@ -33,7 +33,7 @@ from rigidseg.batch.records import read_log, read_record  # noqa: E402
 from rigidseg.batch.sample import SEQUENCES, write_sample_dataset  # noqa: E402
 from rigidseg.cli import main  # noqa: E402
 from rigidseg.evaluation import rigid_reconstruction_error, score  # noqa: E402
-from rigidseg.synthetic import articulated_figure  # noqa: E402
+from rigidseg.datasets.synthetic import articulated_figure  # noqa: E402
 
 # the task replacements below must reach the worker processes by value
 cloudpickle.register_pickle_by_value(sys.modules[__name__])
@@ -297,7 +297,7 @@ def test_a_task_whose_worker_died_is_resubmitted_once(dataset, client, tmp_path,
 
 
 def test_a_task_running_past_its_timeout_is_recorded_as_failed(client, tmp_path, monkeypatch):
-    from rigidseg.synthetic import two_boxes
+    from rigidseg.datasets.synthetic import two_boxes
 
     V, F, _ = two_boxes(num_frames=6)
     (tmp_path / "data").mkdir()

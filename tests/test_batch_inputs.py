@@ -17,7 +17,7 @@ from rigidseg.batch.locks import BatchLock
 from rigidseg.batch.sample import write_obj
 from rigidseg.cli import main
 from rigidseg.errors import InputError
-from rigidseg.synthetic import two_boxes
+from rigidseg.datasets.synthetic import two_boxes
 
 
 @pytest.fixture

@@ -62,7 +62,7 @@ def test_identical_motions_give_finite_weights():
 def test_local_frame_removes_the_distance_to_origin_effect():
     """Trap (a) of the issue: the same articulation far from the origin must give the same
     distances when translations are taken about the edge midpoint."""
-    from rigidseg.synthetic import two_boxes
+    from rigidseg.datasets.synthetic import two_boxes
 
     V, F, _ = two_boxes(num_frames=3)
     topo = _core.MeshTopology(F, V.shape[1])
@@ -96,7 +96,7 @@ def test_outputs_are_owned_numpy_arrays():
 
 
 def test_fit_rings_widen_the_fits_and_average_out_noise():
-    from rigidseg.synthetic import two_boxes
+    from rigidseg.datasets.synthetic import two_boxes
 
     V, F, _ = two_boxes(num_frames=3)
     one = _core.MeshTopology(F, V.shape[1])

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 import rigidseg
-from rigidseg.export import linear_colors
-from rigidseg.synthetic import articulated_figure
+from rigidseg.colors import linear_colors
+from rigidseg.datasets.synthetic import articulated_figure
 
 HERE = Path(__file__).resolve().parent
 
@@ -31,7 +31,7 @@ def test_addon_zip_holds_the_addon(tmp_path):
 
 
 def test_addon_segments_colours_and_rigs_the_active_mesh(blender_python, tmp_path):
-    from rigidseg.commands.blender_addon import write_addon_zip
+    from rigidseg.cli.blender_addon import write_addon_zip
 
     fig = articulated_figure(num_vertices=1200, num_frames=12, blend=0.04)
     V = fig.vertices.astype(np.float32).astype(np.float64)  # what Blender's shape keys hold

@@ -1,4 +1,4 @@
-"""Boundary refinement (rigidseg.boundary): data costs, exact expansion moves, recovery."""
+"""Boundary refinement (rigidseg.dynamic.boundary): data costs, exact expansion moves, recovery."""
 
 import itertools
 
@@ -6,10 +6,11 @@ import numpy as np
 import pytest
 
 from rigidseg import _core
-from rigidseg import boundary as bd
+from rigidseg.dynamic import boundary as bd
 from rigidseg import evaluation as ev
-from rigidseg import skinning as sk
-from rigidseg.truth import clean_labels, mesh_edges
+from rigidseg.datasets import skinning as sk
+from rigidseg.evaluation.truth import clean_labels
+from rigidseg.dynamic.boundary import mesh_edges
 from meshes import grid_strip
 
 

@@ -4,11 +4,11 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from rigidseg import remesh
+from rigidseg.datasets import remesh
 from rigidseg.canonical import CanonicalSequence, Similarity, moment_diagonal, surface_moments, vertex_masses
 from rigidseg.errors import InputError
 from rigidseg.io import load_sequence
-from rigidseg.synthetic import articulated_figure, two_boxes
+from rigidseg.datasets.synthetic import articulated_figure, two_boxes
 
 
 def box_surface(a=2.0, b=3.0, c=5.0):

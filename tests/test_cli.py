@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import rigidseg
-from rigidseg.synthetic import two_boxes
+from rigidseg.datasets.synthetic import two_boxes
 from test_io import TET_F, TET_V, write_obj
 
 

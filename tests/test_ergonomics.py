@@ -14,7 +14,7 @@ import pytest
 import rigidseg
 from rigidseg.errors import InputError
 from rigidseg.progress import ProgressBar, report
-from rigidseg.synthetic import articulated_figure, two_boxes
+from rigidseg.datasets.synthetic import articulated_figure, two_boxes
 
 
 @pytest.fixture(scope="module")
@@ -87,7 +87,7 @@ def test_segment_takes_mesh_and_fps_and_records_them(tmp_path):
     run = subprocess.run(cli + ["view", str(tmp_path / "r"), "--quiet"], capture_output=True, text=True)
     assert run.returncode == 0, run.stderr  # view finds the faces through summary.json
 
-    from rigidseg.exports import write_gltf
+    from rigidseg.export.writers import write_gltf
 
     seq = rigidseg.load_sequence(V, faces=F)
     write_gltf(rigidseg.segment(seq, mode="global"), seq, tmp_path / "boxes.glb", fps=10)
@@ -155,7 +155,7 @@ def test_auto_says_why_it_treats_the_input_as_unconstrained(capsys):
 
 
 def test_png_residual_plot_of_many_clusters_colours_the_largest(tmp_path):
-    from rigidseg.plots import HIGHLIGHTED, LEGEND_MAX, highlighted
+    from rigidseg.viz.plots import HIGHLIGHTED, LEGEND_MAX, highlighted
 
     few = [np.array([1.0, 2.0])] * LEGEND_MAX
     assert highlighted(few) == list(range(LEGEND_MAX))

@@ -12,8 +12,8 @@ import pytest
 
 EXAMPLES = pathlib.Path(__file__).resolve().parent.parent / "examples"
 SCRIPTS = sorted(EXAMPLES.glob("*.py"))
-DOCTEST_MODULES = ["rigidseg.segmentation", "rigidseg.readers", "rigidseg.view", "rigidseg.render",
-                   "rigidseg.plots", "rigidseg.exports", "rigidseg.io"]
+DOCTEST_MODULES = ["rigidseg.segmentation", "rigidseg.io.load", "rigidseg.viz.view", "rigidseg.viz.render",
+                   "rigidseg.viz.plots", "rigidseg.export.writers", "rigidseg.io.npz", "rigidseg.io.objects"]
 
 
 def test_there_are_examples():

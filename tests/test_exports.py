@@ -12,9 +12,9 @@ import pytest
 import rigidseg
 from rigidseg.errors import InputError
 from rigidseg.evaluation import rigid_reconstruction_error
-from rigidseg.exports import (matrix_to_quaternion, write_gltf, write_labels, write_motions)
-from rigidseg.readers import read_gltf
-from rigidseg.synthetic import articulated_figure
+from rigidseg.export.writers import matrix_to_quaternion, write_gltf, write_labels, write_motions
+from rigidseg.io.gltf import read_gltf
+from rigidseg.datasets.synthetic import articulated_figure
 
 pygltflib = pytest.importorskip("pygltflib", reason="pygltflib is in the test extra")
 from scipy.spatial.transform import Rotation  # noqa: E402
@@ -169,7 +169,7 @@ def test_export_command(global_seg, tv_seg, figure, tmp_path):
 def test_gltf_colours_are_linear_and_normals_are_smooth(global_seg, seq, figure, tmp_path):
     """COLOR_0 is linear light (glTF 2.0, 3.7.2.1): the sRGB palette decoded by the
     standard transfer; NORMAL is one unit vector per vertex, facing as the triangles do."""
-    from rigidseg.export import cluster_colors
+    from rigidseg.colors import cluster_colors
 
     path = write_gltf(global_seg, seq, tmp_path / "a.glb")
     gltf = pygltflib.GLTF2().load(str(path))

@@ -17,7 +17,7 @@ import pytest
 
 import rigidseg
 from rigidseg.errors import InputError
-from rigidseg.synthetic import articulated_figure
+from rigidseg.datasets.synthetic import articulated_figure
 
 trimesh = pytest.importorskip("trimesh", reason="trimesh is in the test extra")
 HERE = Path(__file__).resolve().parent
@@ -108,7 +108,7 @@ def test_usd_reader_matches_the_obj_folder(figure, obj_result, tmp_path):
     np.testing.assert_allclose(_frames(seq), figure.vertices + offset, atol=1e-6)  # float32 in the file
     np.testing.assert_array_equal(seq.read(0)[1], figure.faces)
     assert _same_labels(rigidseg.segment(tmp_path / "figure.usda", mode="global"), ref)
-    from rigidseg.readers import open_input
+    from rigidseg.io import open_input
 
     assert len(open_input(tmp_path / "figure.usda", fps=12)) == 6  # every other time code at 24 tcps
 
@@ -170,8 +170,8 @@ def test_usd_skinned_mesh_is_evaluated_through_usdskel(figure, tmp_path):
 
 
 def test_usd_writer(figure, tmp_path):
-    from rigidseg.export import linear_colors
-    from rigidseg.usd import write_usd
+    from rigidseg.colors import linear_colors
+    from rigidseg.export.usd import write_usd
 
     seq = rigidseg.load_sequence(figure.vertices, faces=figure.faces)
     tv = rigidseg.segment(seq, mode="time-varying")
@@ -269,8 +269,8 @@ def _rigid_model(seg, v0):
 def test_global_exports_play_in_blender(blender_python, figure, suffix, tmp_path):
     """Imported by Blender: one bone per cluster, and the mesh at several frames is the
     result's rigid model (so within the rigid model's own error of the input)."""
-    from rigidseg.exports import write_gltf
-    from rigidseg.usd import write_usd
+    from rigidseg.export.writers import write_gltf
+    from rigidseg.export.usd import write_usd
 
     seq = rigidseg.load_sequence(figure.vertices, faces=figure.faces)
     seg = rigidseg.segment(seq, mode="global")
@@ -295,7 +295,7 @@ def test_global_exports_play_in_blender(blender_python, figure, suffix, tmp_path
 
 def test_time_varying_usd_and_alembic_play_in_blender(blender_python, figure, tmp_path):
     from rigidseg.blender import write_alembic
-    from rigidseg.usd import write_usd
+    from rigidseg.export.usd import write_usd
 
     seq = rigidseg.load_sequence(figure.vertices, faces=figure.faces)
     seg = rigidseg.segment(seq, mode="time-varying")

@@ -290,7 +290,7 @@ def make_cases(corpus: Path, work: Path):
     cases = []
     import dataclasses
 
-    from rigidseg.commands.segment import MAIN
+    from rigidseg.cli.segment import MAIN
     from rigidseg.params import Params, field_type
 
     own_flag = {field: flag for flag, field, _, _ in MAIN}  # the others: --set NAME=VALUE
@@ -388,7 +388,7 @@ import contextlib, io, json, os, resource, sys, traceback
 proto = os.fdopen(os.dup(1), "w")
 import numpy, scipy.sparse.csgraph
 import rigidseg.cli as cli
-import rigidseg.pipeline, rigidseg.readers, rigidseg.view, rigidseg.exports, rigidseg.evaluation
+import rigidseg.pipeline, rigidseg.io, rigidseg.viz.view, rigidseg.export.writers, rigidseg.evaluation
 limit = int(sys.argv[1])
 resource.setrlimit(resource.RLIMIT_AS, (limit, limit))  # a runaway allocation fails, it does not swap
 proto.write("ready\n"); proto.flush()

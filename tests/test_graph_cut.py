@@ -8,8 +8,8 @@ from scipy.sparse import coo_matrix, csr_matrix
 from scipy.sparse.csgraph import connected_components
 
 from rigidseg import _core
-from rigidseg.boundary import _adjacency, enforce_connected, expansion_round
-from rigidseg.synthetic import articulated_figure
+from rigidseg.dynamic.boundary import vertex_adjacency, enforce_connected, expansion_round
+from rigidseg.datasets.synthetic import articulated_figure
 
 from meshes import assert_connected
 
@@ -176,7 +176,7 @@ def test_expansion_round_equals_reference(seed):
     valid = rng.random(n) < (1.0 if seed % 2 else 0.9)
     lam = float(rng.choice([0.05, 0.3, 1.0]))
     band = int(rng.integers(1, 4))
-    expected = reference_expansion_round(lab.copy(), k, cost, edges, _adjacency(edges, n), lam, band, valid)
+    expected = reference_expansion_round(lab.copy(), k, cost, edges, vertex_adjacency(edges, n), lam, band, valid)
     got = expansion_round(lab, cost, edges, lam, band, valid)
     assert (got != lab).any(), "the case must move vertices to test anything"
     _same_or_repaired(got, expected, faces)
@@ -229,7 +229,7 @@ def test_enforce_connected_repairs_what_simultaneous_passes_leave():
     moved = lab.copy()
     for alpha in range(k):  # the round's expansions, then the repair on its own
         inside = moved == alpha
-        free = _dilate(inside, _adjacency(edges, n), band) & ~inside & valid
+        free = _dilate(inside, vertex_adjacency(edges, n), band) & ~inside & valid
         if free.any():
             moved[_core.alpha_expansion(moved, alpha, cost, edges, lam, free)] = alpha
     assert not _connected(reference_enforce_connected(moved, edges, cost), faces)

@@ -23,7 +23,7 @@ import pytest
 import rigidseg
 from rigidseg import cli
 from rigidseg.errors import InputError
-from rigidseg.synthetic import two_boxes
+from rigidseg.datasets.synthetic import two_boxes
 
 
 # ----------------------------------------------------------------------------- writers
@@ -235,12 +235,12 @@ def test_pickled_arrays_are_never_loaded(tmp_path, result_dir, seq_dir, capsys):
     # matches, displacements, a truth file, an .npz input
     pickled_npz(tmp_path / "matches.npz", marker, "forward_0", registered_0=np.zeros((3, 3)), backward_0=np.zeros(3, int))
     with pytest.raises(InputError, match="object array"):
-        from rigidseg.matching import load_matches
+        from rigidseg.unconstrained.matching import load_matches
         load_matches(tmp_path / "matches.npz")
     pickled_npz(tmp_path / "disp.npz", marker, "disp_1", disp_0=np.zeros((3, 3)))
     one_line(capsys, "segment", seq_dir, "--out", tmp_path / "o", "--displacements", tmp_path / "disp.npz",
              fragments=("disp.npz", "object array"))
-    from rigidseg.matching import load_displacements
+    from rigidseg.unconstrained.matching import load_displacements
     with pytest.raises(InputError, match="object array"):
         load_displacements(tmp_path / "disp.npz")
     pickled_npz(tmp_path / "truth.npz", marker, global_labels=np.zeros(3, int), tv_labels=np.zeros((2, 3), int))
@@ -663,7 +663,7 @@ def test_num_clusters_above_what_the_mesh_allows_is_an_error(tmp_path, seq_dir, 
 @pytest.mark.parametrize("name, title", [("02__VIEWER_JS__", None), ("02<!--<script>", None),
                                          ("02<script><b>", "__DATA__ and __VIEWER_JS__ </script>")])
 def test_viewer_page_survives_any_frame_name_and_title(tmp_path, name, title):
-    from rigidseg.view import build_view
+    from rigidseg.viz.view import build_view
 
     V, F = boxes(6)
     folder = frames_folder(tmp_path / "s", V, F, names=["00", "01", name, "03", "04", "05"])
@@ -671,7 +671,7 @@ def test_viewer_page_survives_any_frame_name_and_title(tmp_path, name, title):
     page = build_view(rigidseg.segment(seq), seq, title=title)
     import re
 
-    from rigidseg import view
+    from rigidseg.viz import view
 
     assert page.count("<script") == 3 and page.count("</script>") == 3  # errors, data, viewer
     from importlib import resources

@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from rigidseg.synthetic import articulated_figure
+from rigidseg.datasets.synthetic import articulated_figure
 
 MODES = [("global",), ("time-varying",), ("time-varying", "--set", "time_varying_method=stream")]
 

@@ -18,8 +18,8 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 import rigidseg
-from rigidseg import remesh
-from rigidseg.synthetic import articulated_figure
+from rigidseg.datasets import remesh
+from rigidseg.datasets.synthetic import articulated_figure
 
 FIGURE = articulated_figure(num_vertices=800, num_frames=8)
 #: a skinned character: the figure with linear-blend skin around every joint

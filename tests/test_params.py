@@ -1,7 +1,7 @@
 """Params in one place: validation (every field's bad values are a one-line InputError
 naming the field), values given as text (``--set NAME=VALUE``), resolution by input kind
 (:meth:`Params.resolve`, :data:`rigidseg.params.AUTO`), presets, and the registration's
-fields (``match_*``, :class:`rigidseg.matching.MatchOptions`).
+fields (``match_*``, :class:`rigidseg.unconstrained.matching.MatchOptions`).
 
 Stage-specific checks that a value reaches its stage stay beside the stage:
 ``test_sequence_stage.py`` (split and merge gains), ``test_surface.py``
@@ -15,7 +15,7 @@ import math
 import pytest
 
 import rigidseg
-from rigidseg import matching
+from rigidseg.unconstrained import matching
 from rigidseg.errors import InputError
 from rigidseg.params import AUTO, KINDS, PRESETS, Params, field_type, parse_assignment, parse_value
 
@@ -171,7 +171,7 @@ def test_presets_and_changes_on_top():
 
 def cli_params(*argv):
     from rigidseg.cli import build_parser
-    from rigidseg.commands.segment import params_from_args
+    from rigidseg.cli.segment import params_from_args
 
     return params_from_args(build_parser().parse_args(["segment", "in", "--out", "out", *map(str, argv)]))
 
@@ -214,9 +214,10 @@ def test_match_fields_are_the_registration_options():
 def test_segment_registers_with_the_match_fields(monkeypatch):
     """rigidseg.segment hands the registration the match_* fields it was given (the same
     options the command line records), unless match_options is passed."""
-    from rigidseg import remesh, unconstrained
-    from rigidseg.matching import MatchOptions
-    from rigidseg.synthetic import articulated_figure
+    from rigidseg.datasets import remesh
+    from rigidseg.unconstrained import segment as unconstrained_segment
+    from rigidseg.unconstrained.matching import MatchOptions
+    from rigidseg.datasets.synthetic import articulated_figure
 
     seen = []
 
@@ -227,7 +228,7 @@ def test_segment_registers_with_the_match_fields(monkeypatch):
         seen.append(matching["match_options"])
         raise Seen
 
-    monkeypatch.setattr(unconstrained, "segment_unconstrained", spy)
+    monkeypatch.setattr(unconstrained_segment, "segment_unconstrained", spy)
     fig = articulated_figure(num_vertices=300, num_frames=2, seed=1)
     frames = [remesh.retriangulate(v, fig.faces, 280 + 20 * k, seed=k) for k, v in enumerate(fig.vertices)]
     frames = [(fr.vertices, fr.faces) for fr in frames]

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 import rigidseg
-from rigidseg import boundary as bd
+from rigidseg.dynamic import boundary as bd
 from rigidseg import evaluation as ev
-from rigidseg import skinning as sk
-from rigidseg import truth as tr
+from rigidseg.datasets import skinning as sk
+from rigidseg.evaluation import truth as tr
 
 # Dem Bones rigid (py-dem-bones 0.13.1, max_influences=1, iterations=30) on horse-gallop,
 # measured with rigidseg.evaluation.rigid_reconstruction_error (issue 3 gives the same).
@@ -119,7 +119,7 @@ def test_smooth_time_varying_near_oracle(shared_data, name, poses):
     # Measured: cylinder 0.0% / 0.0% against 0.3% / 3.1% (the rigid assignment: 1.9% /
     # 1.9%; the paper's streaming loop: 4.3% / 6.4%); wolf 3.9% / 9.8% against 3.3% / 7.9%
     # (the rigid assignment 5.8% / 11.5%; without the bridged merges of
-    # rigidseg.window_merge.merge_static, window_merge_bridges=False: 7.2% / 21.4%)
+    # rigidseg.dynamic.window_merge.merge_static, window_merge_bridges=False: 7.2% / 21.4%)
     anim, gt = _skinned(shared_data, name, poses, rigid=False)
     seg = rigidseg.segment(anim.vertices, faces=anim.faces, mode="time-varying")
     fae = ev.frame_assignment_errors(np.stack(seg.labels).astype(np.int64), gt.tv_labels)
@@ -131,7 +131,7 @@ def test_smooth_time_varying_near_oracle(shared_data, name, poses):
 def test_cheburashka_smooth_time_varying_near_oracle(shared_data):
     # issue 3's target on the softest character: measured 8.2% mean / 34.1% worst against
     # the oracle's 3.7% / 26.9% (+5 / +10); without the soft test and the gate of
-    # rigidseg.window_merge.merge_static (window_merge_soft_ratio=0, window_merge_gate=0)
+    # rigidseg.dynamic.window_merge.merge_static (window_merge_soft_ratio=0, window_merge_gate=0)
     # 16.4% / 48.1%
     anim, gt = _skinned(shared_data, "cheburashka", "poses-2", rigid=False)
     seg = rigidseg.segment(anim.vertices, faces=anim.faces, mode="time-varying")

@@ -9,8 +9,10 @@ import pytest
 
 import rigidseg
 from rigidseg.errors import InputError
-from rigidseg.readers import from_mesh_objects, read_gltf, read_mdd, read_pc2
-from rigidseg.synthetic import two_boxes
+from rigidseg.io.objects import from_mesh_objects
+from rigidseg.io.gltf import read_gltf
+from rigidseg.io.pointcache import read_mdd, read_pc2
+from rigidseg.datasets.synthetic import two_boxes
 
 pygltflib = pytest.importorskip("pygltflib", reason="pygltflib is in the test extra")
 trimesh = pytest.importorskip("trimesh", reason="trimesh is in the test extra")

@@ -2,7 +2,9 @@
 import numpy as np
 import pytest
 
-from rigidseg import _core, matching, remesh
+from rigidseg import _core
+from rigidseg.unconstrained import matching
+from rigidseg.datasets import remesh
 from rigidseg.errors import InputError
 
 
@@ -63,7 +65,7 @@ def test_robust_rigidity_follows_an_articulation_closer():
     """Two glued boxes turning against each other: the quadratic rigidity term smooths
     the motion over the seam, the robust (Cauchy) one lets the patches on either side
     part (measured median error 0.64 -> 0.35 mean edge lengths at frame 3)."""
-    from rigidseg.synthetic import two_boxes
+    from rigidseg.datasets.synthetic import two_boxes
 
     V, F, _ = two_boxes()
     edge = remesh.mean_edge_length(V[0], F)
@@ -140,7 +142,7 @@ def test_a_registration_in_two_stages_computes_what_one_call_computes():
     (up to rounding: the coarse result goes through the input's units on the way)."""
     import dataclasses
 
-    from rigidseg.registration_chain import split_levels
+    from rigidseg.unconstrained.registration_chain import split_levels
 
     decoy = np.array([2.2, -0.8, 0.0])
     (vs, fs), (vt, ft) = two_ellipsoids(np.array([2.2, 0, 0]), decoy), two_ellipsoids(np.array([4.4, 0, 0]), decoy)
@@ -166,7 +168,7 @@ def test_predicted_chain_passes_coarse_results_on_and_reports_errors():
     as its start, and a failing stage raises at its pair (no hang)."""
     from concurrent.futures import ThreadPoolExecutor
 
-    from rigidseg.registration_chain import PredictedChain, split_levels
+    from rigidseg.unconstrained.registration_chain import PredictedChain, split_levels
 
     assert split_levels((0.0, 0.2, 0.1)) == ((0.0, 0.2), (0.1,))
     assert split_levels((0.1,)) == ((0.1,), ())
@@ -234,7 +236,7 @@ def remeshed_figure_pair():
     """Two frames of the built-in figure, each re-triangulated on its own (irregular
     triangles, a few zero-area slivers, exactly tied path lengths on the subdivision grid
     the re-mesher samples): the input on which the registration used to amplify rounding."""
-    from rigidseg.synthetic import articulated_figure
+    from rigidseg.datasets.synthetic import articulated_figure
 
     fig = articulated_figure(num_vertices=600, num_frames=2, seed=1)
     frames = [remesh.retriangulate(v, fig.faces, 560 + 25 * k, seed=k, oversample=3)
@@ -323,7 +325,7 @@ def test_chained_window_follows_a_rigid_motion():
 
 
 def test_horse_remeshed_matching_error(shared_data):
-    from rigidseg.skinning import read_obj
+    from rigidseg.datasets.skinning import read_obj
 
     files = sorted((shared_data / "horse-gallop").glob("*.obj"))
     v0, f = read_obj(files[10])

@@ -6,9 +6,9 @@ import pytest
 
 import rigidseg
 from rigidseg.errors import InputError
-from rigidseg.export import cluster_colors
-from rigidseg.render import Camera, parse_frame_list, rasterize, render_frame
-from rigidseg.synthetic import articulated_figure, two_boxes
+from rigidseg.colors import cluster_colors
+from rigidseg.viz.render import Camera, parse_frame_list, rasterize, render_frame
+from rigidseg.datasets.synthetic import articulated_figure, two_boxes
 
 Image = pytest.importorskip("PIL.Image", reason="Pillow is in the test extra")
 
@@ -89,7 +89,7 @@ def test_render_errors(result, tmp_path):
     V, F, _ = two_boxes(num_frames=6)
     rigidseg.segment(V, faces=F).save(tmp_path / "arrays")  # records no input path
     with pytest.raises(InputError, match="give the frames with --input"):
-        from rigidseg.readers import sequence_for_result
+        from rigidseg.io import sequence_for_result
 
         sequence_for_result(rigidseg.Segmentation.load(tmp_path / "arrays"))
     np.savez(tmp_path / "boxes.npz", vertices=V, faces=F)

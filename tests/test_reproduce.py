@@ -11,9 +11,10 @@ import sys
 import numpy as np
 import pytest
 
-from rigidseg import matching, remesh
+from rigidseg.unconstrained import matching
+from rigidseg.datasets import remesh
 from rigidseg.params import Params, parse_assignment
-from rigidseg.synthetic import articulated_figure
+from rigidseg.datasets.synthetic import articulated_figure
 
 
 def run_cli(*args):

@@ -5,7 +5,7 @@ import pytest
 import rigidseg
 from rigidseg import _core
 from rigidseg.evaluation import frame_assignment_error
-from rigidseg.synthetic import articulated_figure, two_boxes
+from rigidseg.datasets.synthetic import articulated_figure, two_boxes
 
 
 def assert_clusters_connected(labels, faces):
@@ -122,7 +122,7 @@ def test_sequence_kind_is_an_ordinary_keyword():
 def test_timer_stages_nest_without_double_counting():
     import time
 
-    from rigidseg.pipeline import Timer
+    from rigidseg.progress import Timer
 
     t = Timer()
     t0 = time.perf_counter()
@@ -141,7 +141,7 @@ def test_a_rigidly_moving_mesh_is_not_retried():
     """One rigid motion: one cluster, and no second segmentation at the retry threshold."""
     from scipy.spatial.transform import Rotation
 
-    from rigidseg.synthetic import two_boxes
+    from rigidseg.datasets.synthetic import two_boxes
 
     V, F, _ = two_boxes()
     frames = np.stack([Rotation.from_rotvec([0.0, 0.1 * k, 0.05 * k]).apply(V[0]) + [0.02 * k, 0, 0]
@@ -154,7 +154,7 @@ def test_a_rigidly_moving_mesh_is_not_retried():
 def test_recheck_frames_expires_a_confirmation(figure, monkeypatch):
     """A cluster left whole is tried again ``recheck_frames`` frames later even when its
     residual did not grow; without it, only when it grows."""
-    from rigidseg import clustering
+    from rigidseg.dynamic import clustering
 
     attempts = []
 

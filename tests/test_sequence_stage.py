@@ -1,13 +1,13 @@
-"""Whole-sequence stage of global mode (rigidseg.sequence): split by gain, absorb, merge by fit."""
+"""Whole-sequence stage of global mode (rigidseg.dynamic.sequence): split by gain, absorb, merge by fit."""
 
 import numpy as np
 import pytest
 
 import rigidseg
-from rigidseg import sequence as sq
+from rigidseg.dynamic import sequence as sq
 from rigidseg.evaluation import frame_assignment_error
-from rigidseg.synthetic import articulated_figure
-from rigidseg.truth import mesh_edges
+from rigidseg.datasets.synthetic import articulated_figure
+from rigidseg.dynamic.boundary import mesh_edges
 
 
 @pytest.fixture(scope="module")

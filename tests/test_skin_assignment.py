@@ -1,4 +1,4 @@
-"""The skinning assignment of the whole-sequence stage (rigidseg.skin_assignment) on a
+"""The skinning assignment of the whole-sequence stage (rigidseg.dynamic.skin_assignment) on a
 hand-built two-bone tube: smooth linear-blend skinning, a band of blended vertices
 around the joint, and the largest-weight bone known for every vertex."""
 import numpy as np
@@ -7,7 +7,7 @@ from scipy.spatial.transform import Rotation
 
 import rigidseg
 from rigidseg import _core
-from rigidseg.skin_assignment import skinning_labels, skinning_weights
+from rigidseg.dynamic.skin_assignment import skinning_labels, skinning_weights
 from meshes import assert_connected
 
 
@@ -128,7 +128,7 @@ def test_pipeline_gives_the_band_to_a_bone_only_with_skinning():
 def test_true_bones_are_a_fixed_point_of_the_bone_step():
     """With the true weights and motions, every bone's fit to what the others leave of
     its vertices is its own motion (what ``_core.blend_bone_moments`` sums)."""
-    from rigidseg.skin_assignment import _fit_bones
+    from rigidseg.dynamic.skin_assignment import _fit_bones
 
     rng = np.random.default_rng(4)
     n, k, n_frames = 60, 3, 5

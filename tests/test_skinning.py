@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from rigidseg import skinning as sk
+from rigidseg.datasets import skinning as sk
 from rigidseg.errors import InputError
 
 

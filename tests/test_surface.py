@@ -1,14 +1,15 @@
-"""Boundary refinement against the frames' own surfaces (rigidseg.surface), used by
+"""Boundary refinement against the frames' own surfaces (rigidseg.unconstrained.surface), used by
 ``unconstrained_boundaries = "surface"``: known parts recovered from a blurred tracking,
 invariants (connected clusters, ids kept, never more clusters), determinism."""
 import numpy as np
 import pytest
 
 import rigidseg
-from rigidseg import _core, remesh
+from rigidseg import _core
+from rigidseg.datasets import remesh
 from rigidseg.evaluation import frame_assignment_error
-from rigidseg.surface import refine_on_surfaces, surface_frame
-from rigidseg.synthetic import articulated_figure
+from rigidseg.unconstrained.surface import refine_on_surfaces, surface_frame
+from rigidseg.datasets.synthetic import articulated_figure
 
 from meshes import assert_connected
 

@@ -1,4 +1,4 @@
-"""Temporal coherence of time-varying groupings (rigidseg.temporal) and what it does to a
+"""Temporal coherence of time-varying groupings (rigidseg.dynamic.temporal) and what it does to a
 time-varying segmentation: flickers go, lasting changes stay."""
 import itertools
 
@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 import rigidseg
-from rigidseg.synthetic import articulated_figure
-from rigidseg.temporal import smooth_groupings, smooth_pair_states
+from rigidseg.datasets.synthetic import articulated_figure
+from rigidseg.dynamic.temporal import smooth_groupings, smooth_pair_states
 
 
 def brute_force(raw, cost):

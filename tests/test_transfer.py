@@ -2,7 +2,8 @@
 import numpy as np
 import pytest
 
-from rigidseg import _core, remesh
+from rigidseg import _core
+from rigidseg.datasets import remesh
 
 
 def path_edges(n):

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from rigidseg import evaluation as ev
-from rigidseg import skinning as sk
-from rigidseg import truth as tr
+from rigidseg.datasets import skinning as sk
+from rigidseg.evaluation import truth as tr
 from meshes import grid_strip
 
 

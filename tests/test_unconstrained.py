@@ -9,14 +9,16 @@ import numpy as np
 import pytest
 
 import rigidseg
-from rigidseg import _core, matching, remesh
-from rigidseg.clustering import ClusterState
+from rigidseg import _core
+from rigidseg.unconstrained import matching
+from rigidseg.datasets import remesh
+from rigidseg.dynamic.clustering import ClusterState
 from rigidseg.errors import InputError
 from rigidseg.evaluation import frame_assignment_error
 from rigidseg.params import AUTO
-from rigidseg.tracked import tracked_fit_rings
-from rigidseg.synthetic import articulated_figure
-from rigidseg.unconstrained import carry_labels
+from rigidseg.unconstrained.tracked import tracked_fit_rings
+from rigidseg.datasets.synthetic import articulated_figure
+from rigidseg.unconstrained.transfer import carry_labels
 
 from meshes import assert_connected
 

@@ -11,8 +11,8 @@ import pytest
 
 import rigidseg
 from rigidseg.errors import InputError
-from rigidseg.synthetic import articulated_figure
-from rigidseg.view import build_view, grid_decimation, view_data, write_view
+from rigidseg.datasets.synthetic import articulated_figure
+from rigidseg.viz.view import build_view, grid_decimation, view_data, write_view
 
 CHROMIUM_NAMES = ("chromium", "chromium-browser", "google-chrome", "chrome")
 
@@ -42,7 +42,7 @@ def test_page_is_self_contained(results, figure):
     assert len(data["frames"]) == len(seq)
     assert data["plots"]["fae"] is not None and len(data["plots"]["fae"]) == len(seq)
     # colours are the ones of the PLY export, per cluster id
-    from rigidseg.export import cluster_colors
+    from rigidseg.colors import cluster_colors
 
     for item in data["palette"]:
         assert item["color"] == "#%02x%02x%02x" % tuple(cluster_colors(np.array([item["id"]]))[0])
@@ -176,7 +176,7 @@ def test_picking_names_the_cluster_under_the_cursor(results, tmp_path):
 def test_many_series_show_the_selected_cluster_only(figure, tmp_path):
     """More than 12 residual series: the plot says how to show one, and shows the chosen one."""
     from rigidseg.params import Params
-    from rigidseg.pipeline import frame_motion
+    from rigidseg.dynamic.motions import frame_motion
     from rigidseg.segmentation import FrameMotion, Segmentation
 
     seq = rigidseg.load_sequence(figure.vertices, faces=figure.faces)
@@ -203,12 +203,12 @@ def test_webgl_frame_rate_at_15k_vertices_is_reported(tmp_path, record_property)
     from chromium import PLAY_FPS
 
     from rigidseg.params import Params
-    from rigidseg.pipeline import _global_motions
+    from rigidseg.dynamic.stages import global_motions
     from rigidseg.segmentation import Segmentation
 
     fig = articulated_figure(num_vertices=15000, num_frames=200)
     labels = fig.parts.astype(np.int32)
-    ids, T, motions = _global_motions(lambda k: fig.vertices[k], 200, labels)
+    ids, T, motions = global_motions(lambda k: fig.vertices[k], 200, labels)
     seg = Segmentation(keys=[f"f{k}" for k in range(200)], labels=[labels] * 200, num_clusters=[10] * 200,
                        motions=motions, events=[], params=Params(), mode="global", sequence="dynamic",
                        global_cluster_ids=ids, global_transforms=T)

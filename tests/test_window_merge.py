@@ -1,13 +1,13 @@
-"""Time-varying mode's per-window merge (rigidseg.window_merge.merge_static)."""
+"""Time-varying mode's per-window merge (rigidseg.dynamic.window_merge.merge_static)."""
 
 import numpy as np
 import pytest
 
 import rigidseg
-from rigidseg import window_merge as wm
+from rigidseg.dynamic import window_merge as wm
 from rigidseg.canonical import vertex_masses
-from rigidseg.truth import mesh_edges
-from rigidseg.synthetic import articulated_figure
+from rigidseg.dynamic.boundary import mesh_edges
+from rigidseg.datasets.synthetic import articulated_figure
 
 
 @pytest.fixture(scope="module")
@@ -60,7 +60,7 @@ def test_time_varying_global_merge_and_stream_are_selectable(figure):
     stream = rigidseg.segment(figure.vertices, faces=figure.faces, time_varying_method="stream")
     # against the per-window joint sets of the figure's bones (where the figure slows
     # down at the end, both methods merge two parts that barely move: 6.8% there)
-    from rigidseg.truth import frame_windows, optimal_labels
+    from rigidseg.evaluation.truth import frame_windows, optimal_labels
     from rigidseg.evaluation import frame_assignment_errors
     truth = np.stack([optimal_labels(figure.bone_transforms, figure.parts, figure.faces, w)
                       for w in frame_windows(len(figure.vertices), 5)])
@@ -83,7 +83,7 @@ def test_merge_static_bounds_the_union_residual_in_every_frame():
     quarter of the last frame's, so the average alone would merge them. The per-frame
     bound (``WORST_FRAME_FACTOR`` times the tolerance) keeps them apart, and lets them
     merge once the tolerance covers the last frame."""
-    from rigidseg.evaluation import best_rigid_motions
+    from rigidseg.dynamic.motions import best_rigid_motions
     from meshes import grid_strip
 
     v, f = grid_strip(nx=30, ny=4)
@@ -170,7 +170,7 @@ def _two_halves(deform, cut=0.5):
     cost to the two own ones, the union's extra cost in mean edge lengths rms per vertex
     and frame, each side's own residual) and the gate's factor."""
     from meshes import grid_strip
-    from rigidseg.clustering import cluster_adjacency
+    from rigidseg.dynamic.clustering import cluster_adjacency
 
     v, f = grid_strip(nx=31, ny=6, height=0.2)
     edges = mesh_edges(f)
@@ -265,13 +265,15 @@ def test_soft_ratio_and_gate_are_checked_parameters(figure, monkeypatch):
         with pytest.raises(rigidseg.InputError, match=name):
             p.replace(**{name: bad})
     # what the pipeline passes to each window's merge: None is the dynamic meshes' own value
+    from rigidseg.dynamic import stages
+
     seen = []
     original = wm.merge_static
 
     def recording(*args, **kwargs):
         seen.append((kwargs["soft_ratio"], kwargs["gate"]))
         return original(*args, **kwargs)
-    monkeypatch.setattr(wm, "merge_static", recording)
+    monkeypatch.setattr(stages, "merge_static", recording)  # where the loop looks it up
     rigidseg.segment(figure.vertices[:6], faces=figure.faces)
     rigidseg.segment(figure.vertices[:6], faces=figure.faces, window_merge_soft_ratio=0, window_merge_gate=4)
     assert set(seen) == {(p.resolve("dynamic").window_merge_soft_ratio, 10.0), (0, 4)}

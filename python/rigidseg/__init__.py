@@ -6,7 +6,7 @@ mesh sequence segmentations*, INRIA RR-7856 (2012), with a C++ core.
 Examples
 --------
 >>> import rigidseg
->>> from rigidseg.synthetic import articulated_figure
+>>> from rigidseg.datasets.synthetic import articulated_figure
 >>> figure = articulated_figure(num_vertices=1500, num_frames=12)
 >>> seg = rigidseg.segment(figure.vertices, faces=figure.faces, mode="global")
 >>> seg.num_clusters[0] >= 5

@@ -105,7 +105,7 @@ class Params:
         Global mode, last step of the whole-sequence stage: ``skinning`` fits a skinning
         decomposition started from the clusters (each vertex a blend of its cluster's and
         the adjacent clusters' rigid motions) and gives every vertex to its largest-weight
-        cluster (:mod:`rigidseg.skin_assignment`), so bands of soft skin go to the part
+        cluster (:mod:`rigidseg.dynamic.skin_assignment`), so bands of soft skin go to the part
         that dominates them; ``rigid`` keeps the rigid-fit boundaries; ``auto`` (default)
         is ``skinning`` for dynamic meshes and ``rigid`` for the tracked points of an
         unconstrained sequence (whose blends near joints are the registration's
@@ -136,20 +136,20 @@ class Params:
         Unconstrained sequences: ``track`` follows frame 0's vertices through every
         registration and segments those trajectories as a dynamic mesh (every stage of
         the dynamic pipeline, both modes), then labels each frame from the tracked points
-        (``rigidseg.tracked``); ``transfer`` is the paper's frame-by-frame loop, each
+        (``rigidseg.unconstrained.tracked``); ``transfer`` is the paper's frame-by-frame loop, each
         frame refined on its own window and its labels carried to the next
         (``rigidseg.unconstrained``).
     unconstrained_boundaries : {"surface", "tracked"}
         ``track`` only: after the whole-sequence stage, ``surface`` aligns every cluster
         rigidly onto each frame's own surface (ICP from its fit to the tracked points)
         and reassigns boundary vertices by their distance to the surfaces
-        (``rigidseg.surface``): the registration's smoothing across joints no longer
+        (``rigidseg.unconstrained.surface``): the registration's smoothing across joints no longer
         decides where boundaries go. ``tracked`` keeps the boundaries found on the
         tracked trajectories.
     time_varying_method : {"global-merge", "stream"}
         Time-varying mode: ``global-merge`` segments the whole sequence as in global mode,
         then gives each frame the unions of those clusters that do not move against each
-        other over its window (``rigidseg.window_merge.merge_static``); ``stream`` is the
+        other over its window (``rigidseg.dynamic.window_merge.merge_static``); ``stream`` is the
         paper's frame-by-frame merge-then-refine (one pass over the frames, labels
         available as they come). Unconstrained sequences with ``unconstrained_method =
         "transfer"`` always stream.
@@ -160,18 +160,18 @@ class Params:
     window_merge_tolerance : float
         ... or at most this fraction of the square root of the surface area more (rms per
         vertex and frame over the window, and at most 1.5 times that in each frame:
-        ``rigidseg.window_merge.WORST_FRAME_FACTOR``).
+        ``rigidseg.dynamic.window_merge.WORST_FRAME_FACTOR``).
     window_merge_bridges : bool
         ``global-merge``: when no adjacent pair merges, two clusters that do not touch but
         pass the same test merge together with a cluster between them that is smaller
         than both, if one motion explains the three at most
-        ``rigidseg.window_merge.BRIDGE_RATIO`` (10) times worse than their own (a band of
+        ``rigidseg.dynamic.window_merge.BRIDGE_RATIO`` (10) times worse than their own (a band of
         soft skin between two parts that move together). ``false``: adjacent pairs only.
     window_merge_soft_ratio : float or None
         ``global-merge``: two adjacent clusters that both deform on their own (soft skin)
-        merge up to this ratio if one motion adds at most ``rigidseg.window_merge.
+        merge up to this ratio if one motion adds at most ``rigidseg.dynamic.window_merge.
         SOFT_EXTRA`` (7e-3 square roots of the area) to their residual
-        (``rigidseg.window_merge.merge_static``); 0: off. None: 2.5 on dynamic meshes, 0
+        (``rigidseg.dynamic.window_merge.merge_static``); 0: off. None: 2.5 on dynamic meshes, 0
         on the tracked points of unconstrained sequences, whose registration noise makes
         rigid parts look soft (:meth:`Params.resolve`).
     window_merge_gate : float
@@ -182,7 +182,7 @@ class Params:
     switch_cost : float
         ``global-merge``: the cost of one change of a pair of clusters between moving
         together and apart, in frames of disagreement with the windows' own decisions
-        (:mod:`rigidseg.temporal`): a change the windows agree on for at most
+        (:mod:`rigidseg.dynamic.temporal`): a change the windows agree on for at most
         ``2 * switch_cost`` frames is a flicker and is removed. 0: every window decides
         on its own.
     fit_rings : int
@@ -192,11 +192,11 @@ class Params:
     sequence_split_gain : float
         Global mode: after the frame loop, a cluster is cut in two (2-motion k-means over
         the sequence) when the cut divides its rigid residual by at least this factor
-        (``rigidseg.sequence``); 0 disables it (the paper's behaviour).
+        (``rigidseg.dynamic.sequence``); 0 disables it (the paper's behaviour).
     sequence_merge_gain : float or None
         Global mode: after that split, adjacent clusters merge while one rigid motion
         explains each of them within this factor of its own rigid residual over the
-        sequence (``rigidseg.sequence.merge_by_fit``), lowest factor first; 0 disables
+        sequence (``rigidseg.dynamic.sequence.merge_by_fit``), lowest factor first; 0 disables
         it. Undoes splits of soft parts that no joint justifies. None: 0 on dynamic
         meshes, 3 on the tracked points of unconstrained sequences
         (:meth:`Params.resolve`).
@@ -208,7 +208,7 @@ class Params:
         ``START:STOP:STEP`` selection of input frames (Python slice semantics).
     match_patch_radii : tuple of float
         Registration of unconstrained sequences (the ``match_`` fields are
-        :class:`rigidseg.matching.MatchOptions`): patch radii, coarse to fine, as fractions
+        :class:`rigidseg.unconstrained.matching.MatchOptions`): patch radii, coarse to fine, as fractions
         of sqrt(surface area); 0 is a rigid level. :func:`rigidseg.segment` registers
         with these fields unless it is given ``match_options``.
     match_iterations_per_level : int
@@ -279,7 +279,7 @@ class Params:
     kmeans_restarts: int = 4
     seed: int = 0
     frames: Optional[str] = None
-    # the registration of unconstrained sequences: rigidseg.matching.MatchOptions without "match_"
+    # the registration of unconstrained sequences: rigidseg.unconstrained.matching.MatchOptions without "match_"
     match_patch_radii: Tuple[float, ...] = (0.0, 0.2, 0.1, 0.05, 0.025)
     match_iterations_per_level: int = 4
     match_rigidity_weight: float = 0.3

@@ -22,7 +22,9 @@ from __future__ import annotations
 import inspect
 import sys
 import threading
-from typing import Callable, Optional
+import time
+from contextlib import contextmanager
+from typing import Callable, Dict, List, Optional
 
 FRAMES = "frames"
 
@@ -121,3 +123,29 @@ class ProgressBar:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+class Timer:
+    """Accumulates seconds per named stage. Stages may nest (deferred motion distances
+    run inside refine or merge); a nested stage's time counts for it alone, so the
+    stages add up to the wall time."""
+
+    def __init__(self):
+        self.seconds: Dict[str, float] = {}
+        self._stack: List[List] = []  # [stage, start] of the running stages
+
+    @contextmanager
+    def __call__(self, stage: str):
+        now = time.perf_counter()
+        if self._stack:  # pause the enclosing stage
+            outer = self._stack[-1]
+            self.seconds[outer[0]] = self.seconds.get(outer[0], 0.0) + now - outer[1]
+        self._stack.append([stage, now])
+        try:
+            yield
+        finally:
+            end = time.perf_counter()
+            name, start = self._stack.pop()
+            self.seconds[name] = self.seconds.get(name, 0.0) + end - start
+            if self._stack:
+                self._stack[-1][1] = end  # resume the enclosing stage

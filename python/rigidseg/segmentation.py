@@ -132,7 +132,7 @@ class Segmentation:
         Examples
         --------
         >>> import rigidseg
-        >>> from rigidseg.synthetic import two_boxes
+        >>> from rigidseg.datasets.synthetic import two_boxes
         >>> V, F, _ = two_boxes(num_frames=6)
         >>> seg = rigidseg.segment(V, faces=F, mode="global")
         >>> last = seg[-1]
@@ -159,7 +159,7 @@ class Segmentation:
     def to_trimesh(self, frame: Union[int, str] = 0, sequence=None) -> trimesh.Trimesh:
         """One frame as a ``trimesh.Trimesh`` coloured by cluster.
 
-        The colours are :func:`rigidseg.export.cluster_colors` (as in the viewer, the
+        The colours are :func:`rigidseg.colors.cluster_colors` (as in the viewer, the
         pictures and the PLY files); ``mesh.vertex_attributes["cluster"]`` holds the labels.
 
         Parameters
@@ -172,7 +172,7 @@ class Segmentation:
         Examples
         --------
         >>> import rigidseg
-        >>> from rigidseg.synthetic import two_boxes
+        >>> from rigidseg.datasets.synthetic import two_boxes
         >>> V, F, _ = two_boxes(num_frames=6)
         >>> seg = rigidseg.segment(V, faces=F, mode="global")
         >>> mesh = seg.to_trimesh(3, sequence=rigidseg.load_sequence(V, faces=F))
@@ -183,7 +183,7 @@ class Segmentation:
             import trimesh
         except ImportError:
             raise InputError("to_trimesh needs trimesh: pip install 'rigidseg[gltf]'") from None
-        from .export import cluster_colors
+        from .colors import cluster_colors
 
         f, vertices, faces = self._frame_geometry(frame, sequence)
         colors = np.concatenate([cluster_colors(f.labels), np.full((len(f.labels), 1), 255, np.uint8)], axis=1)
@@ -192,7 +192,7 @@ class Segmentation:
         return mesh
 
     def _frame_geometry(self, frame, sequence):
-        from .readers import sequence_for_result
+        from .io import sequence_for_result
 
         f = self.frame(frame)
         seq = sequence_for_result(self, source=sequence, faces=self.input_options.get("mesh"),
@@ -207,7 +207,7 @@ class Segmentation:
         """One frame as an ``open3d.geometry.TriangleMesh`` coloured by cluster, with
         vertex normals.
 
-        The colours are :func:`rigidseg.export.cluster_colors` as floats in [0, 1] (Open3D
+        The colours are :func:`rigidseg.colors.cluster_colors` as floats in [0, 1] (Open3D
         shows vertex colours as sRGB values, as the PNG and PLY outputs do).
 
         Parameters
@@ -226,7 +226,7 @@ class Segmentation:
             import open3d
         except ImportError:
             raise InputError("to_open3d needs Open3D: pip install open3d") from None
-        from .export import cluster_colors
+        from .colors import cluster_colors
 
         f, vertices, faces = self._frame_geometry(frame, sequence)
         mesh = open3d.geometry.TriangleMesh(open3d.utility.Vector3dVector(vertices),
@@ -306,7 +306,7 @@ class Segmentation:
             if export_meshes:
                 if sequence is None:
                     raise InputError("export_meshes needs the input sequence")
-                from .export import write_colored_ply
+                from .colors import write_colored_ply
 
                 (tmp / "meshes").mkdir()
                 for i, (key, labels) in enumerate(zip(self.keys, self.labels)):

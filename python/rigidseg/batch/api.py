@@ -129,7 +129,7 @@ def _need_pandas() -> None:
 def plan(inputs: Union[PathLike, Sequence[PathLike]]) -> List[Entry]:
     """The entries of every input (folders, manifests, sequence files), in order; the
     notes about left-out files go to the ``rigidseg.batch`` logger."""
-    from ..readers import EXTENSIONS
+    from ..io import EXTENSIONS
     from .discover import discover_folder
     from .manifest import read_manifest
 

@@ -18,7 +18,7 @@ from typing import List, Tuple
 
 from ..errors import InputError
 from ..io import MESH_EXTENSIONS, natural_key
-from ..readers import EXTENSIONS as SEQUENCE_EXTENSIONS
+from ..io import EXTENSIONS as SEQUENCE_EXTENSIONS
 from .entries import Entry
 
 #: Caches whose faces come from a mesh file of the same stem.

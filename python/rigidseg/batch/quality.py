@@ -23,7 +23,7 @@ def cluster_counts(num_clusters) -> Dict[str, float]:
 def load_truth_for(path: Optional[str], auto: bool) -> Optional[dict]:
     """The arrays of a ``truth.npz``; None without one, or when a truth found beside the
     frames (``auto``) is not one of ``rigidseg animate``'s."""
-    from ..commands.evaluate import load_truth
+    from ..evaluation.truth import load_truth
 
     if not path:
         return None

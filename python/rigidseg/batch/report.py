@@ -127,9 +127,9 @@ def write_views(frame, layout: Layout, progress: ProgressLike = None) -> int:
     """Write ``NAME/view.html`` for each finished sequence that has none; returns how many
     were written (a sequence whose input cannot be read is left without one)."""
     from ..errors import InputError
-    from ..readers import sequence_for_result
+    from ..io import sequence_for_result
     from ..segmentation import Segmentation
-    from ..view import write_view
+    from ..viz.view import write_view
 
     todo = [rec for rec in frame.to_dict("records") if rec["status"] in ("done", "skipped")
             and not (layout.result(rec["name"]) / "view.html").is_file()]

@@ -1,6 +1,6 @@
 """A small dataset to try a batch on (and the one its tests and benchmark use).
 
-Twelve short animations of :func:`rigidseg.synthetic.articulated_figure`, rigid and
+Twelve short animations of :func:`rigidseg.datasets.synthetic.articulated_figure`, rigid and
 soft, of different sizes, in every layout :mod:`rigidseg.batch.discover` knows: folders
 of OBJ frames (with a ``truth.npz``), ``.npz``, ``.npy`` and ``.pc2`` with their mesh
 beside them, ``.anime`` files (one in a DeformingThings4D-style sub-folder), a name
@@ -15,8 +15,8 @@ from typing import List, NamedTuple, Optional, Union
 
 import numpy as np
 
-from ..anime import write_anime
-from ..synthetic import articulated_figure
+from ..io.anime import write_anime
+from ..datasets.synthetic import articulated_figure
 
 
 class SampleSequence(NamedTuple):

@@ -120,10 +120,10 @@ def read_blender_file(path, fps: Optional[float] = None):
     -------
     MeshSequence
     """
-    from ..io import ArraySequence
-    from ..readers import CachedSequence, _check_file
+    from ..io.sequences import ArraySequence
+    from ..io.cached import CachedSequence, check_file
 
-    path = _check_file(path)
+    path = check_file(path)
     if fps is not None and not (isinstance(fps, (int, float)) and fps > 0 and np.isfinite(fps)):
         raise InputError(f"fps must be a positive number, got {fps!r}")
     with tempfile.TemporaryDirectory(prefix="rigidseg-blender-") as tmp:
@@ -159,7 +159,7 @@ def write_alembic(seg, sequence, path, fps: float = 24.0):
         The ``.abc`` file (written under a temporary name, then renamed).
     """
     from ..atomic import atomic_file
-    from ..export import linear_colors
+    from ..colors import linear_colors
 
     path = Path(path)
     if seg.sequence != "dynamic":

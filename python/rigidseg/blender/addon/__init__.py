@@ -66,7 +66,7 @@ def evaluated_frames(context, ob, frames, progress=None):
 
 def add_colors(me, labels):
     """``rigidseg_color`` (linear RGBA per vertex) and ``rigidseg_cluster`` on mesh ``me``."""
-    from rigidseg.export import linear_colors
+    from rigidseg.colors import linear_colors
 
     for name in ("rigidseg_color", "rigidseg_cluster"):
         if name in me.attributes:
@@ -83,7 +83,7 @@ def add_rig(context, ob, seg, v0, faces, frames):
     """An armature with one bone per part and a copy of the mesh bound to it, keyed with
     the parts' motions from the first frame (``seg.global_transforms``)."""
     import mathutils
-    from rigidseg.exports import rigid_joint_motion
+    from rigidseg.export.writers import rigid_joint_motion
 
     ids, centroid, joint, _, _ = rigid_joint_motion(seg, v0)
     T = np.asarray(seg.global_transforms)

@@ -1,0 +1,451 @@
+"""The per-frame segmentation policy: merge (time-varying), then refine (paper 5.1-5.2).
+
+Everything here works on one frame's *context* (the window's positions, the mesh
+edges and their motion distances) and a :class:`ClusterState` that the frame loop
+passes from frame to frame. The heavy lifting is in the C++ kernels of ``_core``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Dict, List, Optional, Tuple
+
+import numpy as np
+
+from .. import _core
+from ..params import Params
+
+
+FIRST_FRAME_PASSES = 3
+
+
+@dataclass
+class FrameContext:
+    """What one frame's segmentation step needs.
+
+    Attributes
+    ----------
+    frame : int
+    key : str
+    reference : (V, 3) float64
+        Positions in frame k.
+    targets : (m * V, 3) float64
+        Positions of the same vertices in frames k+1 .. k+m, frame-major.
+    edges : (E, 2) int64
+    distances : (E,) float64, or a callable returning it
+        Motion distance d_ij summed over the window. A callable is evaluated on first
+        use (see :meth:`motion_graph`): frames whose clusters are all skipped as rigid
+        never pay for the per-vertex fits.
+    weights : (E,) float64 or None
+        1 / (d_ij + eps); computed with the distances when None.
+    length_unit : float
+        Unit of translations in distances.
+    mean_edge : float
+        The unit of residual tolerances (a length of the canonical frame).
+    min_mass : float
+        Minimum cluster size, in the units of ``mass``.
+    mass : (V,) float64 or None
+        Every vertex's mass (its share of the surface area); None: 1 per vertex.
+    """
+
+    frame: int
+    key: str
+    reference: np.ndarray
+    targets: np.ndarray
+    edges: np.ndarray
+    distances: np.ndarray
+    weights: np.ndarray
+    length_unit: float
+    mean_edge: float
+    min_mass: float
+    eps: float = 1e-3
+    mass: Optional[np.ndarray] = None
+
+    def masses(self, vertices: np.ndarray) -> np.ndarray:
+        """The masses of ``vertices`` (indices)."""
+        return np.ones(len(vertices)) if self.mass is None else self.mass[vertices]
+
+    def motion_graph(self) -> Tuple[np.ndarray, np.ndarray]:
+        """The edge distances and weights, computed now if they were deferred."""
+        if callable(self.distances):
+            self.distances = np.asarray(self.distances())
+            self.weights = None
+        if self.weights is None:
+            self.weights = 1.0 / (self.distances + self.eps)
+        return self.distances, self.weights
+
+
+@dataclass
+class ClusterState:
+    """Cluster ids carried along the sequence.
+
+    ``labels`` holds a cluster id per vertex (-1: not on any face); ``next_id`` is the
+    next unused id (ids are never reused); ``confirmed`` remembers, per cluster id, the
+    residual at which a spectral split last left it whole, and ``confirmed_at`` the frame.
+    """
+
+    labels: np.ndarray
+    next_id: int
+    confirmed: Dict[int, float] = field(default_factory=dict)
+    confirmed_at: Dict[int, int] = field(default_factory=dict)
+    events: List[dict] = field(default_factory=list)
+
+    @classmethod
+    def from_components(cls, edges: np.ndarray, num_vertices: int) -> "ClusterState":
+        """One cluster per connected component of the mesh (vertices on no edge: -1)."""
+        on_edge = np.zeros(num_vertices, dtype=bool)
+        on_edge[edges.ravel()] = True
+        labels = _core.connected_pieces(np.where(on_edge, 0, -1).astype(np.int64), edges)
+        return cls(labels=labels.astype(np.int64), next_id=int(labels.max()) + 1)
+
+
+def dense_labels(labels: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+    """Cluster ids present (ascending) and each vertex's index into them (-1 stays -1)."""
+    valid = labels >= 0
+    ids, inv = np.unique(labels[valid], return_inverse=True)
+    dense = np.full(labels.shape, -1, dtype=np.int64)
+    dense[valid] = inv
+    return ids, dense
+
+
+def cluster_motions(ctx: FrameContext, labels: np.ndarray):
+    """Each cluster's rigid motion over the window.
+
+    Returns
+    -------
+    ids : (C,) int64
+    transforms : (C, m, 4, 4)
+    rms : (C, m)
+        RMS residual of the fit.
+    mean_residual : (C, m)
+        Mean residual distance (the paper's residual error).
+    """
+    ids, dense = dense_labels(labels)
+    T, rms, mean = _core.fit_cluster_motions(ctx.reference, ctx.targets, dense, len(ids))
+    return ids, T, rms, mean
+
+
+def cluster_adjacency(dense: np.ndarray, edges: np.ndarray, points: np.ndarray, num_clusters: int):
+    """Pairs of clusters that share mesh edges, with the centroid of their shared edges.
+
+    Returns
+    -------
+    pairs : (P, 2) int64 dense cluster indices, a < b
+    centers : (P, 3) float64
+    counts : (P,) int64 shared edges
+    members : (E_cross,) int64 pair index of each crossing edge, and the edge indices
+    """
+    a, b = dense[edges[:, 0]], dense[edges[:, 1]]
+    cross = (a != b) & (a >= 0) & (b >= 0)
+    idx = np.flatnonzero(cross)
+    lo, hi = np.minimum(a[idx], b[idx]), np.maximum(a[idx], b[idx])
+    keys, inv = np.unique(lo * num_clusters + hi, return_inverse=True)
+    pairs = np.stack([keys // num_clusters, keys % num_clusters], axis=1).astype(np.int64)
+    counts = np.bincount(inv, minlength=len(keys))
+    mid = 0.5 * (points[edges[idx, 0]] + points[edges[idx, 1]])
+    centers = np.zeros((len(keys), 3))
+    np.add.at(centers, inv, mid)
+    centers /= np.maximum(counts, 1)[:, None]
+    return pairs, centers, counts, (inv, idx)
+
+
+def spectral_split(ctx: FrameContext, mask: np.ndarray, params: Params, num_clusters: int = 0,
+                   weights: Optional[np.ndarray] = None, distances: Optional[np.ndarray] = None):
+    """Spectral clustering of the vertices in ``mask`` (one connected cluster).
+
+    Returns the C++ result dict (``labels`` local to ``vertices``) and ``vertices``.
+    """
+    if weights is None or distances is None:
+        distances, weights = ctx.motion_graph()
+    vertices = np.flatnonzero(mask)
+    local = np.full(mask.shape[0], -1, dtype=np.int64)
+    local[vertices] = np.arange(len(vertices))
+    inside = mask[ctx.edges[:, 0]] & mask[ctx.edges[:, 1]]
+    result = _core.spectral_split(
+        local[ctx.edges[inside]], weights[inside], distances[inside], len(vertices),
+        max_clusters=params.max_clusters, num_clusters=num_clusters,
+        eigengap_mode=params.eigengap_mode, eigengap_threshold=params.eigengap_threshold,
+        min_cluster_size=ctx.min_mass, seed=params.seed,
+        kmeans_restarts=params.kmeans_restarts, min_cut_contrast=params.cut_contrast,
+        vertex_mass=ctx.masses(vertices),
+    )
+    return result, vertices
+
+
+def apply_split(state: ClusterState, cluster_id: int, vertices: np.ndarray, result: dict,
+                ctx_frame: int, key: str) -> List[int]:
+    """Relabel a split cluster: its largest piece keeps the id, the others get new ids."""
+    pieces = np.asarray(result["labels"])
+    count = int(result["num_pieces"])
+    new_ids = np.array([cluster_id] + list(range(state.next_id, state.next_id + count - 1)), dtype=np.int64)
+    state.next_id += count - 1
+    state.labels[vertices] = new_ids[pieces]
+    state.confirmed.pop(cluster_id, None)
+    state.events.append({
+        "frame": ctx_frame, "key": key, "type": "split", "cluster": int(cluster_id),
+        "into": [int(i) for i in new_ids], "sizes": [int(s) for s in np.bincount(pieces, minlength=count)],
+    })
+    return [int(i) for i in new_ids]
+
+
+def join_rigid_pieces(ctx: FrameContext, vertices: np.ndarray, pieces: np.ndarray,
+                      params: Params) -> Tuple[np.ndarray, int]:
+    """Join adjacent pieces of a split whose union still moves rigidly.
+
+    A cut is only worth keeping between pieces that move differently: adjacent pieces
+    whose union's rigid fit over the window has an rms residual (worst window frame) of
+    at most ``rigid_tolerance`` mean edge lengths are joined again, the most rigid union
+    first. One-ring motions bleed across articulations, so the motion distances inside
+    a rigid part are not zero near its border, and spectral clustering may cut that
+    band off; the vertex positions themselves show that it moves with the part.
+
+    Returns the pieces (0.., largest first) and their number.
+    """
+    pieces = np.asarray(pieces, dtype=np.int64).copy()
+    n = ctx.reference.shape[0]
+    m = ctx.targets.shape[0] // n
+    ref = ctx.reference[vertices]
+    tgt = ctx.targets.reshape(m, n, 3)[:, vertices].reshape(-1, 3)
+    local = np.full(n, -1, dtype=np.int64)
+    local[vertices] = np.arange(len(vertices))
+    inside = (local[ctx.edges[:, 0]] >= 0) & (local[ctx.edges[:, 1]] >= 0)
+    e = local[ctx.edges[inside]]
+    tol = params.rigid_tolerance * ctx.mean_edge
+    rejected = set()
+    while True:
+        ids, dense = np.unique(pieces, return_inverse=True)
+        if len(ids) < 2:
+            break
+
+        a, b = dense[e[:, 0]], dense[e[:, 1]]
+        cross = a != b
+        if not cross.any():
+            break
+        keys = np.unique(np.minimum(a[cross], b[cross]) * len(ids) + np.maximum(a[cross], b[cross]))
+        best, best_pair = np.inf, None
+        for key in keys:
+            pa, pb = int(key // len(ids)), int(key % len(ids))
+            if (int(ids[pa]), int(ids[pb])) in rejected:
+                continue
+            union = np.where((dense == pa) | (dense == pb), 0, -1).astype(np.int64)
+            _, rms, _ = _core.fit_cluster_motions(ref, tgt, union, 1)
+            r = float(rms[0].max())
+            if r <= tol and r < best:
+                best, best_pair = r, (pa, pb)
+            elif r > tol:
+                rejected.add((int(ids[pa]), int(ids[pb])))
+        if best_pair is None:
+            break
+        pieces[dense == best_pair[1]] = ids[best_pair[0]]
+    ids, dense = np.unique(pieces, return_inverse=True)
+    sizes = np.bincount(dense)
+    order = np.lexsort((np.array([np.flatnonzero(dense == i)[0] for i in range(len(ids))]), -sizes))
+    rank = np.empty(len(ids), dtype=np.int64)
+    rank[order] = np.arange(len(ids))
+    return rank[dense], len(ids)
+
+
+def refine(ctx: FrameContext, state: ClusterState, params: Params) -> None:
+    """Spectral clustering inside each cluster (paper 5.1), skipping rigid ones.
+
+    With ``params.split_passes > 1`` the pieces a split creates are examined again in
+    the same frame (up to that many passes), so a cluster holding several articulations
+    is cut until every piece is rigid or left whole by the eigengap. The first frame of
+    a time-varying segmentation always gets at least ``FIRST_FRAME_PASSES``.
+    """
+    passes = max(1, params.split_passes)
+    if ctx.frame == 0 and params.mode == "time-varying":
+        # Frame 0's labels are reported, and no earlier frame began its splits: pieces
+        # are examined again until stable.
+        passes = max(passes, FIRST_FRAME_PASSES)
+    todo = None
+    for _ in range(passes):
+        todo = _refine_pass(ctx, state, params, todo)
+        if not todo:
+            break
+
+
+def _refine_pass(ctx: FrameContext, state: ClusterState, params: Params, only=None) -> List[int]:
+    ids, _, rms, _ = cluster_motions(ctx, state.labels)
+    dense = dense_labels(state.labels)[1]
+    valid = state.labels >= 0
+    sizes = np.bincount(dense[valid], weights=ctx.masses(np.flatnonzero(valid)), minlength=len(ids))
+    counts = np.bincount(dense[valid], minlength=len(ids))
+    created: List[int] = []
+    for ci, cid in enumerate(ids):
+        cid = int(cid)
+        if only is not None and cid not in only:
+            continue
+        if sizes[ci] < 2 * ctx.min_mass or counts[ci] < 3:
+            continue
+        residual = float(rms[ci].max()) / ctx.mean_edge
+        if params.skip_rigid or params.rigid_join:
+            if residual <= params.rigid_tolerance:
+                continue
+        if params.skip_rigid:
+            before = state.confirmed.get(cid)
+            # recheck_frames: a window where other parts move is new evidence at the same
+            # residual, so an old confirmation expires
+            every = params.recheck_frames or 0
+            expired = every > 0 and ctx.frame - state.confirmed_at.get(cid, ctx.frame) >= every
+            if (before is not None and params.recheck_growth > 0 and residual <= params.recheck_growth * before
+                    and not expired):
+                continue
+        result, vertices = spectral_split(ctx, state.labels == cid, params)
+        if result["num_pieces"] > 1 and params.rigid_join:
+            labels, count = join_rigid_pieces(ctx, vertices, result["labels"], params)
+            result = dict(result, labels=labels, num_pieces=count)
+        if result["num_pieces"] <= 1:
+            state.confirmed[cid] = residual
+            state.confirmed_at[cid] = ctx.frame
+            continue
+        created.extend(apply_split(state, cid, vertices, result, ctx.frame, ctx.key))
+    return created
+
+
+def merge(ctx: FrameContext, state: ClusterState, params: Params) -> None:
+    """Merge neighbouring clusters with similar motions (paper 5.2, time-varying mode).
+
+    Clusters are visited from the smallest residual error up; a cluster merges with its
+    closest neighbour under T_merge, unless spectral clustering would split the union
+    again (then the pair is not retried this frame). Repeats until no merge applies.
+    """
+    if params.merge_threshold <= 0:
+        return
+    rejected = set()
+    while True:
+        ids, dense = dense_labels(state.labels)
+        if len(ids) < 2:
+            return
+        pairs, centers, _, _ = cluster_adjacency(dense, ctx.edges, ctx.reference, len(ids))
+        if len(pairs) == 0:
+            return
+        D = _core.cluster_pair_distances(
+            ctx.reference, ctx.targets, dense, len(ids), pairs, centers,
+            distance=params.distance, length_unit=ctx.length_unit, local_frame=True,
+        )
+        close = D < params.merge_threshold
+        if not close.any():
+            return
+        _, _, mean = _core.fit_cluster_motions(ctx.reference, ctx.targets, dense, len(ids))
+        order = np.argsort(mean.mean(axis=1), kind="stable")
+        merged = False
+        for a in order:
+            cand = np.flatnonzero(close & ((pairs[:, 0] == a) | (pairs[:, 1] == a)))
+            for p in cand[np.argsort(D[cand], kind="stable")]:
+                ia, ib = int(ids[pairs[p, 0]]), int(ids[pairs[p, 1]])
+                pair_key = (min(ia, ib), max(ia, ib))
+                if pair_key in rejected:
+                    continue
+                union = (state.labels == ia) | (state.labels == ib)
+                if not _union_stays_whole(ctx, state, union, params):
+                    rejected.add(pair_key)
+                    continue
+                size_a, size_b = int((state.labels == ia).sum()), int((state.labels == ib).sum())
+                keep, gone = (ia, ib) if size_a >= size_b else (ib, ia)
+                state.labels[state.labels == gone] = keep
+                state.confirmed.pop(keep, None)
+                state.confirmed.pop(gone, None)
+                state.events.append({"frame": ctx.frame, "key": ctx.key, "type": "merge",
+                                     "cluster": keep, "with": gone, "distance": float(D[p])})
+                merged = True
+                break
+            if merged:
+                break
+        if not merged:
+            return
+
+
+def _union_stays_whole(ctx: FrameContext, state: ClusterState, union: np.ndarray, params: Params) -> bool:
+    """Would the refinement leave the union of two clusters whole?"""
+    if params.skip_rigid:
+        labels = np.where(union, 0, -1).astype(np.int64)
+        _, rms, _ = _core.fit_cluster_motions(ctx.reference, ctx.targets, labels, 1)
+        if float(rms[0].max()) / ctx.mean_edge <= params.rigid_tolerance:
+            return True
+    result, _ = spectral_split(ctx, union, params)
+    return result["num_pieces"] <= 1
+
+
+def reassign_boundary(ctx: FrameContext, state: ClusterState, params: Params, sweeps: int = 3) -> int:
+    """Move boundary vertices to the adjacent cluster whose motion explains them best.
+
+    The paper's main limitation is vertex assignment near articulations: spectral
+    clustering cuts somewhere inside the transition zone. Here a vertex on a cluster
+    boundary joins a neighbouring cluster when that cluster's rigid motion over the
+    window predicts the vertex's positions clearly better (``params.boundary_factor``
+    times the squared error, 0.5 by default) than its own cluster's. Clusters stay connected (stray pieces rejoin a neighbour).
+    Selectable with ``Params.boundary`` (``"none"`` is the paper's behaviour).
+
+    Returns the number of vertices moved.
+    """
+    moved_total = 0
+    edges = ctx.edges
+    n = ctx.reference.shape[0]
+    m = ctx.targets.shape[0] // n
+    targets = ctx.targets.reshape(m, n, 3)
+    for _ in range(sweeps):
+        ids, dense = dense_labels(state.labels)
+        if len(ids) < 2:
+            break
+        T, _, _ = _core.fit_cluster_motions(ctx.reference, ctx.targets, dense, len(ids))
+        a, b = dense[edges[:, 0]], dense[edges[:, 1]]
+        cross = (a != b) & (a >= 0) & (b >= 0)
+        if not cross.any():
+            break
+        # Candidate (vertex, other cluster) pairs from edges that cross clusters.
+        v = np.concatenate([edges[cross, 0], edges[cross, 1]])
+        c = np.concatenate([b[cross], a[cross]])
+        key = np.unique(v * len(ids) + c)
+        v, c = key // len(ids), key % len(ids)
+        own = dense[v]
+
+        def cost(verts, clusters):
+            R = T[clusters, :, :3, :3]            # (P, m, 3, 3)
+            t = T[clusters, :, :3, 3]             # (P, m, 3)
+            pred = np.einsum("pfij,pj->pfi", R, ctx.reference[verts]) + t
+            return ((pred - targets[:, verts].transpose(1, 0, 2)) ** 2).sum(axis=(1, 2))
+
+        other_cost, own_cost = cost(v, c), cost(v, own)
+        better = other_cost < params.boundary_factor * own_cost
+        better &= (own_cost - other_cost) > (1.4e-5 * ctx.mean_edge) ** 2 * m  # gains under round-off do not count
+        if not better.any():
+            break
+        # Each vertex goes to its best candidate.
+        order = np.lexsort((other_cost[better], v[better]))
+        bv, bc = v[better][order], c[better][order]
+        first = np.r_[True, bv[1:] != bv[:-1]]
+        state.labels[bv[first]] = ids[bc[first]]
+        moved_total += int(first.sum())
+        enforce_connectivity(state, edges)
+    return moved_total
+
+
+def enforce_connectivity(state: ClusterState, edges: np.ndarray) -> None:
+    """Keep each cluster id on its largest connected piece; other pieces join the
+    neighbouring cluster they share the most edges with (pieces that are large enough
+    and have no neighbour keep a new id)."""
+    while True:
+        pieces = _core.connected_pieces(state.labels.astype(np.int64), edges)
+        valid = state.labels >= 0
+        num = int(pieces.max()) + 1 if valid.any() else 0
+        sizes = np.bincount(pieces[valid], minlength=num)
+        piece_label = np.full(num, -1, dtype=np.int64)
+        piece_label[pieces[valid]] = state.labels[valid]
+        # The largest piece of each label keeps it.
+        order = np.lexsort((-sizes, piece_label))
+        keeper = np.zeros(num, dtype=bool)
+        keeper[order[np.r_[True, piece_label[order][1:] != piece_label[order][:-1]]]] = True
+        strays = np.flatnonzero(~keeper)
+        if len(strays) == 0:
+            return
+        s = strays[np.argmin(sizes[strays])]
+        a, b = pieces[edges[:, 0]], pieces[edges[:, 1]]
+        touching = np.concatenate([b[(a == s) & (b != s)], a[(b == s) & (a != s)]])
+        touching = touching[touching >= 0]
+        if len(touching) == 0:
+            state.labels[pieces == s] = state.next_id
+            state.next_id += 1
+            continue
+        neighbour_labels = piece_label[touching]
+        values, counts = np.unique(neighbour_labels, return_counts=True)
+        state.labels[pieces == s] = values[np.argmax(counts)]

@@ -1,0 +1,298 @@
+"""The dynamic frame loop: windows of frames -> motion distances -> merge/refine -> next
+frame, then global mode's whole-sequence stages (:mod:`rigidseg.dynamic.stages`).
+
+A dynamic mesh (one vertex count and face list for every frame) carries its labels to
+the next frame by identity; the unconstrained methods reuse :func:`segment_step` and run
+this loop on tracked points (:mod:`rigidseg.unconstrained.tracked`).
+"""
+from __future__ import annotations
+
+from collections import deque
+from typing import Callable, Dict, List, Optional
+
+import numpy as np
+
+from .. import _core
+from .._core import __version__
+from ..canonical import CanonicalSequence, moment_diagonal, vertex_masses
+from ..errors import InputError
+from ..io import ArraySequence, MeshSequence, Subsequence
+from ..params import Params
+from ..progress import Timer, report
+from ..segmentation import FrameMotion, LabelStore, Segmentation
+from ..spill import TempSpill
+from .clustering import ClusterState, FrameContext, dense_labels, merge, reassign_boundary, refine
+from .motions import frame_motion
+from .stages import force_cluster_count, global_motions, merge_per_window, refine_over_sequence
+
+ProgressCallback = Callable[[int, int], None]
+
+
+class ConnectivityChanged(Exception):
+    """Raised inside the dynamic loop when a frame's connectivity differs from frame 0."""
+
+    def __init__(self, frame: int, where: str, why: str):
+        super().__init__(f"{where}: {why}")
+        self.frame, self.where, self.why = frame, where, why
+
+
+class FrameCache(TempSpill):
+    """Frames spilled to a temporary file so a second pass needs no re-reading/parsing.
+
+    Memory stays bounded by one frame; the file is deleted on close.
+    """
+
+    def __init__(self, num_vertices: int):
+        super().__init__("rigidseg-frames-")
+        self.n = num_vertices
+        self.count = 0
+
+    def append(self, vertices: np.ndarray) -> None:
+        self.fh.seek(self.count * self.n * 24)
+        self.fh.write(np.ascontiguousarray(vertices, dtype=np.float64).tobytes())
+        self.count += 1
+
+    def read(self, index: int) -> np.ndarray:
+        self.fh.seek(index * self.n * 24)
+        return np.frombuffer(self.fh.read(self.n * 24), dtype=np.float64).reshape(self.n, 3)
+
+
+def segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[ProgressCallback],
+                     surface_refine: Optional[Callable[[np.ndarray], np.ndarray]] = None,
+                     retry: bool = False) -> Segmentation:
+    """The dynamic pipeline. ``surface_refine`` (unconstrained ``track`` only) refines the
+    sequence-wide labels after the whole-sequence stage, before the per-window merges.
+
+    ``retry`` (dynamic meshes): a result of one cluster per connected component (nothing
+    split) that a window found moving non-rigidly (a spectral split was tried on it at a
+    residual over ``rigid_tolerance`` and left it whole: ``ClusterState.confirmed``) is
+    segmented again at ``retry_eigengap_threshold``, and that result is kept if it has
+    more clusters: a mesh whose windows never reach the eigengap threshold is split
+    then; a rigid mesh is not retried."""
+    timer = Timer()
+    N, w = len(seq), params.window
+    frames = seq.iter_frames(prefetch=w + 1)
+
+    with timer("read"):
+        V0, F0 = next(frames)
+    n = V0.shape[0]
+    with timer("topology"):
+        topology = _core.MeshTopology(F0, n, params.fit_rings)
+        edges = np.asarray(topology.edges)
+    if len(edges) == 0:
+        raise InputError(f"{seq.describe(0)}: the mesh has no edges")
+    lengths = np.linalg.norm(V0[edges[:, 0]] - V0[edges[:, 1]], axis=1)
+    mean_edge = float(lengths.mean())
+    diag = moment_diagonal(V0, F0)
+    if not (mean_edge > 0 and diag > 0):
+        raise InputError(f"{seq.describe(0)}: the mesh is degenerate (all vertices coincide)")
+    length_unit = resolve_length_unit(params, diag, mean_edge)
+    state = ClusterState.from_components(edges, n)
+    components = int(np.unique(state.labels[state.labels >= 0]).size)
+    mass = vertex_masses(V0, F0)  # sizes are shares of the surface, not vertex counts
+    min_mass = params.min_cluster_size * float(mass.sum())
+    # time-varying by merging the global clusters per window: the frame loop runs as in
+    # global mode, then each frame's labels are its window's merges (merge_per_window)
+    merge_tv = params.mode == "time-varying" and params.time_varying_method == "global-merge"
+    is_global = params.mode == "global" or merge_tv
+    loop = params.replace(mode="global") if merge_tv else params  # what the frame loop runs
+    cache = FrameCache(n) if is_global and not _in_memory(seq) else None
+
+    def take(i: int) -> np.ndarray:
+        with timer("read"):
+            V, F = (V0, F0) if i == 0 else next(frames)
+        if V.shape[0] != n:
+            raise ConnectivityChanged(i, seq.describe(i), f"has {V.shape[0]} vertices, the first frame has {n}")
+        if F.shape != F0.shape or not np.array_equal(F, F0):
+            raise ConnectivityChanged(i, seq.describe(i), "its faces differ from the first frame's")
+        if cache is not None:
+            cache.append(V)
+        return V
+
+    motion_field = WindowDistances(topology, edges, params, length_unit)
+    window: deque = deque()
+    read_next = 0
+    labels_out = LabelStore()  # a long sequence's labels stay on disk, not in memory
+    motions_out: List[FrameMotion] = []
+    distance_sum = np.zeros(len(edges))
+    try:
+        for k in range(N):
+            while read_next < min(k + w, N):
+                window.append(take(read_next))
+                read_next += 1
+            if len(window) >= 2:
+                ref = window[0]
+                targets = np.concatenate(list(window)[1:], axis=0)
+                snapshot = tuple(window)
+
+                def distances(k=k, snapshot=snapshot):
+                    with timer("motion"):
+                        return motion_field.window_distances(k, snapshot)
+
+                if params.num_clusters is not None:  # the sequence-wide sum needs every frame
+                    d = distances()
+                    distance_sum += d
+                else:
+                    d = distances  # deferred: computed only if a cluster is re-split
+                ctx = frame_context(k, seq.keys[k], ref, targets, edges, d, loop, length_unit, mass)
+                segment_step(ctx, state, loop, timer)
+                if not is_global:
+                    with timer("cluster_motion"):
+                        motions_out.append(frame_motion(ref, window[1], state.labels))
+            elif not is_global:
+                motions_out.append(FrameMotion(cluster_ids=dense_labels(state.labels)[0]))
+            if not is_global:
+                labels_out.append(state.labels.astype(np.int32))
+            window.popleft()
+            report(progress, k + 1, N, "frames")
+
+        global_ids = global_T = None
+        if is_global:
+            read = (lambda i: seq.read(i)[0]) if cache is None else cache.read
+            refine_on = (params.sequence_refine != "none" or params.sequence_split_gain > 0
+                         or (params.sequence_merge_gain or 0) > 0
+                         or params.sequence_assign != "rigid")
+            if params.num_clusters is not None:
+                # K first (merge/split), then the whole-sequence refinement of the new
+                # boundaries, which may absorb a piece of a forced split: K once more.
+                with timer("num_clusters"):
+                    force_cluster_count(state, edges, V0, distance_sum / max(N - 1, 1), params,
+                                         length_unit, N - 1, seq.keys[-1])
+            rigid_labels = None
+            if refine_on:
+                report(progress, 0, 1, "whole-sequence stage")
+                with timer("sequence_refine"):
+                    rigid_labels = refine_over_sequence(state, read, N, F0, edges, loop, mass, min_mass)
+                report(progress, 1, 1, "whole-sequence stage")
+            # per-window merges are decided on the clusters the rigid fits gave (their
+            # boundaries are the ones the motions fit; the skinning assignment's and the
+            # surface refinement's clusters are less rigid, so union/parts ratios shrink
+            # and parts merged early: the re-meshed figure's last window), then applied
+            decide_on = rigid_labels
+            if surface_refine is not None:
+                decide_on = state.labels.copy() if decide_on is None else decide_on
+                with timer("surface_refine"):
+                    refined = surface_refine(state.labels)
+                moved = int((refined != state.labels).sum())
+                if moved:
+                    state.events.append({"frame": N - 1, "key": "", "type": "refine", "moved": moved,
+                                         "reason": "surface"})
+                state.labels = refined
+            if params.num_clusters is not None and (refine_on or surface_refine is not None):
+                with timer("num_clusters"):
+                    force_cluster_count(state, edges, V0, distance_sum / max(N - 1, 1), params,
+                                         length_unit, N - 1, seq.keys[-1])
+            if merge_tv:
+                report(progress, 0, 1, "window merges")
+                with timer("window_merge"):
+                    labels_out, motions_out = merge_per_window(state, read, N, edges, params,
+                                                                seq.keys, decide_on)
+                report(progress, 1, 1, "window merges")
+            else:
+                report(progress, 0, 1, "cluster motions")
+                with timer("global_motion"):
+                    global_ids, global_T, motions_out = global_motions(read, N, state.labels)
+                report(progress, 1, 1, "cluster motions")
+                labels_out = [state.labels.astype(np.int32)] * N
+    finally:
+        frames.close()  # stop the read-ahead thread (OpenMesh reads must not overlap the fallback's)
+        if cache is not None:
+            cache.close()
+
+    result = Segmentation(
+        keys=list(seq.keys), labels=labels_out, num_clusters=[int(len(np.unique(l[l >= 0]))) for l in labels_out],
+        motions=motions_out, events=state.events, params=params, mode=params.mode, sequence="dynamic",
+        source=seq.source, global_cluster_ids=global_ids, global_transforms=global_T,
+        timings=timer.seconds, version=__version__,
+    )
+    moved_non_rigidly = any(r > params.rigid_tolerance for r in state.confirmed.values())
+    # nothing was split: one cluster per connected component at most (a stray island of
+    # the mesh must not count as a part found)
+    unsplit = max(result.num_clusters) <= components
+    if retry and params.retry_eigengap_threshold > 0 and unsplit and moved_non_rigidly:
+        again = segment_dynamic(seq, params.replace(eigengap_threshold=params.retry_eigengap_threshold), None)
+        if max(again.num_clusters) > max(result.num_clusters):
+            again.params = params
+            again.events.insert(0, {"frame": 0, "key": seq.keys[0], "type": "retry", "reason": "nothing split, not rigid",
+                                    "eigengap_threshold": params.retry_eigengap_threshold})
+            return again
+    return result
+
+
+def resolve_length_unit(params: Params, bbox_diagonal: float, mean_edge: float) -> float:
+    """The length that divides translations in motion distances (see Params.length_unit)."""
+    unit = params.length_unit
+    if unit == "auto":
+        unit = "edge" if params.distance == "residual" else "bbox"
+    return bbox_diagonal if unit == "bbox" else mean_edge
+
+
+class WindowDistances:
+    """Per-edge motion distances of the window starting at frame k (Params.motion).
+
+    ``cumulative`` fits every one-ring from frame k to each later window frame;
+    ``incremental`` fits consecutive frames only and keeps each pair's distances until
+    the window slides past it, so each frame costs one fit per vertex.
+    """
+
+    def __init__(self, topology, edges: np.ndarray, params: Params, length_unit: float):
+        self.topology, self.edges, self.params, self.unit = topology, edges, params, length_unit
+        self.pairs: Dict[int, np.ndarray] = {}  # m -> distances of the pair (m, m+1)
+
+    def _pair(self, frames: List[np.ndarray], first: int, m: int) -> np.ndarray:
+        if m not in self.pairs:
+            a, b = frames[m - first], frames[m - first + 1]
+            self.pairs[m] = _core.window_edge_distances(self.topology, a, b, self.edges,
+                                                        self.params.distance, self.unit, True)
+        return self.pairs[m]
+
+    def window_distances(self, k: int, window) -> np.ndarray:
+        frames = list(window)
+        if self.params.motion == "cumulative":
+            targets = np.concatenate(frames[1:], axis=0)
+            return _core.window_edge_distances(self.topology, frames[0], targets, self.edges,
+                                               self.params.distance, self.unit, True)
+        for old in [m for m in self.pairs if m < k]:
+            del self.pairs[old]
+        total = np.zeros(len(self.edges))
+        pairs = len(frames) - 1
+        for m in range(k, k + pairs):
+            total += self._pair(frames, k, m)
+        # Same scale as the cumulative distance for a steady motion (relative motion
+        # growing like j over the window: sum of j^2 against `pairs` equal steps), so
+        # eps and the thresholds keep their meaning in both modes.
+        return total * (sum(j * j for j in range(1, pairs + 1)) / pairs)
+
+
+def segment_step(ctx: FrameContext, state: ClusterState, params: Params, timer: Optional[Timer] = None) -> None:
+    """One frame's segmentation: merge (time-varying mode), refine, boundary reassignment.
+
+    Shared by the dynamic loop here and the unconstrained loop; ``state.labels`` must
+    hold frame k's labels (carried or transferred from frame k-1) on entry.
+    """
+    timer = timer or Timer()
+    if params.mode == "time-varying":
+        with timer("merge"):
+            merge(ctx, state, params)
+    with timer("refine"):
+        refine(ctx, state, params)
+    if params.boundary == "motion":
+        with timer("boundary"):
+            reassign_boundary(ctx, state, params)
+
+
+def frame_context(frame: int, key: str, reference: np.ndarray, targets: np.ndarray, edges: np.ndarray,
+                  distances: np.ndarray, params: Params, length_unit: float,
+                  mass: np.ndarray) -> FrameContext:
+    """Build a FrameContext from one window's motion distances (an array, or a callable
+    that computes them when a split first needs them); ``mass``: every vertex's share of
+    the frame's surface area (canonical units, so residual tolerances are fractions of
+    the square root of the area)."""
+    return FrameContext(frame, key, reference, targets, edges, distances, None, length_unit, 1.0,
+                        params.min_cluster_size * float(mass.sum()), params.eps, mass)
+
+
+def _in_memory(seq: MeshSequence) -> bool:
+    while isinstance(seq, (Subsequence, CanonicalSequence)):
+        seq = seq.parent if isinstance(seq, Subsequence) else seq.base
+    return isinstance(seq, ArraySequence)

@@ -1,0 +1,262 @@
+"""Whole-sequence stage of global mode: absorb, split, refine.
+
+The paper's global mode only ever splits, window by window, with the one-ring motion
+distances of that window. Two failures follow on articulated data, both measured on the
+skinned characters (``bench/bench_quality.py``):
+
+* a part that moves against its neighbour in only a few windows, or only slightly, is
+  never split off (the eigengap of that window is too small), so two bones end up in one
+  cluster;
+* boundary moves and connectivity repairs leave pieces smaller than the minimum cluster
+  size.
+
+This stage looks at the clusters over the whole sequence (on evenly spaced frames) with
+the data cost of :mod:`rigidseg.dynamic.boundary`: the squared distance between each vertex's
+trajectory and its cluster's best rigid motion from frame 0.
+
+1. **Absorb**: a cluster smaller than the minimum size joins the adjacent
+   cluster whose motion explains it best.
+2. **Split**: each cluster is cut in two by 2-motion k-means (connected pieces), and the
+   cut is kept when it divides the cluster's cost by at least ``gain``. The test is a
+   ratio, so it needs no length scale. A cluster that straddles a joint has two nearly
+   rigid halves, and the ratio is large: over 10^9 on rigid skinning and 14-15 on smooth
+   skin. Cutting a part that is merely soft leaves two soft halves, and the ratio stays
+   near 1.5-2.7 on every shared character. The default gain of 5 sits between the two.
+3. **Merge** (off by default, ``sequence_merge_gain``): adjacent clusters join while one
+   rigid motion explains each of them within ``gain`` times its own cost, the split's
+   mirror for the soft parts that the frame loop cut without a joint.
+4. The boundary refinement of :mod:`rigidseg.dynamic.boundary`, then absorption once more.
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Dict, Optional, Tuple
+
+import numpy as np
+
+from .boundary import cluster_cost, split_two, cluster_motions, motion_costs
+from .clustering import cluster_adjacency, dense_labels
+
+__all__ = ["absorb_small", "split_by_gain", "merge_by_fit", "union_fit_factor", "ISLAND_FRACTION"]
+
+#: absorb_small: a mesh component smaller than this share of the minimum cluster size is
+#: a sliver, not a part
+ISLAND_FRACTION = 0.1
+
+
+def _own_costs(frames: np.ndarray, dense: np.ndarray, k: int) -> Tuple[np.ndarray, np.ndarray]:
+    r, t = cluster_motions(frames, dense)
+    cost = motion_costs(frames, r, t)
+    own = np.bincount(dense, weights=cost[np.arange(dense.size), dense], minlength=k)
+    return cost, own
+
+
+def absorb_small(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, min_size: float,
+                 log: Optional[Callable[[dict], None]] = None, mass: Optional[np.ndarray] = None) -> np.ndarray:
+    """Join every cluster smaller than ``min_size`` to the adjacent cluster that explains it best.
+
+    Parameters
+    ----------
+    frames : numpy.ndarray ``(F, n, 3)``; frame 0 is the reference.
+    labels : numpy.ndarray ``(n,)`` cluster ids (any values; every vertex labelled).
+    edges : numpy.ndarray ``(E, 2)`` mesh edges.
+    min_size : float
+        In units of ``mass`` (vertices without it).
+    log : callable, optional
+        Called with ``{"type": "merge", "cluster": kept, "with": gone, "reason": "small"}``.
+    mass : numpy.ndarray ``(n,)``, optional
+        Every vertex's mass (e.g. its share of the surface area); 1 each by default.
+
+    Returns
+    -------
+    numpy.ndarray ``(n,)`` labels with the same id values (the absorbing cluster's id kept).
+    A cluster with no neighbour is a mesh component of its own, a separate part of the
+    model (an eye, a tooth) however small; only a sliver under ``ISLAND_FRACTION`` of the
+    minimum size (a mesher's stray triangles) joins the cluster whose motion explains it
+    best.
+    """
+    labels = np.asarray(labels, dtype=np.int64).copy()
+    kept = set()
+    while True:
+        ids, dense = dense_labels(labels)
+        size = np.bincount(dense, weights=mass, minlength=ids.size)
+        small = [c for c in np.argsort(size, kind="stable") if size[c] < min_size and int(ids[c]) not in kept]
+        if not small or ids.size < 2:
+            return labels
+        c = int(small[0])
+        a, b = dense[edges[:, 0]], dense[edges[:, 1]]
+        near = np.unique(np.concatenate([b[a == c], a[b == c]]))
+        near = near[near != c]
+        if near.size == 0:
+            if size[c] >= ISLAND_FRACTION * min_size:
+                kept.add(int(ids[c]))
+                continue
+            near = np.flatnonzero(np.arange(ids.size) != c)
+        members = dense == c
+        # only the small cluster's vertices under its neighbours' motions are needed
+        r, t = cluster_motions(frames, dense)
+        cost = motion_costs(frames[:, members], r[:, near], t[:, near])
+        best = int(near[np.argmin(cost.sum(axis=0))])
+        labels[members] = ids[best]
+        if log:
+            log({"type": "merge", "cluster": int(ids[best]), "with": int(ids[c]), "reason": "small"})
+
+
+def split_by_gain(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, min_size: float,
+                  gain: float, new_id: Callable[[], int],
+                  log: Optional[Callable[[dict], None]] = None, mass: Optional[np.ndarray] = None) -> np.ndarray:
+    """Split clusters in two while a cut divides a cluster's rigid cost by ``gain``.
+
+    Parameters
+    ----------
+    frames : numpy.ndarray ``(F, n, 3)``; frame 0 is the reference.
+    labels : numpy.ndarray ``(n,)`` cluster ids.
+    edges : numpy.ndarray ``(E, 2)``.
+    min_size : float
+        Both pieces of a cut must have at least this mass (``mass``; vertices without it).
+    gain : float
+        Required ratio of the cluster's cost to the summed cost of its two pieces (> 1).
+    new_id : callable
+        Returns a fresh cluster id for the smaller piece (the larger keeps the id).
+    log : callable, optional
+        Called with ``{"type": "split", "cluster": id, "into": [id, new], "gain": ratio}``.
+    mass : numpy.ndarray ``(n,)``, optional
+        Every vertex's mass; 1 each by default.
+
+    Returns
+    -------
+    numpy.ndarray ``(n,)`` labels; every piece connected (pieces come from
+    :func:`rigidseg.dynamic.boundary.split_two`, which keeps them connected).
+    """
+    labels = np.asarray(labels, dtype=np.int64).copy()
+    rejected: Dict[int, int] = {}  # cluster id -> membership hash at which no cut passed
+    while True:
+        ids, dense = dense_labels(labels)
+        _, own = _own_costs(frames, dense, ids.size)
+        accepted = False
+        for c in np.argsort(-own, kind="stable"):
+            cid = int(ids[c])
+            members = np.nonzero(dense == c)[0]
+            key = hash(members.tobytes())
+            weight = np.ones(members.size) if mass is None else mass[members]
+            if weight.sum() < 2 * min_size or own[c] <= 0 or rejected.get(cid) == key:
+                continue
+            part = split_two(frames, members, edges, 0)
+            if part is not None and min(weight[part].sum(), weight[~part].sum()) >= min_size:
+                first = np.zeros(dense.size, dtype=bool)
+                first[members[part]] = True
+                second = np.zeros(dense.size, dtype=bool)
+                second[members[~part]] = True
+                after = cluster_cost(frames, first, 0) + cluster_cost(frames, second, 0)
+                ratio = own[c] / after if after > 0 else np.inf
+                if ratio >= gain:
+                    smaller = first if weight[part].sum() <= weight[~part].sum() else second
+                    fresh = int(new_id())
+                    labels[smaller] = fresh
+                    if log:
+                        log({"type": "split", "cluster": cid, "into": [cid, fresh],
+                             "gain": float(min(ratio, 1e12)), "reason": "sequence"})
+                    accepted = True
+                    break
+            rejected[cid] = key
+        if not accepted:
+            return labels
+
+
+def merge_by_fit(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, gain: float,
+                 log: Optional[Callable[[dict], None]] = None) -> np.ndarray:
+    """Merge adjacent clusters while one rigid motion explains each of them within ``gain``.
+
+    For an adjacent pair (a, b), the union's best rigid motion from frame 0 is fitted,
+    and each side's cost under it (the summed squared distance between its vertices'
+    trajectories and that motion) is divided by the side's cost under its own motion.
+    The pair's factor is the larger of the two, so a small part that moves against a
+    large soft neighbour is not swallowed: the union's motion is the neighbour's, and
+    the small part's factor is large. Two rigid parts that move apart give factors of
+    order 1e10 and more (their own costs are round-off); two halves of one rigid part
+    give 1. On smooth skin the factors overlap: merges of pieces of one optimal part
+    gave 1.6-2.9 on the shared characters and their re-triangulations, but merges of
+    parts the truth separates gave 1.8-2.8 too (``docs/method.md``, "Triangulation"),
+    which is why it is off by default on dynamic meshes. The pair with the lowest
+    factor under ``gain`` merges first (the larger cluster's id is kept), then factors
+    are fitted again, until none is under.
+
+    Parameters
+    ----------
+    frames : numpy.ndarray ``(F, n, 3)``; frame 0 is the reference.
+    labels : numpy.ndarray ``(n,)`` cluster ids.
+    edges : numpy.ndarray ``(E, 2)``.
+    gain : float (> 1)
+    log : callable, optional
+        Called with ``{"type": "merge", "cluster": kept, "with": gone, "reason": "fit",
+        "factor": f}``.
+
+    Returns
+    -------
+    numpy.ndarray ``(n,)`` labels (merged clusters are connected: only adjacent pairs merge).
+    """
+    labels = np.asarray(labels, dtype=np.int64).copy()
+    # the closed-form costs cancel terms of the size of the squared coordinates: their
+    # round-off, per vertex over the frames, is the floor under which costs mean nothing
+    floor = 1e-12 * float(np.max(np.sum(frames * frames, axis=2))) * frames.shape[0]
+    factors: Dict[Tuple[int, int], float] = {}  # by cluster ids: a merge only changes the kept one's pairs
+    while True:
+        ids, dense = dense_labels(labels)
+        k = ids.size
+        if k < 2:
+            return labels
+        own = None
+        pairs = cluster_adjacency(dense, edges, frames[0], k)[0]
+        best = None
+        for p, q in pairs:
+            key = (int(ids[p]), int(ids[q]))
+            if key not in factors:
+                if own is None:
+                    own = _own_costs(frames, dense, k)[1]
+                factors[key] = union_fit_factor(frames, dense, int(p), int(q), own[p], own[q], floor)
+            factor = factors[key]
+            if factor < gain and (best is None or factor < best[0]):
+                best = (factor, int(p), int(q))
+        if best is None:
+            return labels
+        factor, p, q = best
+        size = np.bincount(dense, minlength=k)
+        keep, gone = (p, q) if (size[p], -p) >= (size[q], -q) else (q, p)
+        labels[dense == gone] = ids[keep]
+        factors = {key: f for key, f in factors.items() if not {int(ids[keep]), int(ids[gone])} & set(key)}
+        if log:
+            log({"type": "merge", "cluster": int(ids[keep]), "with": int(ids[gone]), "reason": "fit",
+                 "factor": float(factor)})
+
+
+def union_fit_factor(frames: np.ndarray, dense: np.ndarray, a: int, b: int, own_a: float, own_b: float,
+                     floor: float) -> float:
+    """The fit factor of an adjacent pair (a, b), shared by :func:`merge_by_fit` and the
+    gate of ``rigidseg.dynamic.window_merge.merge_static``: the union's best rigid motion from
+    frame 0 is fitted, each side's cost under it is divided by its own cost (``own_a``,
+    ``own_b``: under its own motion), both raised by ``floor`` per vertex (so a side the
+    union's motion explains within the floor gives about 1, not noise over noise), and
+    the larger of the two is returned.
+
+    Parameters
+    ----------
+    frames : numpy.ndarray ``(F, n, 3)``; frame 0 is the reference.
+    dense : numpy.ndarray ``(n,)`` cluster indices (other values, e.g. -1, are ignored).
+    a, b : int
+    own_a, own_b : float
+    floor : float
+
+    Returns
+    -------
+    float
+    """
+    members = np.flatnonzero((dense == a) | (dense == b))
+    sub = frames[:, members]
+    r, t = cluster_motions(sub, np.zeros(members.size, dtype=np.int64))
+    under = motion_costs(sub, r, t)[:, 0]
+    side = dense[members] == a
+    factor = 0.0
+    for mask, own in ((side, own_a), (~side, own_b)):
+        extra = floor * float(np.count_nonzero(mask))
+        factor = max(factor, (float(under[mask].sum()) + extra) / (float(own) + extra))
+    return factor

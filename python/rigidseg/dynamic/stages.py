@@ -1,0 +1,223 @@
+"""Global mode's stages after the frame loop (:mod:`rigidseg.dynamic.loop`): the
+whole-sequence refinement, ``num_clusters`` forcing, the per-window merges of
+time-varying ``global-merge`` and the clusters' motions over the sequence."""
+from __future__ import annotations
+
+from collections import deque
+from typing import Dict, List, Optional, Tuple
+
+import numpy as np
+
+from .. import _core
+from ..params import Params
+from ..segmentation import FrameMotion, LabelStore
+from .boundary import refine_labels
+from .clustering import ClusterState, FrameContext, apply_split, cluster_adjacency, dense_labels, spectral_split
+from .motions import frame_motion
+from .sequence import absorb_small, merge_by_fit, split_by_gain
+from .skin_assignment import skinning_labels
+from .temporal import smooth_groupings
+from .window_merge import merge_static
+
+
+def global_motions(read, N: int, labels: np.ndarray):
+    """Second pass of global mode: each cluster's transform from frame 0 to every frame,
+    and per frame its transform to the next frame with the residual."""
+    ids, dense = dense_labels(labels)
+    V0 = np.array(read(0))
+    T0 = np.empty((len(ids), N, 4, 4))
+    motions: List[FrameMotion] = []
+    prev = V0
+    T0[:, 0] = np.eye(4)
+    for f in range(1, N):
+        Vf = np.array(read(f))
+        T, _, _ = _core.fit_cluster_motions(V0, Vf, dense, len(ids))
+        T0[:, f] = T[:, 0]
+        step, _, mean = _core.fit_cluster_motions(prev, Vf, dense, len(ids))
+        motions.append(FrameMotion(cluster_ids=ids, to_next=step[:, 0], residual=mean[:, 0]))
+        prev = Vf
+    motions.append(FrameMotion(cluster_ids=ids))
+    return ids, T0, motions
+
+
+def merge_per_window(state: ClusterState, read, N: int, edges: np.ndarray, params: Params,
+                      keys, decide_on: Optional[np.ndarray] = None
+                      ) -> Tuple[List[np.ndarray], List[FrameMotion]]:
+    """Time-varying labels from the global clusters: in each frame's window (k .. k+w-1)
+    the clusters that do not move against each other merge (``rigidseg.dynamic.window_merge.
+    merge_static``), the windows' groupings are made coherent in time
+    (``rigidseg.dynamic.temporal.smooth_groupings``, ``Params.switch_cost``), and the last frame
+    keeps the previous frame's labels. Events record where the grouping changes: a merge
+    when two clusters start moving together, a split when they stop.
+
+    ``decide_on``: the labels whose motions decide the merges (default: the clusters
+    themselves). Clusters after the skinning assignment, and surface-refined clusters of
+    an unconstrained sequence, are merged as the rigid-fit clusters before them are:
+    those are the boundaries the motions fit."""
+    w = params.window
+    soft_ratio = params.window_merge_soft_ratio
+    base = state.labels.copy()
+    decide = base if decide_on is None else np.asarray(decide_on, dtype=np.int64)
+    global_ids = np.union1d(dense_labels(decide)[0], dense_labels(base)[0])
+    owners: List[Dict[int, int]] = []
+    window: deque = deque()
+    nxt = 0
+    for k in range(N - 1):  # the last frame has no later frame in its window
+        while nxt < min(k + w, N):
+            window.append(np.array(read(nxt)))
+            nxt += 1
+        targets = np.concatenate(list(window)[1:], axis=0)
+        _, merges = merge_static(window[0], targets, decide, edges, params.window_merge_ratio,
+                                 params.window_merge_tolerance, 1.0,
+                                 bridges=params.window_merge_bridges,
+                                 soft_ratio=soft_ratio, gate=params.window_merge_gate)
+        owner = {int(c): int(c) for c in global_ids}  # global cluster -> this frame's cluster
+        for keep, gone in merges:
+            for c, o in owner.items():
+                if o == gone:
+                    owner[c] = keep
+        owners.append(owner)
+        window.popleft()
+    sizes = {int(c): float((base == c).sum()) for c in global_ids}
+    owners = smooth_groupings(owners, sizes, params.switch_cost)
+    labels_out = LabelStore()
+    motions_out: List[FrameMotion] = []
+    previous: Dict[int, int] = {}
+    current = np.array(read(0))
+    for k in range(N):
+        if k < N - 1:
+            owner = owners[k]
+            labels = base.copy()
+            for c, o in owner.items():
+                if o != c:
+                    labels[base == c] = o
+            for gone, keep in owner.items():
+                if gone != keep and previous.get(gone, gone) != keep:
+                    state.events.append({"frame": k, "key": keys[k], "type": "merge", "cluster": keep,
+                                         "with": gone, "reason": "static"})
+                if k > 0 and gone == keep and previous.get(gone, gone) != gone:
+                    state.events.append({"frame": k, "key": keys[k], "type": "split",
+                                         "cluster": previous[gone], "into": [previous[gone], gone],
+                                         "reason": "moving"})
+            previous = owner
+            following = np.array(read(k + 1))
+            motions_out.append(frame_motion(current, following, labels))
+            current = following
+        else:
+            labels = labels_out[len(labels_out) - 1].astype(np.int64)
+            motions_out.append(FrameMotion(cluster_ids=dense_labels(labels)[0]))
+        labels_out.append(labels.astype(np.int32))
+    return labels_out, motions_out
+
+
+def refine_over_sequence(state: ClusterState, read, N: int, faces: np.ndarray, edges: np.ndarray,
+                          params: Params, mass: np.ndarray, min_mass: float) -> Optional[np.ndarray]:
+    """Global mode's whole-sequence stage (``rigidseg.dynamic.sequence``), on at most
+    ``sequence_refine_frames`` evenly spaced frames: small clusters absorbed, clusters
+    split where a cut divides their rigid cost by ``sequence_split_gain``, adjacent
+    clusters merged while one motion explains each within ``sequence_merge_gain``, then
+    the boundary refinement against the clusters' motions (``rigidseg.dynamic.boundary``)."""
+    count = min(N, params.sequence_refine_frames)
+    picks = np.unique(np.round(np.linspace(0, N - 1, count)).astype(int))
+    frames = np.stack([np.array(read(int(i))) for i in picks])
+    valid = state.labels >= 0
+    # the stage works on the labelled vertices (those on a face) only
+    sub = frames[:, valid]
+    remap = np.full(valid.size, -1, dtype=np.int64)
+    remap[valid] = np.arange(int(valid.sum()))
+    inner = edges[valid[edges[:, 0]] & valid[edges[:, 1]]]
+    sub_edges = remap[inner]
+    labels = state.labels[valid].copy()
+    sub_mass = mass[valid]
+
+    def log(event: dict) -> None:
+        state.events.append({"frame": N - 1, "key": "", **event})
+
+    def new_id() -> int:
+        state.next_id += 1
+        return state.next_id - 1
+
+    def refine(labels: np.ndarray, swaps: int) -> np.ndarray:
+        if params.sequence_refine == "none":
+            return labels
+        refined = refine_labels(sub, faces, labels, method=params.sequence_refine, reference=0,
+                                edges=sub_edges, swaps=swaps if params.sequence_refine == "graphcut" else 0,
+                                converged=params.sequence_refine_converged)
+        moved = int((refined != labels).sum())
+        if moved:
+            log({"type": "refine", "moved": moved})
+        return refined
+
+    # Refine first: the split test needs clean boundaries (a ragged boundary leaves
+    # vertices of the neighbour inside, and no cut of the cluster is then near rigid).
+    labels = absorb_small(sub, refine(labels, swaps=10), sub_edges, min_mass, log, sub_mass)
+    changed = labels
+    if params.sequence_split_gain > 0:
+        changed = split_by_gain(sub, changed, sub_edges, min_mass, params.sequence_split_gain,
+                                new_id, log, sub_mass)
+    merge_gain = params.sequence_merge_gain
+    if merge_gain > 0:
+        changed = merge_by_fit(sub, changed, sub_edges, merge_gain, log)
+    if not np.array_equal(changed, labels):
+        labels = absorb_small(sub, refine(changed, swaps=0), sub_edges, min_mass, log, sub_mass)
+    rigid_labels = None
+    if params.sequence_assign == "skinning":
+        rigid_labels = state.labels.copy()
+        rigid_labels[valid] = labels
+
+        ids, dense = dense_labels(labels)
+        assigned = ids[skinning_labels(sub, dense, sub_edges)]
+        moved = int((assigned != labels).sum())
+        if moved:
+            log({"type": "refine", "moved": moved, "reason": "skinning"})
+        labels = absorb_small(sub, assigned, sub_edges, min_mass, log, sub_mass)
+    state.labels = state.labels.copy()
+    state.labels[valid] = labels
+    return rigid_labels
+
+
+def force_cluster_count(state: ClusterState, edges: np.ndarray, V0: np.ndarray, mean_distance: np.ndarray,
+                         params: Params, length_unit: float, frame: int, key: str) -> bool:
+    """Global mode with ``num_clusters``: merge or split until exactly K clusters.
+    Returns whether anything changed.
+
+    Uses the per-edge motion distances averaged over the whole sequence: merging joins
+    the adjacent pair with the smallest mean distance across their shared edges;
+    splitting cuts the cluster with the most internal motion disagreement in two.
+    """
+    K = params.num_clusters
+    events_before = len(state.events)
+    weights = 1.0 / (mean_distance + params.eps)
+    ctx = FrameContext(frame, key, V0, V0, edges, mean_distance, weights, length_unit, 1.0, 3.0, params.eps)
+    failed = set()
+    forced = params.replace(cut_contrast=0.0)
+    while True:
+        ids, dense = dense_labels(state.labels)
+        C = len(ids)
+        if C == K:
+            return len(state.events) > events_before
+        if C > K:
+            pairs, _, counts, (inv, idx) = cluster_adjacency(dense, edges, V0, C)
+            if len(pairs) == 0:
+                return len(state.events) > events_before  # disconnected components cannot merge
+            mean_d = np.bincount(inv, weights=mean_distance[idx], minlength=len(pairs)) / counts
+            p = int(np.argmin(mean_d))
+            a, b = int(ids[pairs[p, 0]]), int(ids[pairs[p, 1]])
+            sa, sb = int((state.labels == a).sum()), int((state.labels == b).sum())
+            keep, gone = (a, b) if sa >= sb else (b, a)
+            state.labels[state.labels == gone] = keep
+            state.events.append({"frame": frame, "key": key, "type": "merge", "cluster": keep, "with": gone,
+                                 "reason": "num_clusters"})
+            continue
+        inside = dense[edges[:, 0]] == dense[edges[:, 1]]
+        disagreement = np.bincount(dense[edges[inside, 0]], weights=mean_distance[inside], minlength=C)
+        order = [int(i) for i in np.argsort(-disagreement, kind="stable") if int(ids[i]) not in failed]
+        if not order:
+            return len(state.events) > events_before
+        cid = int(ids[order[0]])
+        # A requested count overrides the "is this a motion discontinuity" test.
+        result, vertices = spectral_split(ctx, state.labels == cid, forced, num_clusters=2)
+        if result["num_pieces"] < 2:
+            failed.add(cid)
+            continue
+        apply_split(state, cid, vertices, result, frame, key)

@@ -1,0 +1,285 @@
+"""Time-varying labels from the global clusters: the per-window merge.
+
+``time_varying_method = "global-merge"``: a frame's optimal time-varying segmentation is
+made of joint sets over its window (parts whose relative motion stays constant there),
+and the global segmentation is the finest of them. So each frame gets the unions of
+the global clusters that do not move against each other over its window
+(:func:`merge_static`), decided from the additive moments of the clusters' rigid fits.
+"""
+
+from __future__ import annotations
+
+from typing import Dict, List, Optional, Tuple
+
+import numpy as np
+
+from .clustering import cluster_adjacency, dense_labels
+from .sequence import union_fit_factor
+
+__all__ = ["merge_static"]
+
+
+#: merge_static: the union's extra residual in any one frame of the window may exceed the
+#: tolerance by this factor (rms): a merge must hold in every frame, not only on average.
+WORST_FRAME_FACTOR = 1.5
+
+#: merge_static, bridges: one rigid motion may explain two clusters that move together and
+#: the smaller band between them at most this factor worse than their own three motions;
+#: a rigid part moving between two still ones gives orders of magnitude more.
+BRIDGE_RATIO = 10.0
+
+#: merge_static, soft test (``soft_ratio`` > 0): a pair whose union adds at most this
+#: length (square roots of the surface area, rms per vertex and frame of the window) may
+#: merge up to ``soft_ratio``: on soft skin a part deforms as much as it moves.
+SOFT_EXTRA = 7e-3
+
+#: ... if both clusters deform by at least this much on their own (their own rigid fits'
+#: residual, same unit) ...
+SOFT_LEVEL = 2.1e-3
+
+#: ... or the two together do (their summed own residual), then within the tighter gate
+#: ``SOFT_COMBINED_GATE``: a rigid part moving against a soft one qualifies this way only.
+SOFT_COMBINED = 2.8e-3
+
+#: The gate of the pairs that qualify by ``SOFT_COMBINED`` only (see ``gate`` of merge_static).
+SOFT_COMBINED_GATE = 5.0
+
+
+def merge_static(reference: np.ndarray, targets: np.ndarray, labels: np.ndarray, edges: np.ndarray,
+                 ratio: float, tolerance: float, mean_edge: float, *,
+                 bridges: bool = True, soft_ratio: float = 0.0,
+                 gate: float = 0.0) -> Tuple[np.ndarray, List[Tuple[int, int]]]:
+    """Merge adjacent clusters that do not move against each other over one window.
+
+    The time-varying segmentation of ``method = "global-merge"``: the global clusters are
+    the finest parts over the sequence, and a frame's optimal parts are the joint sets of
+    its window, i.e. unions of parts whose relative motion stays constant there. Two
+    adjacent clusters merge when one rigid motion explains their union almost as well as
+    their own two motions: the union's cost (squared residual summed over the window's
+    frames and vertices) is at most ``ratio`` times the sum of their costs, or exceeds
+    it by at most ``tolerance`` length units rms per vertex and frame over the window
+    and by at most ``WORST_FRAME_FACTOR`` times that in each of its frames (which also
+    merges exactly rigid parts, whose costs are zero). The per-frame bound catches parts
+    that start moving against each other in the window's last frame, which the window's
+    average hides. The pair adding the least cost per
+    vertex merges first, then costs are re-fitted, until no pair qualifies.
+
+    ``bridges``: on smooth skin, the global segmentation has clusters of their own for
+    bands between parts (the blend of two bones' motions fits them best over the whole
+    sequence). In a window where a neighbouring part moves, such a band deforms, so
+    neither side merges with it, and two parts that move together stay apart. When no
+    adjacent pair qualifies, two clusters that do not touch but pass the same test
+    merge together with a cluster between them that is smaller than both, if one motion
+    explains the three at most ``BRIDGE_RATIO`` times worse than their own motions.
+
+    ``soft_ratio`` (0: off): on soft skin a part deforms as much as it moves against a
+    neighbour, and parts that move together pass the ratio test only at 1.3-3. A pair
+    whose two clusters both deform (own residual at least ``SOFT_LEVEL`` square roots of
+    the area, rms), or whose summed own residual reaches ``SOFT_COMBINED``, merges up to
+    ``soft_ratio`` if the union adds at most ``SOFT_EXTRA`` (rms per vertex over the
+    window's frames). The three constants are in square roots of the surface area: the
+    pipeline works in the canonical frame (unit area) and passes ``mean_edge = 1``.
+
+    ``gate`` (0: off): a merge that the tolerance does not cover must also explain each
+    side within ``gate`` times its own cost (the union's motion applied to each side's
+    vertices, both costs raised by the tolerance once over the window per vertex; the
+    ``SOFT_COMBINED`` pairs within ``SOFT_COMBINED_GATE``). A large deforming cluster
+    passes the ratio test with any small neighbour, its own cost hiding the neighbour's:
+    the gate keeps a small part that moves against it apart (the neighbour's own motion
+    explains it tens of times better). Pairs that fail the gate are passed over and the
+    next pair is tried.
+
+    Parameters
+    ----------
+    reference : numpy.ndarray ``(n, 3)`` the window's first frame.
+    targets : numpy.ndarray ``(m * n, 3)`` its other frames, frame-major.
+    labels : numpy.ndarray ``(n,)`` cluster ids (-1: no face).
+    edges : numpy.ndarray ``(E, 2)``.
+    ratio : float (>= 1)
+    tolerance : float (in units of ``mean_edge``)
+    mean_edge : float (the length unit; 1 in the canonical frame, where the soft test's
+        constants apply)
+    bridges : bool
+    soft_ratio : float (0: off; otherwise >= 1, and only above ``ratio`` does it add merges)
+    gate : float (0 or > 1)
+
+    Returns
+    -------
+    labels : numpy.ndarray ``(n,)``; a merge keeps the largest cluster's id.
+    merges : list of (kept, gone) id pairs, in order.
+    """
+    labels = np.asarray(labels, dtype=np.int64).copy()
+    window = _Window(reference, targets)
+    floor = (tolerance * mean_edge) ** 2  # per vertex and frame
+    merges: List[Tuple[int, int]] = []
+    factors: Dict[Tuple[int, int], float] = {}  # gate factors by cluster ids, until a merge touches them
+    while True:
+        ids, dense = dense_labels(labels)
+        k = len(ids)
+        if k < 2:
+            return labels, merges
+        pairs, centers, _, _ = cluster_adjacency(dense, edges, reference, k)
+        if len(pairs) == 0:
+            return labels, merges
+        size = np.bincount(dense[dense >= 0], minlength=k).astype(np.float64)
+        own, union, parts, worst = window.pair_costs(dense, k, pairs, centers, size)
+        n_union = size[pairs[:, 0]] + size[pairs[:, 1]]
+        ok, within, per_vertex = _static(union, parts, worst, n_union, ratio, floor, window.frames)
+        limit = np.full(len(pairs), gate if gate > 0 else np.inf)
+        if soft_ratio > 0:
+            soft, combined_only = _soft(own, union, parts, n_union, size, pairs, window.frames, soft_ratio,
+                                        mean_edge)
+            soft &= ~ok
+            limit[soft & combined_only] = np.minimum(limit[soft & combined_only], SOFT_COMBINED_GATE)
+            ok |= soft
+        group = None
+        for p in np.flatnonzero(ok)[np.argsort(per_vertex[ok], kind="stable")]:  # least extra cost first
+            a, b = int(pairs[p, 0]), int(pairs[p, 1])
+            if within[p] or np.isinf(limit[p]):
+                group = [a, b]
+                break
+            key = (int(ids[a]), int(ids[b]))
+            if key not in factors:
+                factors[key] = window.side_factor(dense, a, b, own, floor)
+            if factors[key] <= limit[p]:
+                group = [a, b]
+                break
+        if group is None and bridges:
+            group = _bridge(window, dense, k, pairs, centers, size, own, ratio, floor)
+        if group is None:
+            return labels, merges
+        keep = max(group, key=lambda c: (size[c], -c))
+        changed = {int(ids[g]) for g in group}
+        factors = {key: f for key, f in factors.items() if not changed & set(key)}
+        for g in group:
+            if g != keep:
+                labels[labels == ids[g]] = ids[keep]
+                merges.append((int(ids[keep]), int(ids[g])))
+
+
+class _Window:
+    """A window's frames and the per-frame rigid costs of clusters and of their unions."""
+
+    def __init__(self, reference: np.ndarray, targets: np.ndarray):
+        self.reference = reference
+        self.n = reference.shape[0]
+        self.frames = max(1, targets.shape[0] // max(1, self.n))
+        self.targets = [np.ascontiguousarray(targets[f * self.n:(f + 1) * self.n]) for f in range(self.frames)]
+        self._stacked: Optional[np.ndarray] = None
+
+    def _residuals(self, dense, k, pairs, centers):
+        from .. import _core
+
+        return [np.asarray(_core.cluster_pair_distances(self.reference, t, dense, k, pairs, centers,
+                                                        distance="residual", length_unit=1.0, local_frame=True))
+                for t in self.targets]
+
+    def pair_costs(self, dense, k, pairs, centers, size, own=None):
+        """Per pair: the union's cost over the window, the sum of the two clusters' own,
+        and the worst frame's extra cost; also the clusters' own cost in each frame,
+        ``(frames, k)``. One fit gives both costs: the residual of a cluster paired with
+        itself is its own (moments are additive, so the "union" doubles them and fits the
+        same motion). Frame by frame (each frame's motions are fitted on their own, so
+        the window's costs are the sums). ``own`` from an earlier call on the same labels
+        is reused: only the unions are fitted then.
+
+        Returns ``(own, union, parts, worst)``.
+        """
+        n_union = size[pairs[:, 0]] + size[pairs[:, 1]]
+        if own is None:
+            own_pairs = np.repeat(np.arange(k, dtype=np.int64)[:, None], 2, axis=1)
+            fits = self._residuals(dense, k, np.concatenate([own_pairs, pairs]),
+                                   np.concatenate([np.zeros((k, 3)), centers]))
+            own = np.stack([size * msq[:k] for msq in fits])
+            unions = [msq[k:] for msq in fits]
+        else:
+            unions = self._residuals(dense, k, pairs, centers)
+        union = np.zeros(len(pairs))
+        parts = np.zeros(len(pairs))
+        worst = np.zeros(len(pairs))
+        for own_f, msq in zip(own, unions):
+            union_f = n_union * msq
+            parts_f = own_f[pairs[:, 0]] + own_f[pairs[:, 1]]
+            union += union_f
+            parts += parts_f
+            worst = np.maximum(worst, union_f - parts_f)
+        return own, union, parts, worst
+
+    def side_factor(self, dense, a, b, own, floor) -> float:
+        """The gate of merge_static: ``rigidseg.dynamic.sequence.union_fit_factor`` over the
+        window's frames, the sides' own costs from ``own`` (pair_costs' per-frame costs),
+        both raised by ``floor`` per vertex (once over the window)."""
+        if self._stacked is None:  # only a merge the gate decides needs the frames stacked
+            self._stacked = np.stack([self.reference] + self.targets)
+        return union_fit_factor(self._stacked, dense, a, b, float(own[:, a].sum()), float(own[:, b].sum()), floor)
+
+    def group_ratio(self, dense, k, group, size, own) -> float:
+        """One motion for the union of ``group`` against their own motions (``own``, the
+        clusters' per-frame costs from pair_costs), over the window."""
+        merged = np.where(np.isin(dense, group), group[0], dense)
+        together = float(np.sum(size[group]))
+        union = sum(together * float(msq[0]) for msq in self._residuals(
+            merged, k, np.array([[group[0], group[0]]], dtype=np.int64), np.zeros((1, 3))))
+        return union / max(float(own[:, group].sum()), 1e-300)
+
+
+def _static(union, parts, worst, n_union, ratio, floor, frames):
+    """The merge test (see merge_static): passed, passed by the tolerance, and the extra
+    cost per vertex."""
+    extra = union - parts
+    within = (extra <= n_union * frames * floor) & (worst <= n_union * floor * WORST_FRAME_FACTOR ** 2)
+    return (union <= ratio * parts) | within, within, extra / n_union
+
+
+def _soft(own, union, parts, n_union, size, pairs, frames, soft_ratio, mean_edge):
+    """The soft test of merge_static: the pairs it passes, and those of them that
+    qualify by their summed own residual only (``SOFT_COMBINED``)."""
+    level = np.sqrt(own.sum(axis=0) / np.maximum(size * frames, 1.0)) / mean_edge
+    both = np.minimum(level[pairs[:, 0]], level[pairs[:, 1]]) >= SOFT_LEVEL
+    combined = np.sqrt(parts / np.maximum(n_union * frames, 1.0)) / mean_edge >= SOFT_COMBINED
+    small = (union - parts) / n_union <= frames * (SOFT_EXTRA * mean_edge) ** 2
+    passed = (both | combined) & (union <= soft_ratio * parts) & small
+    return passed, passed & ~both
+
+
+def _bridge(window: _Window, dense, k, pairs, centers, size, own, ratio, floor) -> Optional[List[int]]:
+    """The bridged merge of merge_static: clusters (a, c), not adjacent, with a common
+    neighbour b smaller than both, that pass the merge test, the one adding the least
+    cost per vertex, if one motion explains a, b and c within BRIDGE_RATIO. Returns
+    [a, c, b] (dense indices) or None."""
+    bridged, via = _bridged_pairs(pairs, k)
+    if len(bridged):
+        thin = size[via[:, 2]] < np.minimum(size[bridged[:, 0]], size[bridged[:, 1]])
+        bridged, via = bridged[thin], via[thin]
+    if not len(bridged):
+        return None
+    mid = 0.5 * (centers[via[:, 0]] + centers[via[:, 1]])
+    _, union, parts, worst = window.pair_costs(dense, k, bridged, mid, size, own)
+    ok, _, per_vertex = _static(union, parts, worst, size[bridged[:, 0]] + size[bridged[:, 1]], ratio, floor,
+                                window.frames)
+    for q in np.flatnonzero(ok)[np.argsort(per_vertex[ok], kind="stable")]:
+        group = [int(bridged[q, 0]), int(bridged[q, 1]), int(via[q, 2])]
+        if window.group_ratio(dense, k, group, size, own) <= BRIDGE_RATIO:
+            return group
+    return None
+
+
+def _bridged_pairs(pairs: np.ndarray, k: int) -> Tuple[np.ndarray, np.ndarray]:
+    """Clusters a < c that do not touch but share a neighbour b: ``(P, 2)`` pairs, and
+    ``(P, 3)`` rows (index of the pair a-b, index of the pair b-c, b) for the lowest
+    such b."""
+    index = {(int(a), int(b)): i for i, (a, b) in enumerate(pairs)}
+    neighbours: List[List[int]] = [[] for _ in range(k)]
+    for a, b in pairs:
+        neighbours[int(a)].append(int(b))
+        neighbours[int(b)].append(int(a))
+    found = {}
+    for b in range(k):
+        around = sorted(neighbours[b])
+        for i, a in enumerate(around):
+            for c in around[i + 1:]:
+                if (a, c) not in index and (a, c) not in found:
+                    found[(a, c)] = (index[(min(a, b), max(a, b))], index[(min(b, c), max(b, c))], b)
+    keys = sorted(found)
+    return (np.array(keys, dtype=np.int64).reshape(-1, 2),
+            np.array([found[x] for x in keys], dtype=np.int64).reshape(-1, 3))
