@@ -1,0 +1,4 @@
+"""Moved to :mod:`rigidseg.cli.view`; this old path goes in the next release."""
+from ..deprecated import moved
+
+moved(__name__, "rigidseg.cli.view")
