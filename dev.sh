@@ -5,7 +5,7 @@
 #
 #   bash dev.sh demo    set up, then run the built-in example
 #   bash dev.sh test    set up (with chromium for the viewer test), then run every test
-#                       (C++ under ctest, Python with pytest)
+#                       (C++ under ctest, the import layers with lint-imports, Python with pytest)
 #   bash dev.sh build   set up only
 #   bash dev.sh blender set up, then Blender as a module (bpy, with rigidseg) in .venv-blender
 #                       (Alembic/FBX input, Alembic output, the add-on's test); `test` does it too
@@ -136,6 +136,8 @@ run_cpp_tests() {
 }
 
 run_python_tests() {
+  say "import layers (lint-imports, .importlinter)"
+  "$VENV/bin/lint-imports" --no-cache
   say "Python tests (pytest, against the installed package, from outside the source tree)"
   local scratch
   scratch="$(mktemp -d)"
