@@ -1,1 +1,1 @@
-"""One module per ``rigidseg`` subcommand."""
+"""Moved to :mod:`rigidseg.cli` (one module per subcommand); these old paths go in the next release."""

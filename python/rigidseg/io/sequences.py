@@ -1,4 +1,5 @@
-"""Reading mesh sequences: folders or globs of mesh files, or arrays in memory.
+"""Mesh sequences (folders or globs of mesh files, arrays in memory, frame selections),
+single mesh files, and the checks every reader applies.
 
 Frames are read lazily: a sequence object holds file names, and
 :meth:`MeshSequence.iter_frames` reads ahead in a background thread (the C++ reader
@@ -7,7 +8,6 @@ current window are in memory.
 """
 from __future__ import annotations
 
-import glob as _glob
 import os
 import re
 import zipfile
@@ -18,8 +18,8 @@ from typing import Iterator, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
-from .errors import InputError
-from .params import parse_frames
+from ..errors import InputError
+from ..params import parse_frames
 
 MESH_EXTENSIONS = (".obj", ".ply", ".off", ".stl", ".om")
 
@@ -101,7 +101,7 @@ def read_mesh(path: Union[str, Path]) -> Mesh:
     vertices : (V, 3) float64
     faces : (F, 3) int64
     """
-    from . import _core
+    from .. import _core
 
     path = str(path)
     if not os.path.exists(path):
@@ -239,7 +239,7 @@ class MeshSequence:
         picked = list(range(len(self)))[sl]
         if not picked:
             raise InputError(f"frames {frames!r} selects no frame of the {len(self)} in {self.source}")
-        return _Subsequence(self, picked)
+        return Subsequence(self, picked)
 
 
 class FileSequence(MeshSequence):
@@ -283,7 +283,9 @@ class ArraySequence(MeshSequence):
         return check_mesh(v, f, self.describe(index))
 
 
-class _Subsequence(MeshSequence):
+class Subsequence(MeshSequence):
+    """The frames ``indices`` of ``parent``, in that order."""
+
     def __init__(self, parent: MeshSequence, indices: List[int]):
         self.parent = parent
         self.indices = indices
@@ -295,83 +297,3 @@ class _Subsequence(MeshSequence):
 
     def describe(self, index: int) -> str:
         return self.parent.describe(self.indices[index])
-
-
-def load_sequence(
-    source: Union[str, Path, np.ndarray, Sequence[Mesh], MeshSequence],
-    faces: Optional[np.ndarray] = None,
-    frames: Optional[Union[str, slice]] = None,
-) -> MeshSequence:
-    """Open a mesh sequence without reading its frames.
-
-    Parameters
-    ----------
-    source : str, Path, ndarray or list of (vertices, faces)
-        A folder of mesh files (OBJ/PLY/OFF/STL/OM, natural order of names), a glob
-        pattern such as ``"capture/*.ply"``, a ``(frames, V, 3)`` array (with ``faces``),
-        or a list of ``(vertices, faces)`` pairs.
-    faces : (F, 3) int array, optional
-        Faces shared by every frame of an array ``source``.
-    frames : str or slice, optional
-        ``START:STOP:STEP`` selection.
-
-    Returns
-    -------
-    MeshSequence
-
-    Examples
-    --------
-    >>> import numpy as np, rigidseg
-    >>> V = np.random.default_rng(0).random((3, 4, 3))
-    >>> seq = rigidseg.load_sequence(V, faces=np.array([[0, 1, 2], [0, 2, 3]]))
-    >>> len(seq), seq.keys[0]
-    (3, 'frame_00000')
-    """
-    from .readers import dispatch  # .npz/.npy/.pc2/.mdd/.gltf/.glb files, trimesh/Open3D meshes
-
-    source = dispatch(source, faces=faces)
-    if isinstance(source, MeshSequence):
-        return source.select(frames)
-    if isinstance(source, (str, Path)):
-        seq = _open_path(str(source))
-    elif isinstance(source, np.ndarray):
-        if source.ndim != 3 or source.shape[2] != 3:
-            raise InputError(f"vertices should have shape (frames, V, 3), shape is {source.shape}")
-        if faces is None:
-            raise InputError("a (frames, V, 3) vertex array needs faces=(F, 3)")
-        if source.shape[0] == 0:
-            raise InputError("the vertex array has no frames")
-        seq = ArraySequence([(source[i], faces) for i in range(source.shape[0])])
-    elif isinstance(source, (list, tuple)):
-        if not source:
-            raise InputError("the list of frames is empty")
-        pairs = []
-        for i, item in enumerate(source):
-            if not (isinstance(item, (list, tuple)) and len(item) == 2):
-                raise InputError(f"frame {i}: expected a (vertices, faces) pair")
-            pairs.append((item[0], item[1]))
-        seq = ArraySequence(pairs)
-    else:
-        raise InputError(f"cannot read a mesh sequence from {type(source).__name__}")
-    return seq.select(frames)
-
-
-def _open_path(text: str) -> MeshSequence:
-    if any(ch in text for ch in "*?["):
-        paths = [Path(p) for p in _glob.glob(text) if p.lower().endswith(MESH_EXTENSIONS)]
-        if not paths:
-            raise InputError(f"{text}: the pattern matches no mesh file ({', '.join(MESH_EXTENSIONS)})")
-    else:
-        path = Path(text)
-        if not path.exists():
-            raise InputError(f"{text}: no such file or folder")
-        if path.is_file():
-            if path.name.lower().endswith(MESH_EXTENSIONS):
-                raise InputError(f"{text}: one mesh file is one frame; give the folder of frames (or a glob pattern)")
-            ext = path.suffix.lower() or "(no extension)"
-            raise InputError(f"{text}: unsupported format {ext}; rigidseg reads: {READABLE}")
-        paths = [p for p in path.iterdir() if p.is_file() and p.name.lower().endswith(MESH_EXTENSIONS)]
-        if not paths:
-            raise InputError(f"{text}: the folder holds no mesh file ({', '.join(MESH_EXTENSIONS)})")
-    paths.sort(key=lambda p: natural_key(p.name))
-    return FileSequence(paths, source=os.path.abspath(text) if not any(c in text for c in "*?[") else text)

@@ -1,16 +1,16 @@
 """The frame loop for unconstrained mesh sequences (paper Sections 4-5).
 
 This is ``unconstrained_method = "transfer"``, the paper's loop; the default, ``"track"``
-(:mod:`rigidseg.tracked`), reuses its pair source, frame store and :func:`carry_labels`.
+(:mod:`rigidseg.unconstrained.tracked`), reuses its pair source, frame store and :func:`carry_labels`.
 Every frame k has its own vertices and connectivity. Per frame:
 
 1. its own :class:`_core.MeshTopology` (edges, one-rings);
 2. the positions of frame k's vertices in frames k+1 .. k+w-1, by chaining the
    registrations of the pairs k -> k+1, ..., k+w-2 -> k+w-1
-   (:func:`rigidseg.matching.window_positions`, whose displacement interpolation
+   (:func:`rigidseg.unconstrained.matching.window_positions`, whose displacement interpolation
    reproduces rigid motions exactly);
 3. motion distances on frame k's edges, then the same segmentation step as dynamic meshes
-   (:func:`rigidseg.pipeline.segment_step`: merge in time-varying mode, refine, boundary);
+   (:func:`rigidseg.dynamic.loop.segment_step`: merge in time-varying mode, refine, boundary);
 4. each cluster's rigid motion towards frame k+1 (from the registered positions F'_k);
 5. the labels carried to frame k+1 by :func:`carry_labels` (paper 5.3: forward map, then
    the backward map for the vertices still unlabelled; a cluster landing on two connected
@@ -48,11 +48,11 @@ with the registration error of every pair it chains.
 
 Matching comes from one of:
 
-* the patch registration of :mod:`rigidseg.matching`, run ahead of the loop in a
+* the patch registration of :mod:`rigidseg.unconstrained.matching`, run ahead of the loop in a
   :class:`concurrent.futures.Executor` (a local thread pool by default; a Dask
   ``client.get_executor()`` works);
 * ``matches``: a ``matches.npz`` (or its folder) as written by ``rigidseg match``, or a
-  list of :class:`rigidseg.matching.PairMatch`, read pair by pair;
+  list of :class:`rigidseg.unconstrained.matching.PairMatch`, read pair by pair;
 * ``displacements``: an ``.npz`` with ``disp_k`` (or a list of arrays), external motion
   (scene flow): F'_k = F_k + disp_k, maps by nearest vertices.
 
@@ -75,19 +75,23 @@ from typing import Callable, Dict, Iterator, List, Optional, Sequence, Tuple, Un
 
 import numpy as np
 
-from . import _core
-from .canonical import Similarity, moment_diagonal, vertex_masses
-from .clustering import ClusterState, dense_labels
-from .errors import InputError
-from .io import MeshSequence, check_mesh
+from .. import _core
+from .._core import __version__
+from ..canonical import Similarity, moment_diagonal, vertex_masses
+from ..dynamic.clustering import ClusterState, dense_labels
+from ..dynamic.loop import frame_context, resolve_length_unit, segment_step
+from ..dynamic.motions import frame_motion
+from ..errors import InputError
+from ..io import MeshSequence, check_mesh
+from ..params import Params
+from ..progress import Timer
+from ..segmentation import FrameMotion, Segmentation
+from ..spill import TempSpill
 from .matching import (MATCHES_FILE, MatchOptions, PairMatch, iter_matches, matches_from_displacements,
                        window_positions)
-from .params import Params
-from .segmentation import FrameMotion, Segmentation
-from .pipeline import frame_motion
-from .spill import TempSpill
 
-__all__ = ["segment_unconstrained", "carry_labels", "chain_global_transforms"]
+__all__ = ["segment_transfer", "carry_labels", "chain_global_transforms", "FrameStore", "PairSource", "fetch_pairs",
+           "min_vertices"]
 
 MatchesLike = Union[str, Path, Sequence[PairMatch], None]
 DisplacementsLike = Union[str, Path, Sequence[np.ndarray], None]
@@ -103,7 +107,7 @@ class _Frame:
     on_edge: Optional[np.ndarray] = None
 
 
-class _FrameStore:
+class FrameStore:
     """Frames read on demand and kept until dropped (memory: the window plus the
     registrations running ahead). ``read``/``__len__`` let :func:`iter_matches` share it."""
 
@@ -185,10 +189,10 @@ def _check_pair(m: PairMatch, k: int, n_k: int, n_next: int, where: str) -> Pair
     return PairMatch(reg, fwd, bwd, m.source, m.seconds, m.used_prediction)
 
 
-class _PairSource:
+class PairSource:
     """Pair matches k -> k+1, requested in increasing k, checked against the frames."""
 
-    def __init__(self, store: _FrameStore, matches: MatchesLike, displacements: DisplacementsLike,
+    def __init__(self, store: FrameStore, matches: MatchesLike, displacements: DisplacementsLike,
                  executor: Optional[Executor], options: Optional[MatchOptions], ahead: int,
                  similarity: Optional[Similarity] = None):
         self.store = store
@@ -269,7 +273,7 @@ class _PairSource:
             if d.shape != v.shape:
                 raise InputError(f"{self.where}: disp_{k} should have shape {v.shape} (frame {k}'s vertices), "
                                  f"shape is {d.shape}")
-            # reuses the conversion of rigidseg.matching on this one pair
+            # reuses the conversion of rigidseg.unconstrained.matching on this one pair
             return matches_from_displacements([store.read(k), store.read(k + 1)], [d])[0]
         return get
 
@@ -424,60 +428,25 @@ def carry_labels(state: ClusterState, scatter: np.ndarray, gather: np.ndarray, e
         [l for ls in splits.values() for l in ls]), "absorbed": int(r["absorbed"]), "rejoined": rejoined}
 
 
-def _min_vertices(params: Params, on_edge: np.ndarray) -> int:
+def min_vertices(params: Params, on_edge: np.ndarray) -> int:
     """The minimum cluster size in vertices of a frame whose usable vertices are ``on_edge``."""
     return max(1, int(np.ceil(params.min_cluster_size * int(np.count_nonzero(on_edge)))))
 
 
 # --------------------------------------------------------------------------- the loop
-def segment_unconstrained(seq: MeshSequence, params: Params, progress=None, *, matches: MatchesLike = None,
-                          displacements: DisplacementsLike = None, executor: Optional[Executor] = None,
-                          match_options: Optional[MatchOptions] = None, ahead: Optional[int] = None,
-                          similarity: Optional[Similarity] = None) -> Segmentation:
-    """Segment an unconstrained mesh sequence (each frame its own connectivity).
-
-    Parameters
-    ----------
-    seq : MeshSequence
-    params : Params
-    progress : callable(done, total), optional
-        Called after each frame of the forward pass.
-    matches : path or list of PairMatch, optional
-        Precomputed matches (``rigidseg match`` output or the user's own): no registration.
-    displacements : path or list of (V_k, 3) arrays, optional
-        External per-vertex displacements of frame k towards k+1: no registration.
-    executor : concurrent.futures.Executor, optional
-        Runs the registrations (default: a local thread pool of ``os.cpu_count()`` workers,
-        one OpenMP thread each); e.g. a Dask ``client.get_executor()``.
-    match_options : MatchOptions, optional
-        Registration options.
-    ahead : int, optional
-        Registrations kept submitted beyond the ones the current window needs
-        (default: the CPU count).
-    similarity : Similarity, optional
-        Maps input units to the frames' (canonical) units: ``matches`` and
-        ``displacements`` are given in input units.
-
-    Returns
-    -------
-    Segmentation
-        ``sequence="unconstrained"``; ``labels[k]`` has frame k's vertex count.
-    """
-    from . import __version__
-    from .pipeline import Timer, frame_context, resolve_length_unit, segment_step
-
-    if params.unconstrained_method == "track":
-        from .tracked import segment_tracked
-
-        return segment_tracked(seq, params, progress, matches=matches, displacements=displacements,
-                               executor=executor, match_options=match_options, ahead=ahead,
-                               similarity=similarity)
+def segment_transfer(seq: MeshSequence, params: Params, progress=None, *, matches: MatchesLike = None,
+                     displacements: DisplacementsLike = None, executor: Optional[Executor] = None,
+                     match_options: Optional[MatchOptions] = None, ahead: Optional[int] = None,
+                     similarity: Optional[Similarity] = None) -> Segmentation:
+    """The paper's method (``unconstrained_method="transfer"``): each frame segmented with
+    its own window, its labels carried to the next frame through the vertex maps.
+    Parameters and result are those of :func:`rigidseg.unconstrained.segment.segment_unconstrained`."""
     timer = Timer()
     N, w = len(seq), params.window
     is_global = params.mode == "global"
     # registration noise compresses the spectrum: the splits use their own threshold
     loop = params.resolve("transfer")
-    store = _FrameStore(seq, timer, params.fit_rings)
+    store = FrameStore(seq, timer, params.fit_rings)
 
     first = store.topology(0)
     V0 = first.vertices
@@ -493,7 +462,7 @@ def segment_unconstrained(seq: MeshSequence, params: Params, progress=None, *, m
     # iter_matches keeps `ahead` pairs submitted from the one the window waits for: the
     # window's last pair plus `workers` more run while this thread segments.
     pairs_ahead = (ahead if ahead is not None else workers) + 1
-    source = _PairSource(store, matches, displacements, executor, match_options, pairs_ahead, similarity)
+    source = PairSource(store, matches, displacements, executor, match_options, pairs_ahead, similarity)
     spill = _PairSpill() if is_global else None
     pairs: Dict[int, PairMatch] = {}
     labels_out: List[np.ndarray] = []
@@ -503,7 +472,7 @@ def segment_unconstrained(seq: MeshSequence, params: Params, progress=None, *, m
         for k in range(N):
             last = min(k + w - 1, N - 1)  # the window is frames k .. last
             if fetched < last:
-                _fetch_pairs(source, pairs, fetched, last, timer)
+                fetch_pairs(source, pairs, fetched, last, timer)
                 fetched = last
             fr = store.topology(k)
             if last > k:
@@ -530,7 +499,7 @@ def segment_unconstrained(seq: MeshSequence, params: Params, progress=None, *, m
                 after = pairs.get(k + 1)
                 with timer("transfer"):
                     carry_labels(state, m.forward, m.backward, nxt.edges, nxt.on_edge,
-                                 _min_vertices(params, nxt.on_edge), k + 1, seq.keys[k + 1],
+                                 min_vertices(params, nxt.on_edge), k + 1, seq.keys[k + 1],
                                  motion=None if after is None else (nxt.vertices, after.registered))
                 if spill is not None:
                     with timer("spill"):
@@ -581,7 +550,7 @@ def chain_global_transforms(motions: List[FrameMotion]) -> Tuple[np.ndarray, np.
     return ids, out
 
 
-def _fetch_pairs(source: _PairSource, pairs: Dict[int, PairMatch], start: int, stop: int, timer) -> None:
+def fetch_pairs(source: PairSource, pairs: Dict[int, PairMatch], start: int, stop: int, timer) -> None:
     """Pairs start .. stop-1 into ``pairs``; the wall time blocked on them is ``match_wait``
     (frames read meanwhile are counted under ``read``/``topology``, not twice)."""
     import time
@@ -594,7 +563,7 @@ def _fetch_pairs(source: _PairSource, pairs: Dict[int, PairMatch], start: int, s
     timer.seconds["match_wait"] = timer.seconds.get("match_wait", 0.0) + time.perf_counter() - t0 - inner
 
 
-def _map_back(seq: MeshSequence, store: _FrameStore, spill: _PairSpill, state: ClusterState, params: Params,
+def _map_back(seq: MeshSequence, store: FrameStore, spill: _PairSpill, state: ClusterState, params: Params,
               N: int, timer) -> Tuple[List[np.ndarray], List[FrameMotion]]:
     """Global mode: the last frame's labels mapped back to frames N-2 .. 0 (paper 5.4)."""
     labels: List[Optional[np.ndarray]] = [None] * N
@@ -605,7 +574,7 @@ def _map_back(seq: MeshSequence, store: _FrameStore, spill: _PairSpill, state: C
         fr = store.topology(k)
         m = spill.read(k)
         carry_labels(state, m.backward, m.forward, fr.edges, fr.on_edge,
-                     _min_vertices(params, fr.on_edge), k, seq.keys[k],
+                     min_vertices(params, fr.on_edge), k, seq.keys[k],
                      motion=(fr.vertices, m.registered))
         labels[k] = state.labels.astype(np.int32)
         motions[k] = frame_motion(fr.vertices, m.registered, state.labels)

@@ -1,4 +1,4 @@
-"""The ``rigidseg`` command line. Each subcommand lives in ``rigidseg/commands/<name>.py``
+"""The ``rigidseg`` command line. Each subcommand lives in ``rigidseg/cli/<name>.py``
 and exposes ``add_parser(subparsers)`` and ``run(args) -> int``."""
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import importlib
 import sys
 from typing import List, Optional
 
-from .errors import InputError
+from ..errors import InputError
 
 # Subcommand modules, in the order `rigidseg --help` lists them.
 COMMANDS = ["segment", "demo", "animate", "evaluate", "view", "render", "export", "match", "remesh", "batch",
@@ -24,7 +24,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from . import __version__
+    from .._core import __version__
 
     parser = _Parser(
         prog="rigidseg",
@@ -34,7 +34,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"rigidseg {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMANDS:
-        module = importlib.import_module(f".commands.{name.replace('-', '_')}", __package__)
+        module = importlib.import_module(f".{name.replace('-', '_')}", __name__)
         module.add_parser(sub)
     return parser
 
@@ -54,6 +54,3 @@ def main(argv: Optional[List[str]] = None) -> int:
         print("rigidseg: interrupted; no result was written", file=sys.stderr)
         return 130
 
-
-if __name__ == "__main__":
-    sys.exit(main())
