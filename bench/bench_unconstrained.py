@@ -139,7 +139,7 @@ def run_ceiling(method, frs, V, F, mode):
       chaining of displacements along the sequence and the transfer;
     * ``true-traj``: frame 0's re-meshed vertices with their true positions in every frame
       segmented as a dynamic mesh with the parameters the ``track`` method gives its
-      tracked points (``rigidseg.unconstrained.tracked.tracked_params``), each frame's vertex then
+      tracked points (``Params.resolve("tracked")``), each frame's vertex then
       labelled from the nearest of those points: perfect tracking; what is left is the
       re-meshed geometry itself and those parameters;
     * ``remeshed-dynamic``: the same trajectories segmented with the dynamic meshes' own
@@ -162,12 +162,11 @@ def run_ceiling(method, frs, V, F, mode):
         labels = seg.labels
     else:
         from rigidseg.params import Params
-        from rigidseg.unconstrained.tracked import tracked_params
 
         tracks = np.stack([remesh.true_positions(frs[0], V[k], F) for k in range(len(frs))])
         inner = Params(mode=mode, **PARAMS)
         if method == "true-traj":
-            inner = tracked_params(inner)  # as the track method runs it
+            inner = inner.resolve("tracked")  # as the track method runs it
         seg = rigidseg.segment(tracks, faces=frs[0].faces, params=inner)
         labels = [np.asarray(seg.labels[k])[cKDTree(tracks[k]).query(fr.vertices)[1]] for k, fr in enumerate(frs)]
     seconds = time.perf_counter() - t0

@@ -16,7 +16,8 @@ OPTIONAL = {"rigidseg.blender.bake": "runs inside Blender (bpy)", "rigidseg.blen
 def _modules():
     names = ["rigidseg"]
     for info in pkgutil.walk_packages(rigidseg.__path__, "rigidseg."):
-        names.append(info.name)
+        if not info.name.endswith(".__main__"):  # runs the command line when imported
+            names.append(info.name)
     return sorted(names)
 
 

@@ -132,9 +132,9 @@ def test_no_room_for_the_tracked_positions_is_a_one_line_error(monkeypatch, tmp_
     import os
 
     import rigidseg
-    from rigidseg import remesh
+    from rigidseg.datasets import remesh
     from rigidseg.errors import InputError
-    from rigidseg.synthetic import articulated_figure
+    from rigidseg.datasets.synthetic import articulated_figure
 
     def full(fd, offset, length):
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
