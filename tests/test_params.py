@@ -238,3 +238,22 @@ def test_segment_registers_with_the_match_fields(monkeypatch):
         with pytest.raises(Seen):
             rigidseg.segment(frames, sequence="unconstrained", window=2, **kwargs)
         assert seen[-1] == want
+
+
+def test_summary_records_the_resolved_values_beside_the_given_ones():
+    from rigidseg.datasets import remesh
+    from rigidseg.datasets.synthetic import articulated_figure
+
+    fig = articulated_figure(num_vertices=300, num_frames=4, seed=1)
+    dynamic = rigidseg.segment(fig.vertices, faces=fig.faces, mode="global", window=3).summary()
+    assert dynamic["params"]["window_merge_soft_ratio"] is None and dynamic["params"]["recheck_frames"] is None
+    assert dynamic["resolved_params"] == Params(mode="global", window=3).resolve("dynamic").to_dict()
+    assert dynamic["resolved_params"]["window_merge_soft_ratio"] == AUTO["dynamic"]["window_merge_soft_ratio"]
+    frames = [remesh.retriangulate(v, fig.faces, 280 + 20 * k, seed=k) for k, v in enumerate(fig.vertices)]
+    for method in ("track", "transfer"):
+        seg = rigidseg.segment([(f.vertices, f.faces) for f in frames], mode="global", window=3,
+                               unconstrained_method=method)
+        resolved = seg.summary()["resolved_params"]
+        kind = "tracked" if method == "track" else "transfer"
+        assert resolved["recheck_frames"] == AUTO[kind]["recheck_frames"]
+        assert resolved["sequence"] == "auto"  # as given: the stages' own value is internal

@@ -252,6 +252,7 @@ class Segmentation:
             "num_clusters": [int(c) for c in self.num_clusters],
             "events": self.events,
             "params": self.params.to_dict(),
+            "resolved_params": self.resolved_params().to_dict(),
             "timings": {k: round(float(v), 6) for k, v in self.timings.items()},
             "version": self.version,
             "input_options": dict(self.input_options),
@@ -271,6 +272,16 @@ class Segmentation:
                           "array, 'global/labels', for every frame",
             },
         }
+
+    def resolved_params(self) -> Params:
+        """The values the stages ran with: :attr:`params` with every value that depends on
+        the kind of input decided (:meth:`Params.resolve`; recorded in summary.json as
+        ``resolved_params``, beside the parameters as given, which re-runs read)."""
+        if self.sequence == "dynamic":
+            kind = "dynamic"
+        else:
+            kind = "tracked" if self.params.unconstrained_method == "track" else "transfer"
+        return self.params.resolve(kind).replace(sequence=self.params.sequence)
 
     def _global_labels(self) -> Optional[np.ndarray]:
         """The one labelling of every frame, for a global result whose frames share it."""
