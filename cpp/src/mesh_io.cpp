@@ -187,6 +187,17 @@ class Reader {
   [[noreturn]] void fail(const std::string& location, const std::string& reason) const {
     throw MeshReadError(name_, location, reason);
   }
+  // The float64 at p (p is advanced past it); anything else is an error naming the token as `what`.
+  double number(const char*& p, const char* e, const std::string& location, const char* what) const {
+    const char* t = p;
+    double value = 0;
+    const Parsed r = parse_double(p, e, value);
+    if (r != Parsed::ok) {
+      fail(location, std::string(what) + " " + quote(std::string_view(t, static_cast<size_t>(token_end(t, e) - t))) +
+                         (r == Parsed::not_number ? " is not a number" : " is not a finite float64 number"));
+    }
+    return value;
+  }
   // kind names what MaxIndex::where counts: "line", or a binary PLY's element name
   void check_range(const MaxIndex& m, Index num_vertices, const char* base, const std::string& kind) const {
     if (m.index >= num_vertices) {
@@ -237,16 +248,7 @@ class ObjReader : Reader {
             fail(line_at(lines.number()), "a vertex needs 3 coordinates, this one has " + std::to_string(c) +
                                               ": " + quote(line));
           }
-          const char* t = p;
-          double value = 0;
-          const Parsed r = parse_double(p, e, value);
-          if (r != Parsed::ok) {
-            const std::string_view token(t, static_cast<size_t>(token_end(t, e) - t));
-            fail(line_at(lines.number()),
-                 "coordinate " + quote(token) +
-                     (r == Parsed::not_number ? " is not a number" : " is not a finite float64 number"));
-          }
-          b.xyz.push_back(value);
+          b.xyz.push_back(number(p, e, line_at(lines.number()), "coordinate"));
         }
       } else if (key == "f") {
         ids.clear();
@@ -374,16 +376,7 @@ class OffReader : Reader {
         if (p == e) {
           fail(line_at(lines.number()), "vertex " + std::to_string(i) + " needs 3 coordinates: " + quote(line));
         }
-        const char* t = p;
-        double value = 0;
-        const Parsed r = parse_double(p, e, value);
-        if (r != Parsed::ok) {
-          const std::string_view token(t, static_cast<size_t>(token_end(t, e) - t));
-          fail(line_at(lines.number()),
-               "coordinate " + quote(token) +
-                   (r == Parsed::not_number ? " is not a number" : " is not a finite float64 number"));
-        }
-        b.xyz.push_back(value);
+        b.xyz.push_back(number(p, e, line_at(lines.number()), "coordinate"));
       }
     }
     std::vector<Index> ids;
@@ -803,12 +796,7 @@ class PlyReader : Reader {
               }
               p = te;
             } else {
-              double v = 0;
-              const Parsed r = parse_double(p, e, v);
-              if (r != Parsed::ok) {
-                fail(where(), "value " + quote(std::string_view(t, te - t)) +
-                                  (r == Parsed::not_number ? " is not a number" : " is not a finite float64 number"));
-              }
+              const double v = number(p, e, where(), "value");
               if (is_vertex && !prop.list)
                 for (int c = 0; c < 3; ++c)
                   if (xyz_[c] == static_cast<int>(j)) coords_[c] = v;

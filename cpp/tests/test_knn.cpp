@@ -13,17 +13,12 @@
 #endif
 
 #include "rigidseg/knn.hpp"
+#include "test_points.hpp"
 
 using namespace rigidseg;
 
 namespace {
-RowMatrixX3d random_points(Index n, unsigned seed, double half_width = 1.0) {
-  std::mt19937 rng(seed);
-  std::uniform_real_distribution<double> u(-half_width, half_width);
-  RowMatrixX3d p(n, 3);
-  for (Index i = 0; i < n; ++i) p.row(i) << u(rng), u(rng), u(rng);
-  return p;
-}
+using test::random_points;
 
 /// Squared distances from @p q to every point, and the point indices sorted by them.
 struct Brute {

@@ -12,17 +12,12 @@
 #include "rigidseg/register.hpp"
 #include "rigidseg/surface_fit.hpp"
 #include "rigidseg/transfer.hpp"
+#include "test_points.hpp"
 
 using namespace rigidseg;
 
 namespace {
-RowMatrixX3d random_points(int n, unsigned seed) {
-  std::mt19937 rng(seed);
-  std::uniform_real_distribution<double> u(-1.0, 1.0);
-  RowMatrixX3d p(n, 3);
-  for (int i = 0; i < n; ++i) p.row(i) << u(rng), u(rng), u(rng);
-  return p;
-}
+using test::random_points;
 
 /// UV sphere of radius r around c, with nu x nv vertices plus two poles.
 void sphere(int nu, int nv, double r, const Eigen::Vector3d& c, double phase, RowMatrixX3d& V, RowMatrixX3i& F) {

@@ -4,20 +4,8 @@
 concatenated into one mesh in world space, at every time code from the stage's start to
 its end (or at ``fps`` frames per second). Skinned meshes are evaluated through UsdSkel
 first (``UsdSkel.BakeSkinning`` into the session layer; the file is not changed).
-Polygons are fanned into triangles; coordinates, axes and units are the file's.
-
-Examples
---------
->>> import os, tempfile, rigidseg
->>> from rigidseg.datasets.synthetic import two_boxes
->>> from rigidseg.export.usd import write_usd
->>> from rigidseg.io.usd import read_usd
->>> V, F, _ = two_boxes(num_frames=6)
->>> seq = rigidseg.load_sequence(V, faces=F)
->>> path = write_usd(rigidseg.segment(seq, mode="global"), seq, os.path.join(tempfile.mkdtemp(), "boxes.usda"))
->>> back = read_usd(path)
->>> len(back), back.read(5)[0].shape == V[5].shape
-(6, True)
+Polygons are fanned into triangles; coordinates, axes and units are the file's. The
+example of :mod:`rigidseg.export.usd` writes a file and reads it back.
 """
 from __future__ import annotations
 

@@ -66,6 +66,7 @@ from typing import Dict, Iterator, List, Optional, Sequence, Tuple, Union
 import numpy as np
 
 from ..errors import InputError
+from ..params import Params
 from .registration_chain import PredictedChain, constant_velocity, split_levels
 
 __all__ = [
@@ -114,16 +115,17 @@ class MatchOptions:
         ``"none"``: independent pairs (the paper's), run in parallel.
     """
 
-    patch_radii: Tuple[float, ...] = (0.0, 0.2, 0.1, 0.05, 0.025)
-    iterations_per_level: int = 4
-    rigidity_weight: float = 0.3
-    robust_rigidity: float = 0.0
-    point_to_point_weight: float = 0.1
-    target_to_source_weight: float = 0.5
-    max_normal_angle_deg: float = 60.0
-    max_distance_factor: float = 1.0
+    # the defaults are Params' match_* fields: one place decides them
+    patch_radii: Tuple[float, ...] = Params.match_patch_radii
+    iterations_per_level: int = Params.match_iterations_per_level
+    rigidity_weight: float = Params.match_rigidity_weight
+    robust_rigidity: float = Params.match_robust_rigidity
+    point_to_point_weight: float = Params.match_point_to_point_weight
+    target_to_source_weight: float = Params.match_target_to_source_weight
+    max_normal_angle_deg: float = Params.match_max_normal_angle_deg
+    max_distance_factor: float = Params.match_max_distance_factor
     threads: int = 0
-    prediction: str = "velocity"
+    prediction: str = Params.match_prediction
 
     def validate(self) -> "MatchOptions":
         if self.prediction not in PREDICTIONS:
