@@ -1,4 +1,4 @@
-"""Segmentation quality on every shared dataset, rigidseg against baselines (issue 3).
+"""Segmentation quality on every shared dataset, rigidseg against baselines.
 
 Datasets: horse-gallop and pdance (dynamic meshes, no ground truth: ERMS only) and the smooth
 animations made from each skinned character (``rigidseg.datasets.skinning``), with the
@@ -38,7 +38,7 @@ HERE = pathlib.Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 from bench_common import machine_info, write_json  # noqa: E402
 
-# (character, pose folder): the sequences whose oracle numbers the issue quotes
+# (character, pose folder): the default pose set of each character
 SKINNED = [("cylinder", "poses-1"), ("cheburashka", "poses-2"), ("wolf", "poses-1")]
 
 # rigidseg.dynamic.boundary options of the 'rigidseg+refine' rows
@@ -167,11 +167,13 @@ def bench_dataset(name, variant, vertices, faces, gt, params, baselines, log, re
 
     rows = []
     k_global = None
+    peer_ks = []  # the baselines run at every K a global rigidseg row has: ratios at equal K
     for mode in ("global", "time-varying"):
         labels, seconds, events = run_rigidseg(vertices, faces, mode, params)
         if mode == "global":
             k_global = int(np.unique(labels[0]).size)
             global_labels = labels[0]
+            peer_ks.append(k_global)
         measures = _measure(vertices, labels, mode, gt)
         if mode == "time-varying":
             measures["events_per_frame"] = events
@@ -190,28 +192,28 @@ def bench_dataset(name, variant, vertices, faces, gt, params, baselines, log, re
             rows.append(_row(name, variant, mode, "rigidseg+refine", k, seconds + extra,
                              _measure(vertices, refined, mode, gt)))
             log(rows[-1])
-            if mode == "global":
-                k_global = k
+            if mode == "global" and k not in peer_ks:
+                peer_ks.append(k)
     if baselines:
-        for method, fn in (("dem-bones-rigid", dem_bones_labels), ("kmeans-traj", None)):
-            # baselines at the K of the last global rigidseg row (refined when --refine)
-            t0 = time.perf_counter()
-            try:
-                if fn is None:
-                    labels = kmeans_trajectories(vertices, k_global)
+        for k_peer in peer_ks:
+            for method, fn in (("dem-bones-rigid", dem_bones_labels), ("kmeans-traj", None)):
+                t0 = time.perf_counter()
+                try:
+                    if fn is None:
+                        labels = kmeans_trajectories(vertices, k_peer)
+                    else:
+                        labels = fn(vertices, faces, k_peer)
+                except ImportError as exc:
+                    print(f"  {method}: skipped ({exc})", file=sys.stderr)
+                    continue
+                seconds = time.perf_counter() - t0
+                if gt is None:
+                    meas = _erms_only(vertices, labels)
                 else:
-                    labels = fn(vertices, faces, k_global)
-            except ImportError as exc:
-                print(f"  {method}: skipped ({exc})", file=sys.stderr)
-                continue
-            seconds = time.perf_counter() - t0
-            if gt is None:
-                meas = _erms_only(vertices, labels)
-            else:
-                meas = score(labels, "global", gt.global_labels, gt.tv_labels, vertices=vertices,
-                             oracle_global=gt.oracle_global)
-            rows.append(_row(name, variant, "global", method, k_global, seconds, meas))
-            log(rows[-1])
+                    meas = score(labels, "global", gt.global_labels, gt.tv_labels, vertices=vertices,
+                                 oracle_global=gt.oracle_global)
+                rows.append(_row(name, variant, "global", method, k_peer, seconds, meas))
+                log(rows[-1])
     return rows
 
 
@@ -251,8 +253,8 @@ def main(argv=None) -> int:
     ap.add_argument("--no-baselines", action="store_true", help="skip Dem Bones and k-means")
     ap.add_argument("--no-rigid", action="store_true", help="skip the rigid-weight variants")
     ap.add_argument("--all-poses", action="store_true",
-                    help="also every other poses-K folder of the characters (held out: not the ones the "
-                         "issue's oracle numbers are quoted for)")
+                    help="also every other poses-K folder of the characters (held out: not the "
+                         "default pose set of each character)")
     ap.add_argument("--params", default="{}", help="JSON object of Params overrides")
     ap.add_argument("--refine", default=json.dumps(DEFAULT_REFINE),
                     help="JSON options of rigidseg.dynamic.boundary.refine_labels for the "
@@ -300,7 +302,8 @@ def main(argv=None) -> int:
     print(format_rows(rows))
     for capture in ("horse-gallop", "pdance"):
         mine = [r for r in rows if r["dataset"] == capture and r["method"] == "rigidseg" and r["mode"] == "global"]
-        peer = [r for r in rows if r["dataset"] == capture and r["method"] == "dem-bones-rigid"]
+        peer = [r for r in rows if r["dataset"] == capture and r["method"] == "dem-bones-rigid"
+                and mine and r["K"] == mine[0]["K"]]
         if mine and peer:
             print(f"{capture}: ERMS {mine[0]['erms']:.2f} at K {mine[0]['K']} = "
                   f"{mine[0]['erms'] / peer[0]['erms']:.2f}x Dem Bones rigid ({peer[0]['erms']:.2f})")

@@ -1,5 +1,5 @@
 """Soak: a long, lazily generated sequence through time-varying mode, with the peak
-memory measured at 100 and at 1,000 frames (issue 19, target 3).
+memory measured at 100 and at 1,000 frames: it must not grow with the length.
 
 The sequence is the procedural articulated figure (``rigidseg.datasets.synthetic``) at about 15k
 vertices, each frame computed when it is read (a :class:`rigidseg.MeshSequence`, never

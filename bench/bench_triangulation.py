@@ -17,7 +17,7 @@ is reported. Horse-gallop has no truth: global mode is scored by ERMS on each me
 
 Per dataset, weights and mode the summary gives the original mesh's FAE and cluster
 count, the copies' mean and worst FAE (each copy's mean over frames) and cluster counts
-(time-varying: mean per frame), against issue targets: copies' mean FAE within 2 points
+(time-varying: mean per frame), against the targets: copies' mean FAE within 2 points
 of the original's, the worst within 4, cluster counts within max(1, 10%), horse ERMS
 within 10%. JSON with machine info in ``results/triangulation.json``.
 

@@ -1,4 +1,4 @@
-"""Unconstrained sequences (issue 4): segmentation quality of re-meshed animations against
+"""Unconstrained sequences: segmentation quality of re-meshed animations against
 the same animation as a dynamic mesh, and whole-pipeline speed.
 
 Datasets (every frame re-triangulated on its own by ``rigidseg.datasets.remesh.retriangulate`` at
