@@ -11,6 +11,7 @@ from rigidseg import evaluation as ev
 from rigidseg.datasets import skinning as sk
 from rigidseg.evaluation.truth import clean_labels
 from rigidseg.dynamic.boundary import mesh_edges
+from rigidseg.dynamic.split_merge import swap_candidates
 from meshes import grid_strip
 
 
@@ -133,7 +134,7 @@ def test_swaps_fix_a_wrong_split():
     rest = verts[0]
     wrong = np.where(rest[:, 0] < 1 / 6, 0, np.where(rest[:, 0] < 1 / 3, 1, 2))
     assert ev.frame_assignment_error(wrong, part) > 0.15
-    merges, splits, _ = bd._swap_candidates(verts, wrong, 3, mesh_edges(faces), 0)
+    merges, splits, _ = swap_candidates(verts, wrong, 3, mesh_edges(faces), 0)
     assert merges[0][1:] == (0, 1)                  # the pair moving together
     assert splits[0][1] == 2                        # the cluster holding two motions
     plain = bd.refine_labels(verts, faces, wrong, iterations=1, swaps=0)

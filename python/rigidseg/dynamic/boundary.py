@@ -28,18 +28,24 @@ while two others share one rigid part. ``swaps`` adds split-merge moves at a fix
 cluster count (merge the adjacent pair whose union costs least, split the cluster that
 gains most by a 2-motion k-means, refine again, keep the move only if the total cost
 drops); ``merge_tolerance`` merges adjacent clusters whose union still moves rigidly.
+
+The data cost is :mod:`rigidseg.dynamic.data_cost`'s, the graph operations (edges,
+connectivity, expansion rounds) :mod:`rigidseg.dynamic.label_graph`'s, and the split and
+merge moves :mod:`rigidseg.dynamic.split_merge`'s; their names are importable from here too.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Optional, Tuple
 
 import numpy as np
 from scipy.sparse import coo_matrix, csr_matrix
 
-from .. import _core
 from ..canonical import vertex_masses
-from .motions import best_rigid_motions
+from .data_cost import cluster_cost, cluster_motions, labelling_cost, motion_costs
+from .label_graph import compact_labels, dilate, enforce_connected, expansion_round, mesh_edges, vertex_adjacency
+from .split_merge import merge_rigid, split_two, swap_candidates
 
 __all__ = ["METHODS", "cluster_motions", "motion_costs", "refine_labels", "refine_with_params",
            "enforce_connected", "mesh_edges", "compact_labels", "vertex_adjacency", "dilate", "cluster_cost", "split_two"]
@@ -50,252 +56,83 @@ METHODS = ("none", "naive", "graphcut")
 SMOOTHNESS = 0.005
 
 
-def mesh_edges(faces: np.ndarray) -> np.ndarray:
-    """Unique undirected edges ``(E, 2)`` (``i < j``) of a triangle mesh ``(m, 3)``."""
-    faces = np.asarray(faces, dtype=np.int64)
-    e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
-    e.sort(axis=1)
-    e = e[e[:, 0] != e[:, 1]]
-    return np.unique(e, axis=0)
+@dataclass
+class _BoundaryRounds:
+    """What every round of motion fitting and reassignment of one refine_labels call
+    shares; ``weighting``: (vertex masses, edge weights) of the graph cut's data and
+    smoothness terms (None: 1 each)."""
+
+    v: np.ndarray
+    edges: np.ndarray
+    adj: csr_matrix
+    lam: float
+    method: str
+    band: int
+    reference: int
+    valid: np.ndarray
+    min_moves: int = 0
+    weighting: Optional[Tuple[np.ndarray, np.ndarray]] = None
+
+    def refine(self, lab: np.ndarray, iterations: int) -> np.ndarray:
+        """At most ``iterations`` rounds from the labels ``lab`` (0..K-1); the new labels."""
+        v, edges, reference, valid = self.v, self.edges, self.reference, self.valid
+        n = lab.shape[0]
+        mass, edge_weights = self.weighting if self.weighting is not None else (None, None)
+        for _ in range(iterations):
+            r, t = cluster_motions(v, lab, reference)
+            cost = motion_costs(v, r, t, reference)
+            if mass is not None:
+                cost = cost * mass[:, None]
+            cost[~valid] = 0.0
+            old = lab.copy()
+            if self.method == "naive" or self.lam == 0:
+                onehot = coo_matrix((np.ones(n), (np.arange(n), lab)), shape=cost.shape).tocsr()
+                near = (self.adj @ onehot).toarray() > 0
+                near[np.arange(n), lab] = True
+                lab = np.argmin(np.where(near, cost, np.inf), axis=1)
+                lab = enforce_connected(lab, edges, cost)
+            else:
+                lab = expansion_round(lab, cost, edges, self.lam, self.band, valid, edge_weights)
+            if int((lab != old).sum()) <= self.min_moves:
+                break
+        return lab
 
 
-def compact_labels(labels: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
-    """Labels renumbered 0..K-1 ``(n,)`` int64, and the original value of each."""
-    values, inv = np.unique(labels, return_inverse=True)
-    return inv.ravel().astype(np.int64), values
+def _boundary_rounds(v: np.ndarray, faces: np.ndarray, valid: np.ndarray, edges: Optional[np.ndarray], *,
+                     method: str, smoothness: float, band: int, reference: int,
+                     converged: float) -> Tuple[_BoundaryRounds, float]:
+    """refine_labels' rounds (the edges between ``valid`` vertices, the boundary price per
+    edge of mean length, the vertices' area shares and the edges' relative lengths), and
+    the reference frame's mean squared edge length."""
+    if edges is None:
+        edges = mesh_edges(faces)
+    edges = edges[valid[edges[:, 0]] & valid[edges[:, 1]]]
+    n = valid.shape[0]
+    adj = vertex_adjacency(edges, n)
+    ref = v[reference]
+    edge_len_sq = float(np.mean(((ref[edges[:, 0]] - ref[edges[:, 1]]) ** 2).sum(axis=1)))
+    mass = vertex_masses(ref, faces)
+    area = float(mass.sum())
+    if not area > 0:
+        mass, area = np.full(n, edge_len_sq), edge_len_sq * n  # a point cloud: equal shares
+    lengths = np.linalg.norm(ref[edges[:, 0]] - ref[edges[:, 1]], axis=1)
+    scale = float(lengths.mean()) or 1.0
+    lam = v.shape[0] * (smoothness * np.sqrt(area)) ** 3 * scale  # per edge of mean length
+    min_moves = int(converged * int(valid.sum()))
+    return _BoundaryRounds(v, edges, adj, lam, method, band, reference, valid, min_moves,
+                           (mass, lengths / scale)), edge_len_sq
 
 
-def cluster_motions(vertices: np.ndarray, labels: np.ndarray,
-                    reference: int = 0) -> Tuple[np.ndarray, np.ndarray]:
-    """Best rigid motion of every cluster from frame ``reference`` to every frame.
-
-    Parameters
-    ----------
-    vertices : numpy.ndarray ``(F, n, 3)``.
-    labels : numpy.ndarray ``(n,)`` int, clusters 0..K-1.
-    reference : int
-
-    Returns
-    -------
-    rotations ``(F, K, 3, 3)``, translations ``(F, K, 3)``.
-    """
+def _checked_inputs(vertices, labels, method: str) -> Tuple[np.ndarray, np.ndarray]:
+    """refine_labels' ``labels`` and ``(F, n, 3)`` float64 ``vertices``, checked."""
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    labels = np.asarray(labels)
     v = np.asarray(vertices, dtype=np.float64)
-    return best_rigid_motions(v[reference], v, labels)
-
-
-def motion_costs(vertices: np.ndarray, rotations: np.ndarray, translations: np.ndarray,
-                 reference: int = 0) -> np.ndarray:
-    """Data cost ``D[v, c] = sum_f ||R_fc x_v(ref) + t_fc - x_v(f)||^2``, ``(n, K)``.
-
-    Computed in closed form with two matrix products (no ``(F, K, n, 3)`` temporary).
-    """
-    q = np.asarray(vertices, dtype=np.float64)
-    r = np.asarray(rotations, dtype=np.float64)
-    t = np.asarray(translations, dtype=np.float64)
-    n_frames, n = q.shape[0], q.shape[1]
-    k = r.shape[1]
-    p = q[reference]
-    qm = np.transpose(q, (1, 0, 2)).reshape(n, n_frames * 3)          # [v, (f, a)]
-    rm = np.transpose(r, (0, 2, 1, 3)).reshape(n_frames * 3, k * 3)  # [(f, a), (c, b)]
-    tm = np.transpose(t, (0, 2, 1)).reshape(n_frames * 3, k)         # [(f, a), c]
-    q_rp = np.einsum("vcb,vb->vc", (qm @ rm).reshape(n, k, 3), p)    # sum_f q . R p
-    q_t = qm @ tm                                                    # sum_f q . t
-    rt = np.einsum("fcab,fca->cb", r, t)                             # sum_f R^T t
-    cost = (n_frames * (p * p).sum(axis=1)[:, None] + (t * t).sum(axis=(0, 2))[None, :]
-            + (qm * qm).sum(axis=1)[:, None] + 2.0 * p @ rt.T - 2.0 * q_rp - 2.0 * q_t)
-    return np.maximum(cost, 0.0)
-
-
-def vertex_adjacency(edges: np.ndarray, n: int) -> csr_matrix:
-    """Symmetric ``(n, n)`` 0/1 adjacency of the mesh edges ``(E, 2)``."""
-    data = np.ones(2 * len(edges))
-    rows = np.concatenate([edges[:, 0], edges[:, 1]])
-    cols = np.concatenate([edges[:, 1], edges[:, 0]])
-    return coo_matrix((data, (rows, cols)), shape=(n, n)).tocsr()
-
-
-def enforce_connected(labels: np.ndarray, edges: np.ndarray, cost: np.ndarray) -> np.ndarray:
-    """Make every cluster connected without adding clusters (``_core.enforce_connected``).
-
-    Each cluster keeps its largest connected piece (ties: the piece holding the lowest
-    vertex); every other piece joins the adjacent cluster whose data cost summed over the
-    piece is lowest (ties: the lowest id), repeated until stable.
-
-    Parameters
-    ----------
-    labels : ``(n,)`` int 0..K-1.
-    edges : ``(E, 2)`` mesh edges.
-    cost : ``(n, K)`` data cost.
-
-    Returns
-    -------
-    numpy.ndarray
-        ``(n,)`` int64 labels.
-    """
-    return np.asarray(_core.enforce_connected(np.ascontiguousarray(labels, dtype=np.int64),
-                                              np.ascontiguousarray(edges, dtype=np.int64),
-                                              np.ascontiguousarray(cost, dtype=np.float64)))
-
-def dilate(mask: np.ndarray, adj: csr_matrix, rings: int) -> np.ndarray:
-    """``mask`` grown by ``rings`` rings of neighbours in ``adj``."""
-    out = mask.copy()
-    for _ in range(rings):
-        out = out | (adj @ out.astype(np.float64) > 0)
-    return out
-
-
-def cluster_cost(v: np.ndarray, mask: np.ndarray, reference: int) -> float:
-    """Summed data cost of the vertices ``mask`` moved by one common best rigid motion."""
-    sub = v[:, mask]
-    r, t = best_rigid_motions(sub[reference], sub, np.zeros(sub.shape[1], dtype=np.int64))
-    return float(motion_costs(sub, r, t, reference).sum())
-
-
-def split_two(v: np.ndarray, members: np.ndarray, edges: np.ndarray, reference: int,
-               rounds: int = 6) -> Optional[np.ndarray]:
-    """Split cluster ``members`` (vertex indices) in two by 2-motion k-means.
-
-    Seeds: the sign of the first principal component of the vertices' residual
-    trajectories under the cluster's own motion. Returns a boolean mask over ``members``
-    (the second part, connected) or None when no useful split exists.
-    """
-    sub = v[:, members]
-    m = members.size
-    if m < 8:
-        return None
-    zero = np.zeros(m, dtype=np.int64)
-    r, t = best_rigid_motions(sub[reference], sub, zero)
-    pred = sub[reference] @ np.swapaxes(r[:, 0], -1, -2) + t[:, 0, None, :]
-    res = np.transpose(sub - pred, (1, 0, 2)).reshape(m, -1)
-    res = res - res.mean(axis=0)
-    _, vecs = np.linalg.eigh(res.T @ res)       # first principal direction
-    part = (res @ vecs[:, -1] > 0).astype(np.int64)
-    local = np.full(v.shape[1], -1, dtype=np.int64)
-    local[members] = np.arange(m)
-    inner = edges[(local[edges[:, 0]] >= 0) & (local[edges[:, 1]] >= 0)]
-    inner = local[inner]
-    for _ in range(rounds):
-        if part.min() == part.max():
-            return None
-        rr, tt = best_rigid_motions(sub[reference], sub, part)
-        cost = motion_costs(sub, rr, tt, reference)
-        new = np.argmin(cost, axis=1)
-        if new.min() == new.max():
-            return None
-        new = enforce_connected(new, inner, cost)
-        if np.array_equal(new, part):
-            break
-        part = new
-    if part.min() == part.max():
-        return None
-    # the principal direction's sign is arbitrary (rounding can flip it): the second
-    # part is always the one without the first member
-    return part.astype(bool) if part[0] == 0 else part == 0
-
-
-def _swap_candidates(v, lab, k, edges, reference, max_splits=4):
-    """Best merge (adjacent pair, least added cost) and best split (most saved cost)."""
-    r, t = cluster_motions(v, lab, reference)
-    cost = motion_costs(v, r, t, reference)
-    own = np.bincount(lab, weights=cost[np.arange(lab.size), lab], minlength=k)
-    a, b = lab[edges[:, 0]], lab[edges[:, 1]]
-    cross = a != b
-    pairs = np.unique(np.sort(np.stack([a[cross], b[cross]], axis=1), axis=1), axis=0)
-    merges = []
-    for pa, pb in pairs:
-        merged = cluster_cost(v, (lab == pa) | (lab == pb), reference)
-        merges.append((merged - own[pa] - own[pb], int(pa), int(pb)))
-    merges.sort()
-    splits = []
-    for c in np.argsort(-own)[:max_splits]:
-        members = np.nonzero(lab == c)[0]
-        part = split_two(v, members, edges, reference)
-        if part is None:
-            continue
-        sub = np.zeros(lab.size, dtype=bool)
-        sub[members[part]] = True
-        rest = np.zeros(lab.size, dtype=bool)
-        rest[members[~part]] = True
-        gain = own[c] - cluster_cost(v, sub, reference) - cluster_cost(v, rest, reference)
-        splits.append((gain, int(c), members[part]))
-    splits.sort(key=lambda x: -x[0])
-    return merges, splits, float(own.sum())
-
-
-def _merge_rigid(v, lab, edges, reference, tol_sq):
-    """Merge adjacent clusters while their union still moves rigidly.
-
-    Repeatedly merges the adjacent pair whose union has the smallest mean squared
-    residual per vertex and frame, as long as it is at most ``tol_sq``. Returns labels
-    0..K'-1.
-    """
-    n_frames = v.shape[0]
-    while True:
-        k = int(lab.max()) + 1
-        if k < 2:
-            return lab
-        a, b = lab[edges[:, 0]], lab[edges[:, 1]]
-        cross = a != b
-        pairs = np.unique(np.sort(np.stack([a[cross], b[cross]], axis=1), axis=1), axis=0)
-        if len(pairs) == 0:
-            return lab
-        size = np.bincount(lab, minlength=k)
-        best, best_pair = np.inf, None
-        for pa, pb in pairs:
-            mask = (lab == pa) | (lab == pb)
-            msq = cluster_cost(v, mask, reference) / (n_frames * (size[pa] + size[pb]))
-            if msq < best:
-                best, best_pair = msq, (pa, pb)
-        if best > tol_sq:
-            return lab
-        pa, pb = best_pair
-        lab = np.where(lab == pb, pa, lab)
-        lab = compact_labels(lab)[0]
-
-
-def expansion_round(lab: np.ndarray, cost: np.ndarray, edges: np.ndarray, lam: float, band: int,
-                    valid: np.ndarray, edge_weights: Optional[np.ndarray] = None) -> np.ndarray:
-    """One round of graph-cut reassignment (``_core.expansion_round``): an alpha
-    expansion of every cluster into the ``valid`` vertices within ``band`` rings of it
-    (data ``cost`` ``(n, K)``, Potts weight ``lam`` per cut edge, each expansion one
-    minimum cut), then every cluster made connected again. Returns the new labels;
-    ``lab`` is not modified."""
-    return np.asarray(_core.expansion_round(np.ascontiguousarray(lab, dtype=np.int64),
-                                            np.ascontiguousarray(cost, dtype=np.float64),
-                                            np.ascontiguousarray(edges, dtype=np.int64), float(lam), int(band),
-                                            np.ascontiguousarray(valid, dtype=bool),
-                                            np.zeros(0) if edge_weights is None else
-                                            np.ascontiguousarray(edge_weights, dtype=np.float64)))
-
-def _total_cost(v, lab, reference) -> float:
-    r, t = cluster_motions(v, lab, reference)
-    return float(motion_costs(v, r, t, reference)[np.arange(lab.size), lab].sum())
-
-
-def _refine_boundaries(v, lab, k, edges, adj, lam, method, iterations, band, reference, valid, min_moves=0,
-                       weighting=None):
-    """Rounds of motion fitting and reassignment; ``weighting``: (vertex masses, edge
-    weights) of the graph cut's data and smoothness terms (None: 1 each)."""
-    n = lab.shape[0]
-    mass, edge_weights = weighting if weighting is not None else (None, None)
-    for _ in range(iterations):
-        r, t = cluster_motions(v, lab, reference)
-        cost = motion_costs(v, r, t, reference)
-        if mass is not None:
-            cost = cost * mass[:, None]
-        cost[~valid] = 0.0
-        old = lab.copy()
-        if method == "naive" or lam == 0:
-            onehot = coo_matrix((np.ones(n), (np.arange(n), lab)), shape=cost.shape).tocsr()
-            near = (adj @ onehot).toarray() > 0
-            near[np.arange(n), lab] = True
-            lab = np.argmin(np.where(near, cost, np.inf), axis=1)
-            lab = enforce_connected(lab, edges, cost)
-        else:
-            lab = expansion_round(lab, cost, edges, lam, band, valid, edge_weights)
-        if int((lab != old).sum()) <= min_moves:
-            break
-    return lab
+    if v.ndim != 3 or v.shape[2] != 3 or labels.shape != (v.shape[1],):
+        raise ValueError(f"vertices (F, n, 3) and labels (n,) expected, shapes are {v.shape} "
+                         f"and {labels.shape}")
+    return labels, v
 
 
 def refine_labels(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray, *,
@@ -360,13 +197,7 @@ def refine_labels(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray, *
     >>> noisy = parts.copy(); noisy[:5] = 1 - noisy[:5]        # doctest: +SKIP
     >>> refined = refine_labels(V, F, noisy)                   # doctest: +SKIP
     """
-    if method not in METHODS:
-        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
-    labels = np.asarray(labels)
-    v = np.asarray(vertices, dtype=np.float64)
-    if v.ndim != 3 or v.shape[2] != 3 or labels.shape != (v.shape[1],):
-        raise ValueError(f"vertices (F, n, 3) and labels (n,) expected, shapes are {v.shape} "
-                         f"and {labels.shape}")
+    labels, v = _checked_inputs(vertices, labels, method)
     if method == "none" or iterations <= 0:
         return labels.astype(np.int64)
     if smoothness < 0 or band < 1 or swaps < 0:
@@ -374,65 +205,67 @@ def refine_labels(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray, *
                          f"{swaps}, {band}")
     valid = labels >= 0
     lab, values = compact_labels(np.where(valid, labels, labels[valid].min() if valid.any() else 0))
-    k = values.size
-    if k < 2:
+    if values.size < 2:
         return labels.astype(np.int64)
-    if edges is None:
-        edges = mesh_edges(faces)
-    edges = edges[valid[edges[:, 0]] & valid[edges[:, 1]]]
-    n = lab.shape[0]
-    adj = vertex_adjacency(edges, n)
-    ref = v[reference]
-    edge_len_sq = float(np.mean(((ref[edges[:, 0]] - ref[edges[:, 1]]) ** 2).sum(axis=1)))
-    mass = vertex_masses(ref, faces)
-    area = float(mass.sum())
-    if not area > 0:
-        mass, area = np.full(n, edge_len_sq), edge_len_sq * n  # a point cloud: equal shares
-    lengths = np.linalg.norm(ref[edges[:, 0]] - ref[edges[:, 1]], axis=1)
-    scale = float(lengths.mean()) or 1.0
-    lam = v.shape[0] * (smoothness * np.sqrt(area)) ** 3 * scale  # per edge of mean length
-    weighting = (mass, lengths / scale)
-    min_moves = int(converged * int(valid.sum()))
-    args = (k, edges, adj, lam, method, iterations, band, reference, valid, min_moves, weighting)
-    lab = _refine_boundaries(v, lab, *args)
+    rounds, edge_len_sq = _boundary_rounds(v, faces, valid, edges, method=method, smoothness=smoothness,
+                                           band=band, reference=reference, converged=converged)
+    lab = rounds.refine(lab, iterations)
     if merge_tolerance > 0:
-        merged = _merge_rigid(v, lab, edges, reference, merge_tolerance ** 2 * edge_len_sq)
-        if merged.max() + 1 < k:
-            old_lab = lab
-            k = int(merged.max()) + 1
-            # keep the original label value of the largest old cluster inside each merged one
-            keep = np.zeros(k, dtype=np.int64)
-            for c in range(k):
-                keep[c] = np.bincount(old_lab[merged == c]).argmax()
-            values = values[keep]
-            lab = merged
-            args = (k, edges, adj, lam, method, iterations, band, reference, valid, min_moves, weighting)
-            lab = _refine_boundaries(v, lab, *args)
-    trial_args = (k, edges, adj, lam, method, min(iterations, 10), band, reference, valid, min_moves, weighting)
-    for _ in range(swaps):
-        if k < 3:
-            break
-        merges, splits, total = _swap_candidates(v, lab, k, edges, reference)
-        accepted = False
-        for gain, c, part in splits[:3]:
-            for loss, pa, pb in merges[:4]:
-                if c in (pa, pb) or gain - loss <= 0:
-                    continue
-                trial = lab.copy()
-                trial[lab == pb] = pa
-                trial[part] = pb
-                trial = _refine_boundaries(v, trial, *trial_args)
-                if np.bincount(trial, minlength=k).min() > 0 and \
-                        _total_cost(v, trial, reference) < total * (1 - 1e-4):
-                    lab, accepted = trial, True
-                    break
-            if accepted:
-                break
-        if not accepted:
-            break
+        lab, values = _merge_rigid_clusters(rounds, lab, values, merge_tolerance ** 2 * edge_len_sq, iterations)
+    lab = _swap_moves(rounds, lab, values.size, swaps, min(iterations, 10))
     out = values[lab].astype(np.int64)
     out[~valid] = labels[~valid]
     return out
+
+
+def _merge_rigid_clusters(rounds: _BoundaryRounds, lab: np.ndarray, values: np.ndarray, tol_sq: float,
+                          iterations: int) -> Tuple[np.ndarray, np.ndarray]:
+    """refine_labels' merging (``merge_tolerance``): adjacent clusters whose union moves
+    rigidly merged (:func:`merge_rigid`), then the boundaries refined again. Returns the
+    labels and each cluster's label value."""
+    merged = merge_rigid(rounds.v, lab, rounds.edges, rounds.reference, tol_sq)
+    if merged.max() + 1 < values.size:
+        old_lab = lab
+        k = int(merged.max()) + 1
+        # keep the original label value of the largest old cluster inside each merged one
+        keep = np.zeros(k, dtype=np.int64)
+        for c in range(k):
+            keep[c] = np.bincount(old_lab[merged == c]).argmax()
+        values = values[keep]
+        lab = rounds.refine(merged, iterations)
+    return lab, values
+
+
+def _swap_moves(rounds: _BoundaryRounds, lab: np.ndarray, k: int, swaps: int, iterations: int) -> np.ndarray:
+    """refine_labels' split-merge moves at ``k`` clusters: at most ``swaps``, each refined
+    by ``iterations`` rounds and kept only when the total data cost drops."""
+    for _ in range(swaps):
+        if k < 3:
+            break
+        merges, splits, total = swap_candidates(rounds.v, lab, k, rounds.edges, rounds.reference)
+        trial = _first_better_swap(rounds, lab, k, merges, splits, total, iterations)
+        if trial is None:
+            break
+        lab = trial
+    return lab
+
+
+def _first_better_swap(rounds: _BoundaryRounds, lab: np.ndarray, k: int, merges, splits, total: float,
+                       iterations: int) -> Optional[np.ndarray]:
+    """The first of the best 3 splits with the best 4 merges (of other clusters) whose
+    refined labels keep ``k`` clusters at a lower total cost, or None."""
+    for gain, c, part in splits[:3]:
+        for loss, pa, pb in merges[:4]:
+            if c in (pa, pb) or gain - loss <= 0:
+                continue
+            trial = lab.copy()
+            trial[lab == pb] = pa
+            trial[part] = pb
+            trial = rounds.refine(trial, iterations)
+            if np.bincount(trial, minlength=k).min() > 0 and \
+                    labelling_cost(rounds.v, trial, rounds.reference) < total * (1 - 1e-4):
+                return trial
+    return None
 
 
 def refine_with_params(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray, params, *,

@@ -32,7 +32,8 @@ from typing import List, Optional, Sequence, Tuple
 import numpy as np
 
 from .. import _core
-from ..dynamic.boundary import vertex_adjacency, dilate, compact_labels, cluster_motions, expansion_round
+from ..dynamic.data_cost import cluster_motions
+from ..dynamic.label_graph import compact_labels, dilate, expansion_round, vertex_adjacency
 
 __all__ = ["SurfaceFrame", "surface_frame", "refine_on_surfaces"]
 
