@@ -8,6 +8,7 @@ this loop on tracked points (:mod:`rigidseg.unconstrained.tracked`).
 from __future__ import annotations
 
 from collections import deque
+from dataclasses import dataclass
 from typing import Callable, Dict, List, Optional
 
 import numpy as np
@@ -70,11 +71,57 @@ def segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[Progre
     more clusters: a mesh whose windows never reach the eigengap threshold is split
     then; a rigid mesh is not retried."""
     timer = Timer()
-    N, w = len(seq), params.window
-    frames = seq.iter_frames(prefetch=w + 1)
-
+    frames = seq.iter_frames(prefetch=params.window + 1)
     with timer("read"):
         V0, F0 = next(frames)
+    mesh = _first_frame(seq, V0, F0, params, timer)
+    state = ClusterState.from_components(mesh.edges, mesh.n)
+    components = int(np.unique(state.labels[state.labels >= 0]).size)
+    # time-varying by merging the global clusters per window: the frame loop runs as in
+    # global mode, then each frame's labels are its window's merges (merge_per_window)
+    merge_tv = params.mode == "time-varying" and params.time_varying_method == "global-merge"
+    is_global = params.mode == "global" or merge_tv
+    loop = params.replace(mode="global") if merge_tv else params  # what the frame loop runs
+    source = _Frames(seq, frames, mesh, timer, FrameCache(mesh.n) if is_global and not _in_memory(seq) else None)
+    try:
+        labels_out, motions_out, distance_sum = _frame_loop(seq, source, mesh, state, params, loop, is_global,
+                                                            progress, timer)
+        global_ids = global_T = None
+        if is_global:
+            labels_out, motions_out, global_ids, global_T = _whole_sequence(
+                seq, source.reread, mesh, state, params, loop, merge_tv, distance_sum, surface_refine, progress, timer)
+    finally:
+        source.close()
+
+    result = Segmentation(
+        keys=list(seq.keys), labels=labels_out, num_clusters=[int(len(np.unique(l[l >= 0]))) for l in labels_out],
+        motions=motions_out, events=state.events, params=params, mode=params.mode, sequence="dynamic",
+        source=seq.source, global_cluster_ids=global_ids, global_transforms=global_T,
+        timings=timer.seconds, version=__version__,
+    )
+    return _retried(seq, params, result, state, components) if retry else result
+
+
+@dataclass
+class _FirstFrame:
+    """Frame 0's mesh and what every frame's segmentation takes from it (the edges'
+    motion-distance unit, the vertices' shares of the surface area)."""
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    topology: object
+    edges: np.ndarray
+    length_unit: float
+    mass: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return self.vertices.shape[0]
+
+
+def _first_frame(seq: MeshSequence, V0: np.ndarray, F0: np.ndarray, params: Params, timer: Timer) -> _FirstFrame:
+    """Frame 0's topology, length unit and vertex masses; raises :class:`InputError` on a
+    mesh with no edges or a degenerate one."""
     n = V0.shape[0]
     with timer("topology"):
         topology = _core.MeshTopology(F0, n, params.fit_rings)
@@ -87,129 +134,157 @@ def segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[Progre
     if not (mean_edge > 0 and diag > 0):
         raise InputError(f"{seq.describe(0)}: the mesh is degenerate (all vertices coincide)")
     length_unit = resolve_length_unit(params, diag, mean_edge)
-    state = ClusterState.from_components(edges, n)
-    components = int(np.unique(state.labels[state.labels >= 0]).size)
     mass = vertex_masses(V0, F0)  # sizes are shares of the surface, not vertex counts
-    min_mass = params.min_cluster_size * float(mass.sum())
-    # time-varying by merging the global clusters per window: the frame loop runs as in
-    # global mode, then each frame's labels are its window's merges (merge_per_window)
-    merge_tv = params.mode == "time-varying" and params.time_varying_method == "global-merge"
-    is_global = params.mode == "global" or merge_tv
-    loop = params.replace(mode="global") if merge_tv else params  # what the frame loop runs
-    cache = FrameCache(n) if is_global and not _in_memory(seq) else None
+    return _FirstFrame(V0, F0, topology, edges, length_unit, mass)
 
-    def take(i: int) -> np.ndarray:
-        with timer("read"):
-            V, F = (V0, F0) if i == 0 else next(frames)
+
+class _Frames:
+    """The sequence's frames in order, checked against frame 0's connectivity, and read
+    again for the whole-sequence stages (from ``cache`` when the frames were spilled)."""
+
+    def __init__(self, seq: MeshSequence, frames, first: _FirstFrame, timer: Timer, cache: Optional[FrameCache]):
+        self.seq, self.frames, self.first, self.timer, self.cache = seq, frames, first, timer, cache
+
+    def take(self, i: int) -> np.ndarray:
+        """Frame ``i``'s vertices (frames are taken in order, frame 0 first)."""
+        V0, F0, n = self.first.vertices, self.first.faces, self.first.n
+        with self.timer("read"):
+            V, F = (V0, F0) if i == 0 else next(self.frames)
         if V.shape[0] != n:
-            raise ConnectivityChanged(i, seq.describe(i), f"has {V.shape[0]} vertices, the first frame has {n}")
+            raise ConnectivityChanged(i, self.seq.describe(i), f"has {V.shape[0]} vertices, the first frame has {n}")
         if F.shape != F0.shape or not np.array_equal(F, F0):
-            raise ConnectivityChanged(i, seq.describe(i), "its faces differ from the first frame's")
-        if cache is not None:
-            cache.append(V)
+            raise ConnectivityChanged(i, self.seq.describe(i), "its faces differ from the first frame's")
+        if self.cache is not None:
+            self.cache.append(V)
         return V
 
-    motion_field = WindowDistances(topology, edges, params, length_unit)
+    def reread(self, i: int) -> np.ndarray:
+        """Frame ``i``'s vertices, a second time."""
+        return self.seq.read(i)[0] if self.cache is None else self.cache.read(i)
+
+    def close(self) -> None:
+        self.frames.close()  # stop the read-ahead thread (OpenMesh reads must not overlap the fallback's)
+        if self.cache is not None:
+            self.cache.close()
+
+
+def _frame_loop(seq: MeshSequence, source: _Frames, mesh: _FirstFrame, state: ClusterState, params: Params,
+                loop: Params, is_global: bool, progress: Optional[ProgressCallback], timer: Timer):
+    """Every frame's window segmented (``loop``'s options), in order. Returns the frames'
+    labels and motions (none in global mode: the whole-sequence stages give them) and
+    the edges' motion distances summed over the windows (only with ``num_clusters``)."""
+    N, w = len(seq), params.window
+    edges = mesh.edges
+    motion_field = WindowDistances(mesh.topology, edges, params, mesh.length_unit)
     window: deque = deque()
     read_next = 0
     labels_out = LabelStore()  # a long sequence's labels stay on disk, not in memory
     motions_out: List[FrameMotion] = []
     distance_sum = np.zeros(len(edges))
-    try:
-        for k in range(N):
-            while read_next < min(k + w, N):
-                window.append(take(read_next))
-                read_next += 1
-            if len(window) >= 2:
-                ref = window[0]
-                targets = np.concatenate(list(window)[1:], axis=0)
-                snapshot = tuple(window)
+    for k in range(N):
+        while read_next < min(k + w, N):
+            window.append(source.take(read_next))
+            read_next += 1
+        if len(window) >= 2:
+            ref = window[0]
+            targets = np.concatenate(list(window)[1:], axis=0)
+            snapshot = tuple(window)
 
-                def distances(k=k, snapshot=snapshot):
-                    with timer("motion"):
-                        return motion_field.window_distances(k, snapshot)
+            def distances(k=k, snapshot=snapshot):
+                with timer("motion"):
+                    return motion_field.window_distances(k, snapshot)
 
-                if params.num_clusters is not None:  # the sequence-wide sum needs every frame
-                    d = distances()
-                    distance_sum += d
-                else:
-                    d = distances  # deferred: computed only if a cluster is re-split
-                ctx = frame_context(k, seq.keys[k], ref, targets, edges, d, loop, length_unit, mass)
-                segment_step(ctx, state, loop, timer)
-                if not is_global:
-                    with timer("cluster_motion"):
-                        motions_out.append(frame_motion(ref, window[1], state.labels))
-            elif not is_global:
-                motions_out.append(FrameMotion(cluster_ids=dense_labels(state.labels)[0]))
-            if not is_global:
-                labels_out.append(state.labels.astype(np.int32))
-            window.popleft()
-            report(progress, k + 1, N, "frames")
-
-        global_ids = global_T = None
-        if is_global:
-            read = (lambda i: seq.read(i)[0]) if cache is None else cache.read
-            refine_on = (params.sequence_refine != "none" or params.sequence_split_gain > 0
-                         or (params.sequence_merge_gain or 0) > 0
-                         or params.sequence_assign != "rigid")
-            if params.num_clusters is not None:
-                # K first (merge/split), then the whole-sequence refinement of the new
-                # boundaries, which may absorb a piece of a forced split: K once more.
-                with timer("num_clusters"):
-                    force_cluster_count(state, edges, V0, distance_sum / max(N - 1, 1), params,
-                                         length_unit, N - 1, seq.keys[-1])
-            rigid_labels = None
-            if refine_on:
-                report(progress, 0, 1, "whole-sequence stage")
-                with timer("sequence_refine"):
-                    rigid_labels = refine_over_sequence(state, read, N, F0, edges, loop, mass, min_mass)
-                report(progress, 1, 1, "whole-sequence stage")
-            # per-window merges are decided on the clusters the rigid fits gave (their
-            # boundaries are the ones the motions fit; the skinning assignment's and the
-            # surface refinement's clusters are less rigid, so union/parts ratios shrink
-            # and parts merged early: the re-meshed figure's last window), then applied
-            decide_on = rigid_labels
-            if surface_refine is not None:
-                decide_on = state.labels.copy() if decide_on is None else decide_on
-                with timer("surface_refine"):
-                    refined = surface_refine(state.labels)
-                moved = int((refined != state.labels).sum())
-                if moved:
-                    state.events.append({"frame": N - 1, "key": "", "type": "refine", "moved": moved,
-                                         "reason": "surface"})
-                state.labels = refined
-            if params.num_clusters is not None and (refine_on or surface_refine is not None):
-                with timer("num_clusters"):
-                    force_cluster_count(state, edges, V0, distance_sum / max(N - 1, 1), params,
-                                         length_unit, N - 1, seq.keys[-1])
-            if merge_tv:
-                report(progress, 0, 1, "window merges")
-                with timer("window_merge"):
-                    labels_out, motions_out = merge_per_window(state, read, N, edges, params,
-                                                                seq.keys, decide_on)
-                report(progress, 1, 1, "window merges")
+            if params.num_clusters is not None:  # the sequence-wide sum needs every frame
+                d = distances()
+                distance_sum += d
             else:
-                report(progress, 0, 1, "cluster motions")
-                with timer("global_motion"):
-                    global_ids, global_T, motions_out = global_motions(read, N, state.labels)
-                report(progress, 1, 1, "cluster motions")
-                labels_out = [state.labels.astype(np.int32)] * N
-    finally:
-        frames.close()  # stop the read-ahead thread (OpenMesh reads must not overlap the fallback's)
-        if cache is not None:
-            cache.close()
+                d = distances  # deferred: computed only if a cluster is re-split
+            ctx = frame_context(k, seq.keys[k], ref, targets, edges, d, loop, mesh.length_unit, mesh.mass)
+            segment_step(ctx, state, loop, timer)
+            if not is_global:
+                with timer("cluster_motion"):
+                    motions_out.append(frame_motion(ref, window[1], state.labels))
+        elif not is_global:
+            motions_out.append(FrameMotion(cluster_ids=dense_labels(state.labels)[0]))
+        if not is_global:
+            labels_out.append(state.labels.astype(np.int32))
+        window.popleft()
+        report(progress, k + 1, N, "frames")
+    return labels_out, motions_out, distance_sum
 
-    result = Segmentation(
-        keys=list(seq.keys), labels=labels_out, num_clusters=[int(len(np.unique(l[l >= 0]))) for l in labels_out],
-        motions=motions_out, events=state.events, params=params, mode=params.mode, sequence="dynamic",
-        source=seq.source, global_cluster_ids=global_ids, global_transforms=global_T,
-        timings=timer.seconds, version=__version__,
-    )
+
+def _whole_sequence(seq: MeshSequence, read: Callable[[int], np.ndarray], mesh: _FirstFrame, state: ClusterState,
+                    params: Params, loop: Params, merge_tv: bool, distance_sum: np.ndarray,
+                    surface_refine: Optional[Callable[[np.ndarray], np.ndarray]],
+                    progress: Optional[ProgressCallback], timer: Timer):
+    """Global mode's stages after the frame loop (``num_clusters``, the whole-sequence
+    refinement, ``surface_refine``, then the per-window merges or the clusters' motions).
+    Returns the labels and motions of every frame, and the global ids and transforms
+    (None with per-window merges)."""
+    N, edges = len(seq), mesh.edges
+    min_mass = params.min_cluster_size * float(mesh.mass.sum())
+    refine_on = (params.sequence_refine != "none" or params.sequence_split_gain > 0
+                 or (params.sequence_merge_gain or 0) > 0
+                 or params.sequence_assign != "rigid")
+    if params.num_clusters is not None:
+        # K first (merge/split), then the whole-sequence refinement of the new
+        # boundaries, which may absorb a piece of a forced split: K once more.
+        with timer("num_clusters"):
+            force_cluster_count(state, edges, mesh.vertices, distance_sum / max(N - 1, 1), params,
+                                 mesh.length_unit, N - 1, seq.keys[-1])
+    rigid_labels = None
+    if refine_on:
+        report(progress, 0, 1, "whole-sequence stage")
+        with timer("sequence_refine"):
+            rigid_labels = refine_over_sequence(state, read, N, mesh.faces, edges, loop, mesh.mass, min_mass)
+        report(progress, 1, 1, "whole-sequence stage")
+    # per-window merges are decided on the clusters the rigid fits gave (their
+    # boundaries are the ones the motions fit; the skinning assignment's and the
+    # surface refinement's clusters are less rigid, so union/parts ratios shrink
+    # and parts merged early: the re-meshed figure's last window), then applied
+    decide_on = rigid_labels
+    if surface_refine is not None:
+        decide_on = state.labels.copy() if decide_on is None else decide_on
+        _apply_surface_refine(state, surface_refine, N, timer)
+    if params.num_clusters is not None and (refine_on or surface_refine is not None):
+        with timer("num_clusters"):
+            force_cluster_count(state, edges, mesh.vertices, distance_sum / max(N - 1, 1), params,
+                                 mesh.length_unit, N - 1, seq.keys[-1])
+    if merge_tv:
+        report(progress, 0, 1, "window merges")
+        with timer("window_merge"):
+            labels_out, motions_out = merge_per_window(state, read, N, edges, params, seq.keys, decide_on)
+        report(progress, 1, 1, "window merges")
+        return labels_out, motions_out, None, None
+    report(progress, 0, 1, "cluster motions")
+    with timer("global_motion"):
+        global_ids, global_T, motions_out = global_motions(read, N, state.labels)
+    report(progress, 1, 1, "cluster motions")
+    return [state.labels.astype(np.int32)] * N, motions_out, global_ids, global_T
+
+
+def _apply_surface_refine(state: ClusterState, surface_refine: Callable[[np.ndarray], np.ndarray], N: int,
+                        timer: Timer) -> None:
+    """``state.labels`` refined by ``surface_refine``, with a ``refine`` event when any
+    vertex moved."""
+    with timer("surface_refine"):
+        refined = surface_refine(state.labels)
+    moved = int((refined != state.labels).sum())
+    if moved:
+        state.events.append({"frame": N - 1, "key": "", "type": "refine", "moved": moved,
+                             "reason": "surface"})
+    state.labels = refined
+
+
+def _retried(seq: MeshSequence, params: Params, result: Segmentation, state: ClusterState,
+             components: int) -> Segmentation:
+    """segment_dynamic's ``retry``: the result segmented again at the retry threshold when
+    nothing was split though a window moved non-rigidly, if that finds more clusters."""
     moved_non_rigidly = any(r > params.rigid_tolerance for r in state.confirmed.values())
     # nothing was split: one cluster per connected component at most (a stray island of
     # the mesh must not count as a part found)
     unsplit = max(result.num_clusters) <= components
-    if retry and params.retry_eigengap_threshold > 0 and unsplit and moved_non_rigidly:
+    if params.retry_eigengap_threshold > 0 and unsplit and moved_non_rigidly:
         again = segment_dynamic(seq, params.replace(eigengap_threshold=params.retry_eigengap_threshold), None)
         if max(again.num_clusters) > max(result.num_clusters):
             again.params = params

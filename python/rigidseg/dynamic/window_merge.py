@@ -9,7 +9,7 @@ the global clusters that do not move against each other over its window
 
 from __future__ import annotations
 
-from typing import Dict, List, Optional, Tuple
+from typing import Dict, List, Optional, Set, Tuple
 
 import numpy as np
 
@@ -109,52 +109,75 @@ def merge_static(reference: np.ndarray, targets: np.ndarray, labels: np.ndarray,
     merges : list of (kept, gone) id pairs, in order.
     """
     labels = np.asarray(labels, dtype=np.int64).copy()
-    window = _Window(reference, targets)
-    floor = (tolerance * mean_edge) ** 2  # per vertex and frame
+    merger = _Merger(_Window(reference, targets), edges, ratio, (tolerance * mean_edge) ** 2, mean_edge,
+                     bridges, soft_ratio, gate)
     merges: List[Tuple[int, int]] = []
-    factors: Dict[Tuple[int, int], float] = {}  # gate factors by cluster ids, until a merge touches them
     while True:
         ids, dense = dense_labels(labels)
-        k = len(ids)
-        if k < 2:
-            return labels, merges
-        pairs, centers, _, _ = cluster_adjacency(dense, edges, reference, k)
-        if len(pairs) == 0:
-            return labels, merges
-        size = np.bincount(dense[dense >= 0], minlength=k).astype(np.float64)
-        own, union, parts, worst = window.pair_costs(dense, k, pairs, centers, size)
-        n_union = size[pairs[:, 0]] + size[pairs[:, 1]]
-        ok, within, per_vertex = _static(union, parts, worst, n_union, ratio, floor, window.frames)
-        limit = np.full(len(pairs), gate if gate > 0 else np.inf)
-        if soft_ratio > 0:
-            soft, combined_only = _soft(own, union, parts, n_union, size, pairs, window.frames, soft_ratio,
-                                        mean_edge)
-            soft &= ~ok
-            limit[soft & combined_only] = np.minimum(limit[soft & combined_only], SOFT_COMBINED_GATE)
-            ok |= soft
-        group = None
-        for p in np.flatnonzero(ok)[np.argsort(per_vertex[ok], kind="stable")]:  # least extra cost first
-            a, b = int(pairs[p, 0]), int(pairs[p, 1])
-            if within[p] or np.isinf(limit[p]):
-                group = [a, b]
-                break
-            key = (int(ids[a]), int(ids[b]))
-            if key not in factors:
-                factors[key] = window.side_factor(dense, a, b, own, floor)
-            if factors[key] <= limit[p]:
-                group = [a, b]
-                break
-        if group is None and bridges:
-            group = _bridge(window, dense, k, pairs, centers, size, own, ratio, floor)
+        group, size = merger.next_group(ids, dense)
         if group is None:
             return labels, merges
         keep = max(group, key=lambda c: (size[c], -c))
-        changed = {int(ids[g]) for g in group}
-        factors = {key: f for key, f in factors.items() if not changed & set(key)}
+        merger.forget({int(ids[g]) for g in group})
         for g in group:
             if g != keep:
                 labels[labels == ids[g]] = ids[keep]
                 merges.append((int(ids[keep]), int(ids[g])))
+
+
+class _Merger:
+    """merge_static's tests over one window: the next group of clusters to merge. Keeps
+    the gate factors of cluster pairs (by ids) until a merge touches them."""
+
+    def __init__(self, window: "_Window", edges: np.ndarray, ratio: float, floor: float, mean_edge: float,
+                 bridges: bool, soft_ratio: float, gate: float):
+        self.window, self.edges, self.ratio, self.floor = window, edges, ratio, floor  # floor: per vertex and frame
+        self.mean_edge, self.bridges, self.soft_ratio, self.gate = mean_edge, bridges, soft_ratio, gate
+        self.factors: Dict[Tuple[int, int], float] = {}
+
+    def forget(self, changed: Set[int]) -> None:
+        """Drop the gate factors of the pairs holding a cluster id in ``changed``."""
+        self.factors = {key: f for key, f in self.factors.items() if not changed & set(key)}
+
+    def next_group(self, ids: np.ndarray, dense: np.ndarray) -> Tuple[Optional[List[int]], Optional[np.ndarray]]:
+        """The dense indices of the clusters to merge next (a pair, or a bridged three),
+        or None; and the clusters' sizes."""
+        window = self.window
+        k = len(ids)
+        if k < 2:
+            return None, None
+        pairs, centers, _, _ = cluster_adjacency(dense, self.edges, window.reference, k)
+        if len(pairs) == 0:
+            return None, None
+        size = np.bincount(dense[dense >= 0], minlength=k).astype(np.float64)
+        own, union, parts, worst = window.pair_costs(dense, k, pairs, centers, size)
+        n_union = size[pairs[:, 0]] + size[pairs[:, 1]]
+        ok, within, per_vertex = _static(union, parts, worst, n_union, self.ratio, self.floor, window.frames)
+        limit = np.full(len(pairs), self.gate if self.gate > 0 else np.inf)
+        if self.soft_ratio > 0:
+            soft, combined_only = _soft(own, union, parts, n_union, size, pairs, window.frames, self.soft_ratio,
+                                        self.mean_edge)
+            soft &= ~ok
+            limit[soft & combined_only] = np.minimum(limit[soft & combined_only], SOFT_COMBINED_GATE)
+            ok |= soft
+        group = self._gated_pair(ids, dense, pairs, own, ok, within, per_vertex, limit)
+        if group is None and self.bridges:
+            group = _bridge(window, dense, k, pairs, centers, size, own, self.ratio, self.floor)
+        return group, size
+
+    def _gated_pair(self, ids, dense, pairs, own, ok, within, per_vertex, limit) -> Optional[List[int]]:
+        """The passing pair adding the least cost per vertex that the tolerance covers or
+        whose gate factor is within its ``limit``, or None."""
+        for p in np.flatnonzero(ok)[np.argsort(per_vertex[ok], kind="stable")]:  # least extra cost first
+            a, b = int(pairs[p, 0]), int(pairs[p, 1])
+            if within[p] or np.isinf(limit[p]):
+                return [a, b]
+            key = (int(ids[a]), int(ids[b]))
+            if key not in self.factors:
+                self.factors[key] = self.window.side_factor(dense, a, b, own, self.floor)
+            if self.factors[key] <= limit[p]:
+                return [a, b]
+        return None
 
 
 class _Window:
