@@ -2,109 +2,21 @@
 
 Everything here works on one frame's *context* (the window's positions, the mesh
 edges and their motion distances) and a :class:`ClusterState` that the frame loop
-passes from frame to frame. The heavy lifting is in the C++ kernels of ``_core``.
+passes from frame to frame (both in :mod:`rigidseg.dynamic.frame_state`, importable from
+here too). The heavy lifting is in the C++ kernels of ``_core``.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Dict, List, Optional, Tuple
+from typing import List, Optional, Tuple
 
 import numpy as np
 
 from .. import _core
 from ..params import Params
+from .frame_state import ClusterState, FrameContext, dense_labels
 
 
 FIRST_FRAME_PASSES = 3
-
-
-@dataclass
-class FrameContext:
-    """What one frame's segmentation step needs.
-
-    Attributes
-    ----------
-    frame : int
-    key : str
-    reference : (V, 3) float64
-        Positions in frame k.
-    targets : (m * V, 3) float64
-        Positions of the same vertices in frames k+1 .. k+m, frame-major.
-    edges : (E, 2) int64
-    distances : (E,) float64, or a callable returning it
-        Motion distance d_ij summed over the window. A callable is evaluated on first
-        use (see :meth:`motion_graph`): frames whose clusters are all skipped as rigid
-        never pay for the per-vertex fits.
-    weights : (E,) float64 or None
-        1 / (d_ij + eps); computed with the distances when None.
-    length_unit : float
-        Unit of translations in distances.
-    mean_edge : float
-        The unit of residual tolerances (a length of the canonical frame).
-    min_mass : float
-        Minimum cluster size, in the units of ``mass``.
-    mass : (V,) float64 or None
-        Every vertex's mass (its share of the surface area); None: 1 per vertex.
-    """
-
-    frame: int
-    key: str
-    reference: np.ndarray
-    targets: np.ndarray
-    edges: np.ndarray
-    distances: np.ndarray
-    weights: np.ndarray
-    length_unit: float
-    mean_edge: float
-    min_mass: float
-    eps: float = 1e-3
-    mass: Optional[np.ndarray] = None
-
-    def masses(self, vertices: np.ndarray) -> np.ndarray:
-        """The masses of ``vertices`` (indices)."""
-        return np.ones(len(vertices)) if self.mass is None else self.mass[vertices]
-
-    def motion_graph(self) -> Tuple[np.ndarray, np.ndarray]:
-        """The edge distances and weights, computed now if they were deferred."""
-        if callable(self.distances):
-            self.distances = np.asarray(self.distances())
-            self.weights = None
-        if self.weights is None:
-            self.weights = 1.0 / (self.distances + self.eps)
-        return self.distances, self.weights
-
-
-@dataclass
-class ClusterState:
-    """Cluster ids carried along the sequence.
-
-    ``labels`` holds a cluster id per vertex (-1: not on any face); ``next_id`` is the
-    next unused id (ids are never reused); ``confirmed`` remembers, per cluster id, the
-    residual at which a spectral split last left it whole, and ``confirmed_at`` the frame.
-    """
-
-    labels: np.ndarray
-    next_id: int
-    confirmed: Dict[int, float] = field(default_factory=dict)
-    confirmed_at: Dict[int, int] = field(default_factory=dict)
-    events: List[dict] = field(default_factory=list)
-
-    @classmethod
-    def from_components(cls, edges: np.ndarray, num_vertices: int) -> "ClusterState":
-        """One cluster per connected component of the mesh (vertices on no edge: -1)."""
-        on_edge = np.zeros(num_vertices, dtype=bool)
-        on_edge[edges.ravel()] = True
-        labels = _core.connected_pieces(np.where(on_edge, 0, -1).astype(np.int64), edges)
-        return cls(labels=labels.astype(np.int64), next_id=int(labels.max()) + 1)
-
-
-def dense_labels(labels: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
-    """Cluster ids present (ascending) and each vertex's index into them (-1 stays -1)."""
-    valid = labels >= 0
-    ids, inv = np.unique(labels[valid], return_inverse=True)
-    dense = np.full(labels.shape, -1, dtype=np.int64)
-    dense[valid] = inv
-    return ids, dense
 
 
 def cluster_motions(ctx: FrameContext, labels: np.ndarray):

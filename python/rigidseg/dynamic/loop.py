@@ -22,7 +22,8 @@ from ..params import Params
 from ..progress import Timer, report
 from ..segmentation import FrameMotion, LabelStore, Segmentation
 from ..spill import TempSpill
-from .clustering import ClusterState, FrameContext, dense_labels, merge, reassign_boundary, refine
+from .clustering import merge, reassign_boundary, refine
+from .frame_state import ClusterState, FrameContext, dense_labels
 from .motions import frame_motion
 from .stages import force_cluster_count, global_motions, merge_per_window, refine_over_sequence
 
