@@ -39,9 +39,9 @@ a few hundredths of a radian that are not there, enough to hide the articulation
 a dynamic mesh matched to itself the chain reproduces the true trajectories exactly; ``tests/test_unconstrained.py`` checks both this and a rigid
 motion chained over several frames.
 
-Matches on disk: ``DIR/matches.npz`` holds, for each pair k, ``registered_k``
-(float64 (V_k, 3)), ``forward_k`` (int64 (V_k,)) and ``backward_k`` (int64 (V_k+1,)),
-plus ``num_pairs``. Users may write the same file with their own correspondences.
+Matches on disk (:mod:`rigidseg.unconstrained.match_files`): ``DIR/matches.npz`` holds,
+for each pair k, ``registered_k`` (float64 (V_k, 3)), ``forward_k`` (int64 (V_k,)) and
+``backward_k`` (int64 (V_k+1,)), plus ``num_pairs``. Users may write the same file with their own correspondences.
 External motion: ``FILE.npz`` with ``disp_k`` (float64 (V_k, 3)) gives the
 displacements directly (:func:`load_displacements`); maps are then nearest-vertex maps of
 ``vertices_k + disp_k``.
@@ -60,13 +60,14 @@ from __future__ import annotations
 import dataclasses
 import os
 from concurrent.futures import Executor, Future, ThreadPoolExecutor
-from pathlib import Path
-from typing import Dict, Iterator, List, Optional, Sequence, Tuple, Union
+from typing import Dict, Iterator, List, Optional, Sequence
 
 import numpy as np
 
 from ..errors import InputError
-from ..params import Params
+# re-exported: callers import the types and the file functions from here
+from .match_files import check_archive, load_displacements, load_matches, matches_from_displacements, save_matches
+from .match_types import MATCHES_FILE, PREDICTIONS, MatchOptions, Mesh, PairMatch, frames_of
 from .registration_chain import PredictedChain, constant_velocity, split_levels
 
 __all__ = [
@@ -84,114 +85,6 @@ __all__ = [
     "load_displacements",
     "MATCHES_FILE",
 ]
-
-MATCHES_FILE = "matches.npz"
-PREDICTIONS = ("velocity", "none")
-Mesh = Tuple[np.ndarray, np.ndarray]
-
-
-@dataclasses.dataclass
-class MatchOptions:
-    """Registration options (the C++ ``RegisterOptions``; defaults documented there).
-
-    Attributes
-    ----------
-    patch_radii : tuple of float
-        Coarse-to-fine patch radii as fractions of sqrt(surface area); 0 is a rigid level.
-    iterations_per_level : int
-    rigidity_weight : float
-    robust_rigidity : float
-        Cauchy scale of the robust rigidity term, in medians of the pairs' disagreement
-        (0: quadratic); see ``RegisterOptions::robust_rigidity``.
-    point_to_point_weight : float
-    target_to_source_weight : float
-    max_normal_angle_deg : float
-    max_distance_factor : float
-    threads : int
-        OpenMP threads per registration (0: the OpenMP default). Jobs run through an
-        executor use 1 unless set.
-    prediction : {"velocity", "none"}
-        Second start of pair k from pair k-1's displacements (see the module notes);
-        ``"none"``: independent pairs (the paper's), run in parallel.
-    """
-
-    # the defaults are Params' match_* fields: one place decides them
-    patch_radii: Tuple[float, ...] = Params.match_patch_radii
-    iterations_per_level: int = Params.match_iterations_per_level
-    rigidity_weight: float = Params.match_rigidity_weight
-    robust_rigidity: float = Params.match_robust_rigidity
-    point_to_point_weight: float = Params.match_point_to_point_weight
-    target_to_source_weight: float = Params.match_target_to_source_weight
-    max_normal_angle_deg: float = Params.match_max_normal_angle_deg
-    max_distance_factor: float = Params.match_max_distance_factor
-    threads: int = 0
-    prediction: str = Params.match_prediction
-
-    def validate(self) -> "MatchOptions":
-        if self.prediction not in PREDICTIONS:
-            raise InputError(f"prediction must be one of {', '.join(PREDICTIONS)}, got {self.prediction!r}")
-        if not self.patch_radii:
-            raise InputError("patch_radii must hold at least one radius")
-        if any(r < 0 for r in self.patch_radii):
-            raise InputError(f"patch_radii must be >= 0, got {tuple(self.patch_radii)}")
-        if self.iterations_per_level < 1:
-            raise InputError(f"iterations_per_level must be >= 1, got {self.iterations_per_level}")
-        for name in ("rigidity_weight", "robust_rigidity", "point_to_point_weight", "target_to_source_weight"):
-            if getattr(self, name) < 0:
-                raise InputError(f"{name} must be >= 0, got {getattr(self, name)}")
-        if not 0 < self.max_normal_angle_deg <= 180:
-            raise InputError(f"max_normal_angle_deg must be in (0, 180], got {self.max_normal_angle_deg}")
-        if not self.max_distance_factor > 0:
-            raise InputError(f"max_distance_factor must be > 0, got {self.max_distance_factor}")
-        return self
-
-    @classmethod
-    def from_params(cls, params, **changes) -> "MatchOptions":
-        """The options recorded in a :class:`rigidseg.Params` (its ``match_*`` fields), with
-        ``changes`` (e.g. ``threads``) on top; so summary.json holds the registration too."""
-        values = {f.name: getattr(params, f"match_{f.name}") for f in dataclasses.fields(cls)
-                  if hasattr(params, f"match_{f.name}")}
-        return cls(**{**values, **changes}).validate()
-
-    def to_core(self):
-        from .. import _core
-
-        o = _core.RegisterOptions()
-        for f in dataclasses.fields(self):
-            if f.name == "prediction":  # chosen by the sequence loop, not a registration option
-                continue
-            value = getattr(self, f.name)
-            setattr(o, f.name, list(value) if f.name == "patch_radii" else value)
-        return o
-
-
-@dataclasses.dataclass
-class PairMatch:
-    """Matching of frame k onto frame k+1.
-
-    Attributes
-    ----------
-    registered : (V_k, 3) float64 -- F'_k
-    forward : (V_k,) int64 -- vertex of F'_k -> nearest vertex of F_k+1
-    backward : (V_k+1,) int64 -- vertex of F_k+1 -> nearest vertex of F'_k
-    source : (V_k, 3) float64 or None -- frame k's vertices (for displacements)
-    seconds : float -- registration wall time (0 when loaded)
-    used_prediction : bool -- the registration kept its predicted start (not saved)
-    """
-
-    registered: np.ndarray
-    forward: np.ndarray
-    backward: np.ndarray
-    source: Optional[np.ndarray] = None
-    seconds: float = 0.0
-    used_prediction: bool = False
-
-    @property
-    def displacements(self) -> np.ndarray:
-        """``registered - source``, (V_k, 3)."""
-        if self.source is None:
-            raise InputError("this match has no source vertices; displacements need frame k")
-        return self.registered - self.source
 
 
 def _register_job(sv, sf, tv, tf, options: Dict, predicted: Optional[np.ndarray] = None,
@@ -256,13 +149,6 @@ def _pair_match(out: Dict, source: np.ndarray) -> PairMatch:
                      bool(out.get("used_prediction", False)))
 
 
-def _frames_of(frames) -> Tuple[int, callable]:
-    if hasattr(frames, "read") and hasattr(frames, "__len__"):
-        return len(frames), frames.read
-    frames = list(frames)
-    return len(frames), lambda i: frames[i]
-
-
 def iter_matches(frames, options: Optional[MatchOptions] = None, executor: Optional[Executor] = None,
                  ahead: int = 2) -> Iterator[PairMatch]:
     """Yield the matches of pairs 0->1, 1->2, ... in order, keeping ``ahead`` pairs submitted.
@@ -279,7 +165,7 @@ def iter_matches(frames, options: Optional[MatchOptions] = None, executor: Optio
     d = dataclasses.asdict(opts)
     if executor is not None and d["threads"] == 0:
         d["threads"] = 1
-    n, read = _frames_of(frames)
+    n, read = frames_of(frames)
     if n < 2:
         return
     own = executor is None
@@ -378,122 +264,3 @@ def window_positions(frames_vertices: Sequence[np.ndarray], matches: Sequence[Pa
         p = transport_affine(p, v, matches[k + j].registered - v)
         out[j] = p
     return out
-
-
-def matches_from_displacements(frames, displacements: Sequence[np.ndarray]) -> List[PairMatch]:
-    """Matches from external per-vertex displacements (scene flow): F'_k = F_k + disp_k."""
-    from .. import _core
-
-    n, read = _frames_of(frames)
-    if len(displacements) < n - 1:
-        raise InputError(f"displacements: {len(displacements)} arrays for {n - 1} frame pairs")
-    out = []
-    for k in range(n - 1):
-        v, _ = read(k)
-        t, _ = read(k + 1)
-        d = np.asarray(displacements[k], dtype=np.float64)
-        if d.shape != np.shape(v):
-            raise InputError(f"disp_{k} should have shape {np.shape(v)} (frame {k}'s vertices), shape is {d.shape}")
-        reg = np.ascontiguousarray(v + d)
-        fwd, _, bwd, _ = _core.vertex_maps(reg, np.ascontiguousarray(t, dtype=np.float64))
-        out.append(PairMatch(reg, fwd, bwd, np.asarray(v, dtype=np.float64)))
-    return out
-
-
-def save_matches(directory: Union[str, Path], matches: Sequence[PairMatch]) -> Path:
-    """Write ``DIR/matches.npz`` (atomically); returns its path."""
-    from ..atomic import atomic_file
-
-    directory = Path(directory)
-    directory.mkdir(parents=True, exist_ok=True)
-    arrays = {"num_pairs": np.int64(len(matches))}
-    for k, m in enumerate(matches):
-        arrays[f"registered_{k}"] = np.asarray(m.registered, dtype=np.float64)
-        arrays[f"forward_{k}"] = np.asarray(m.forward, dtype=np.int64)
-        arrays[f"backward_{k}"] = np.asarray(m.backward, dtype=np.int64)
-    path = directory / MATCHES_FILE
-    with atomic_file(path) as fh:
-        np.savez(fh, **arrays)
-    return path
-
-
-def _open_archive(path: Path):
-    """A checked .npz reader (no pickles, no member larger than the archive)."""
-    from ..io import NpzArchive
-
-    return NpzArchive(path)
-
-
-def _num_pairs(z, path: Path) -> int:
-    if "num_pairs" not in z:
-        return sum(1 for x in z.files if x.startswith("registered_"))
-    n = z["num_pairs"]
-    if n.shape != () or not np.issubdtype(n.dtype, np.integer) or int(n) < 0:
-        raise InputError(f"{path}: num_pairs must be one non-negative integer")
-    return int(n)
-
-
-def check_archive(path: Union[str, Path], prefixes) -> None:
-    """Check the arrays of a matches or displacements file without loading their data:
-    a readable archive whose members named ``PREFIX<k>`` are real-number arrays. Raises
-    :class:`InputError` naming the file (what ``rigidseg segment`` checks before it
-    starts)."""
-    from ..io import check_real
-
-    path = Path(path)
-    with _open_archive(path) as z:
-        for key in z.files:
-            if any(key.startswith(p) for p in prefixes):
-                shape, dtype = z.header(key)
-                check_real(np.empty(0, dtype), f"{path}: {key!r}")
-
-
-def load_matches(path: Union[str, Path], frames=None) -> List[PairMatch]:
-    """Read ``matches.npz`` (a directory holding it, or the file itself).
-
-    With ``frames`` (sequence or list of meshes) every array's shape and index range is
-    checked against the frames, and the matches carry their source vertices.
-    """
-    path = Path(path)
-    if path.is_dir():
-        path = path / MATCHES_FILE
-    if not path.is_file():
-        raise InputError(f"{path}: no such file (write it with `rigidseg match INPUT --out DIR`)")
-    with _open_archive(path) as z:
-        keys = set(z.files)
-        n = _num_pairs(z, path)
-        out = []
-        for k in range(n):
-            for name in (f"registered_{k}", f"forward_{k}", f"backward_{k}"):
-                if name not in keys:
-                    raise InputError(f"{path}: missing array {name!r}")
-            out.append(PairMatch(np.asarray(z[f"registered_{k}"], dtype=np.float64),
-                                 np.asarray(z[f"forward_{k}"], dtype=np.int64),
-                                 np.asarray(z[f"backward_{k}"], dtype=np.int64)))
-    if frames is not None:
-        nf, read = _frames_of(frames)
-        if n < nf - 1:
-            raise InputError(f"{path}: {n} pairs for a sequence of {nf} frames (needs {nf - 1})")
-        sizes = [len(read(i)[0]) for i in range(nf)]
-        for k in range(nf - 1):
-            m = out[k]
-            if m.registered.shape != (sizes[k], 3):
-                raise InputError(f"{path}: registered_{k} should have shape ({sizes[k]}, 3), shape is {m.registered.shape}")
-            if m.forward.shape != (sizes[k],) or (m.forward.size and (m.forward.min() < 0 or m.forward.max() >= sizes[k + 1])):
-                raise InputError(f"{path}: forward_{k} must hold {sizes[k]} indices in [0, {sizes[k + 1]})")
-            if m.backward.shape != (sizes[k + 1],) or (m.backward.size and (m.backward.min() < 0 or m.backward.max() >= sizes[k])):
-                raise InputError(f"{path}: backward_{k} must hold {sizes[k + 1]} indices in [0, {sizes[k]})")
-            m.source = np.asarray(read(k)[0], dtype=np.float64)
-    return out
-
-
-def load_displacements(path: Union[str, Path]) -> List[np.ndarray]:
-    """Read ``disp_0, disp_1, ...`` from an ``.npz`` file."""
-    path = Path(path)
-    if not path.is_file():
-        raise InputError(f"{path}: no such file")
-    with _open_archive(path) as z:
-        keys = sorted((int(x[5:]), x) for x in z.files if x.startswith("disp_") and x[5:].isdigit())
-        if not keys or [i for i, _ in keys] != list(range(len(keys))):
-            raise InputError(f"{path}: needs arrays disp_0, disp_1, ... (found {sorted(z.files)[:5]})")
-        return [np.asarray(z[x], dtype=np.float64) for _, x in keys]
