@@ -185,22 +185,9 @@ def refine_on_surfaces(reference: np.ndarray, faces: np.ndarray, labels: np.ndar
         k = int(lab.max()) + 1
         options.iterations = ICP_ROUNDS if motions is None else ICP_ROUNDS_WARM
         if motions is None:
-            stacked = np.stack([ref] + [f.tracked for f in frames])
-            r0, t0 = cluster_motions(stacked[:, valid], lab[valid])
-            motions = [(r0[i + 1].reshape(k, 9).copy(), t0[i + 1].copy()) for i in range(F)]
-        fitted = []
-        fit_labels = _fit_subset(lab, k)
-        for f, (r, t) in zip(frames, motions):
-            fitted.append(_core.fit_surface_motions(ref, normals, fit_labels, f.target, f.tracked, r, t, options))
-        motions = [(np.ascontiguousarray(r), np.ascontiguousarray(t)) for r, t in fitted]
-        vs, cs = _candidates(lab, k, adj, band, valid)
-        total = np.zeros(vs.size)
-        for f, (r, t) in zip(frames, motions):
-            total += _core.surface_costs(ref, normals, vs, cs, f.target, f.tracked, r, t, options)
-        cost = np.full((n, k), unreachable)
-        cost[np.arange(n), np.maximum(lab, 0)] = 0.0
-        cost[vs, cs] = total
-        cost[~valid] = 0.0
+            motions = _tracked_motions(ref, frames, lab, valid, k)
+        motions = _fit_on_surfaces(ref, normals, lab, k, frames, motions, options)
+        cost = _surface_cost(ref, normals, lab, k, frames, motions, adj, band, valid, options, unreachable)
         old = lab.copy()
         # vertices on no face (-1) have no edges: cluster 0 in the round, -1 again after it
         round_lab = expansion_round(np.where(valid, lab, 0), cost, edges, lam, band, valid)
@@ -208,13 +195,57 @@ def refine_on_surfaces(reference: np.ndarray, faces: np.ndarray, labels: np.ndar
         moved = int((lab != old).sum())
         present = np.unique(lab[valid])
         if present.size < k:  # a cluster vanished: renumber, keep the others' motions
-            remap = np.full(k, -1, dtype=np.int64)
-            remap[present] = np.arange(present.size)
-            lab[valid] = remap[lab[valid]]
-            ids = ids[present]
-            motions = [(r[present], t[present]) for r, t in motions]
+            lab, ids, motions = _without_vanished(lab, valid, present, k, ids, motions)
         if moved <= converged * int(valid.sum()):
             break
     out = np.full(n, -1, dtype=np.int64)
     out[valid] = ids[lab[valid]]
     return out
+
+
+def _tracked_motions(ref: np.ndarray, frames: Sequence[SurfaceFrame], lab: np.ndarray, valid: np.ndarray,
+                     k: int) -> List[Tuple[np.ndarray, np.ndarray]]:
+    """Each target frame's cluster motions ``((k, 9) rotations, (k, 3) translations)``
+    best fitted to the tracked positions: the ICP's first start."""
+    stacked = np.stack([ref] + [f.tracked for f in frames])
+    r0, t0 = cluster_motions(stacked[:, valid], lab[valid])
+    return [(r0[i + 1].reshape(k, 9).copy(), t0[i + 1].copy()) for i in range(len(frames))]
+
+
+def _fit_on_surfaces(ref: np.ndarray, normals: np.ndarray, lab: np.ndarray, k: int, frames: Sequence[SurfaceFrame],
+                     motions: List[Tuple[np.ndarray, np.ndarray]], options) -> List[Tuple[np.ndarray, np.ndarray]]:
+    """The cluster motions aligned onto each target frame's surface by ICP, starting from
+    ``motions``, on at most ``MAX_FIT_POINTS`` members per cluster."""
+    fitted = []
+    fit_labels = _fit_subset(lab, k)
+    for f, (r, t) in zip(frames, motions):
+        fitted.append(_core.fit_surface_motions(ref, normals, fit_labels, f.target, f.tracked, r, t, options))
+    return [(np.ascontiguousarray(r), np.ascontiguousarray(t)) for r, t in fitted]
+
+
+def _surface_cost(ref: np.ndarray, normals: np.ndarray, lab: np.ndarray, k: int, frames: Sequence[SurfaceFrame],
+                  motions: List[Tuple[np.ndarray, np.ndarray]], adj, band: int, valid: np.ndarray, options,
+                  unreachable: float) -> np.ndarray:
+    """The ``(n, k)`` data cost of a round: the summed distance to the target surfaces of
+    the vertices within ``band`` rings of a boundary, for their own and the nearby
+    clusters; 0 for deeper vertices in their own cluster, ``unreachable`` elsewhere."""
+    n = lab.shape[0]
+    vs, cs = _candidates(lab, k, adj, band, valid)
+    total = np.zeros(vs.size)
+    for f, (r, t) in zip(frames, motions):
+        total += _core.surface_costs(ref, normals, vs, cs, f.target, f.tracked, r, t, options)
+    cost = np.full((n, k), unreachable)
+    cost[np.arange(n), np.maximum(lab, 0)] = 0.0
+    cost[vs, cs] = total
+    cost[~valid] = 0.0
+    return cost
+
+
+def _without_vanished(lab: np.ndarray, valid: np.ndarray, present: np.ndarray, k: int, ids: np.ndarray,
+                      motions: List[Tuple[np.ndarray, np.ndarray]]):
+    """The labels renumbered over the ``present`` clusters of ``k``, with their ids and
+    motions (``lab`` is changed in place)."""
+    remap = np.full(k, -1, dtype=np.int64)
+    remap[present] = np.arange(present.size)
+    lab[valid] = remap[lab[valid]]
+    return lab, ids[present], [(r[present], t[present]) for r, t in motions]
