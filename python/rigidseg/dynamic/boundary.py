@@ -201,8 +201,7 @@ def refine_labels(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray, *
     if method == "none" or iterations <= 0:
         return labels.astype(np.int64)
     if smoothness < 0 or band < 1 or swaps < 0:
-        raise ValueError(f"smoothness and swaps must be >= 0 and band >= 1, got {smoothness}, "
-                         f"{swaps}, {band}")
+        raise ValueError(f"smoothness and swaps must be >= 0 and band >= 1, got {smoothness}, {swaps}, {band}")
     valid = labels >= 0
     lab, values = compact_labels(np.where(valid, labels, labels[valid].min() if valid.any() else 0))
     if values.size < 2:
