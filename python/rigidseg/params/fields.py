@@ -1,23 +1,16 @@
-"""The one parameter set shared by the Python API, the command line and summary.json."""
+"""The :class:`Params` dataclass: every parameter, its default, its meaning, and the
+conversions to and from dicts, summary.json, presets and resolved values."""
 from __future__ import annotations
 
 import dataclasses
 import json
-import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Mapping, Optional, Tuple
+from typing import Any, Mapping, Optional, Tuple
 
-from .errors import InputError
-
-MODES = ("time-varying", "global")
-SEQUENCE_KINDS = ("auto", "dynamic", "unconstrained")
-DISTANCES = ("log", "frobenius", "residual")
-MOTIONS = ("cumulative", "incremental")
-LENGTH_UNITS = ("auto", "bbox", "edge")
-EIGENGAP_MODES = ("relative", "absolute")
-BOUNDARY_MODES = ("motion", "none")
-PREDICTIONS = ("velocity", "none")
+from ..errors import InputError
+from .presets import AUTO, KINDS, PRESETS
+from .validation import validate_params
 
 
 @dataclass
@@ -292,85 +285,8 @@ class Params:
 
     def validate(self) -> "Params":
         """Check every value; raise :class:`InputError` naming the first bad parameter."""
-        _choice("mode", self.mode, MODES)
-        _choice("sequence", self.sequence, SEQUENCE_KINDS)
-        _choice("distance", self.distance, DISTANCES)
-        _choice("motion", self.motion, MOTIONS)
-        _choice("length_unit", self.length_unit, LENGTH_UNITS)
-        _choice("eigengap_mode", self.eigengap_mode, EIGENGAP_MODES)
-        _choice("boundary", self.boundary, BOUNDARY_MODES)
-        _int("window", self.window, 2)
-        _int("max_clusters", self.max_clusters, 2)
-        _int("kmeans_restarts", self.kmeans_restarts, 1, 1000)
-        _choice("sequence_refine", self.sequence_refine, ("graphcut", "naive", "none"))
-        _choice("sequence_assign", self.sequence_assign, ("auto", "skinning", "rigid"))
-        _int("sequence_refine_frames", self.sequence_refine_frames, 2)
-        _int("seed", self.seed, 0, 2**63 - 1)
-        _int("split_passes", self.split_passes, 1)
-        _int("fit_rings", self.fit_rings, 1, MAX_RINGS)
-        if self.unconstrained_fit_rings is not None:
-            _int("unconstrained_fit_rings", self.unconstrained_fit_rings, 1, MAX_RINGS)
-        _choice("time_varying_method", self.time_varying_method, ("global-merge", "stream"))
-        _choice("unconstrained_method", self.unconstrained_method, ("track", "transfer"))
-        _choice("unconstrained_boundaries", self.unconstrained_boundaries, ("surface", "tracked"))
-        _positive("window_merge_tolerance", self.window_merge_tolerance, allow_zero=True)
-        _positive("switch_cost", self.switch_cost, allow_zero=True)
-        for name in ("sequence_refine_converged", "unconstrained_refine_converged"):
-            _number(name, getattr(self, name), lambda v: 0 <= v < 1, "a fraction in [0, 1)")
-        _positive("unconstrained_eigengap_threshold", self.unconstrained_eigengap_threshold, allow_zero=True)
-        _positive("retry_eigengap_threshold", self.retry_eigengap_threshold, allow_zero=True)
-        _number("window_merge_ratio", self.window_merge_ratio, lambda v: v >= 1, "a number >= 1")
-        _number("boundary_factor", self.boundary_factor, lambda v: 0 < v <= 1, "a number in (0, 1]")
-        _positive("eps", self.eps)
-        _positive("eigengap_threshold", self.eigengap_threshold, allow_zero=True)
-        _positive("merge_threshold", self.merge_threshold, allow_zero=True)
-        _positive("rigid_tolerance", self.rigid_tolerance, allow_zero=True)
-        _positive("cut_contrast", self.cut_contrast, allow_zero=True)
-        _positive("sequence_split_gain", self.sequence_split_gain, allow_zero=True)
-        if 0 < self.sequence_split_gain <= 1:
-            raise InputError(f"sequence_split_gain must be 0 (off) or above 1, got {self.sequence_split_gain!r}")
-        _positive("recheck_growth", self.recheck_growth, allow_zero=True)
-        if self.recheck_frames is not None:
-            _int("recheck_frames", self.recheck_frames, 0)
-        if self.sequence_merge_gain is not None:
-            _positive("sequence_merge_gain", self.sequence_merge_gain, allow_zero=True)
-            if 0 < self.sequence_merge_gain <= 1:
-                raise InputError(f"sequence_merge_gain must be 0 (off) or above 1, got {self.sequence_merge_gain!r}")
-        _number("min_cluster_size", self.min_cluster_size, lambda v: 0 <= v < 0.5, "a fraction in [0, 0.5)")
-        if self.num_clusters is not None:
-            _int("num_clusters", self.num_clusters, 1)
-            if self.mode != "global":
-                raise InputError("num_clusters is only available in global mode (--mode global)")
-        if not isinstance(self.skip_rigid, bool):
-            raise InputError(f"skip_rigid must be true or false, got {self.skip_rigid!r}")
-        if not isinstance(self.rigid_join, bool):
-            raise InputError(f"rigid_join must be true or false, got {self.rigid_join!r}")
-        if self.window_merge_soft_ratio is not None:
-            _number("window_merge_soft_ratio", self.window_merge_soft_ratio, lambda v: v == 0 or v >= 1,
-                    "0 (off) or a number >= 1")
-        _number("window_merge_gate", self.window_merge_gate, lambda v: v == 0 or v > 1, "0 (off) or a number > 1")
-        if not isinstance(self.window_merge_bridges, bool):
-            raise InputError(f"window_merge_bridges must be true or false, got {self.window_merge_bridges!r}")
-        if self.frames is not None:
-            parse_frames(self.frames)
-        self._validate_match()
+        validate_params(self)
         return self
-
-    def _validate_match(self) -> None:
-        """The registration's fields (``match_*``)."""
-        radii = self.match_patch_radii
-        if (not isinstance(radii, (list, tuple)) or not radii
-                or not all(_finite(r) and r >= 0 for r in radii)):
-            raise InputError(f"match_patch_radii must be a non-empty list of non-negative numbers, got {_shown(radii)}")
-        self.match_patch_radii = tuple(radii)  # a JSON list read back gives equal Params
-        _int("match_iterations_per_level", self.match_iterations_per_level, 1, 1000)
-        for name in ("match_rigidity_weight", "match_robust_rigidity", "match_point_to_point_weight",
-                     "match_target_to_source_weight"):
-            _positive(name, getattr(self, name), allow_zero=True)
-        _number("match_max_normal_angle_deg", self.match_max_normal_angle_deg, lambda v: 0 < v <= 180,
-                "a number in (0, 180]")
-        _positive("match_max_distance_factor", self.match_max_distance_factor)
-        _choice("match_prediction", self.match_prediction, PREDICTIONS)
 
     def to_dict(self) -> dict:
         """Plain dict, as stored in summary.json."""
@@ -474,154 +390,3 @@ class Params:
         if name not in PRESETS:
             raise InputError(f"preset must be one of {', '.join(sorted(PRESETS))}, got {name!r}")
         return cls(**{**PRESETS[name], **changes}).validate()
-
-
-KINDS = ("dynamic", "tracked", "transfer")
-
-#: Params.resolve: the values of the fields left at None, per kind of input
-AUTO = {
-    "dynamic": {"recheck_frames": 0, "sequence_merge_gain": 0.0, "window_merge_soft_ratio": 2.5},
-    "tracked": {"recheck_frames": 10, "sequence_merge_gain": 3.0, "window_merge_soft_ratio": 0.0},
-    "transfer": {"recheck_frames": 0, "sequence_merge_gain": 0.0, "window_merge_soft_ratio": 0.0},
-}
-
-#: name -> the values that differ from the defaults
-PRESETS = {
-    "default": {},
-    "paper": {
-        "time_varying_method": "stream", "unconstrained_method": "transfer",
-        "min_cluster_size": 0.05, "skip_rigid": False, "rigid_join": False, "cut_contrast": 0.0,
-        "boundary": "none", "sequence_refine": "none", "sequence_split_gain": 0.0,
-        "sequence_merge_gain": 0.0, "sequence_assign": "rigid", "retry_eigengap_threshold": 0.0,
-        "switch_cost": 0.0, "recheck_growth": 0.0,
-    },
-}
-
-
-def parse_frames(text: str) -> slice:
-    """Parse ``START:STOP:STEP`` (any part may be empty) into a slice."""
-    parts = str(text).split(":")
-    if len(parts) > 3:
-        raise InputError(f"frames must be START:STOP:STEP, got {text!r}")
-    try:
-        values = [int(p) if p.strip() else None for p in parts]
-    except ValueError:
-        raise InputError(f"frames must be START:STOP:STEP with integers, got {text!r}") from None
-    if len(values) == 1:  # a single index selects one frame
-        return slice(values[0], None if values[0] == -1 else values[0] + 1)
-    if len(values) == 3 and values[2] is not None and values[2] <= 0:
-        raise InputError(f"frames STEP must be positive, got {text!r}")
-    return slice(*values)
-
-
-def field_type(name: str) -> Tuple[type, bool]:
-    """The type of the :class:`Params` field ``name`` without ``Optional``, and whether it may be None."""
-    import typing
-
-    hint = typing.get_type_hints(Params)[name]
-    args = [a for a in typing.get_args(hint) if a is not type(None)]
-    if typing.get_origin(hint) in (tuple, Tuple):
-        return tuple, False
-    return (args[0] if args else hint), type(None) in typing.get_args(hint)
-
-
-def unknown_name(name: str, where: str = "parameter") -> InputError:
-    """The error for a name that is no :class:`Params` field, naming the nearest field."""
-    import difflib
-
-    near = difflib.get_close_matches(name, [f.name for f in dataclasses.fields(Params)], n=1)
-    hint = f"; did you mean {near[0]!r}?" if near else ""
-    return InputError(f"unknown {where} {name!r}{hint} (the parameters are the fields of rigidseg.Params)")
-
-
-def parse_value(name: str, text: str) -> Any:
-    """The text ``text`` (a command line's ``--set name=text``) as a value of field ``name``.
-
-    Integers, numbers, ``true``/``false``, comma-separated numbers for a tuple, ``none``
-    for a field that may be None; strings as they are. The value's range is checked
-    later, by :meth:`Params.validate`.
-
-    Examples
-    --------
-    >>> parse_value("window", "7"), parse_value("skip_rigid", "false"), parse_value("recheck_frames", "none")
-    (7, False, None)
-    >>> parse_value("match_patch_radii", "0,0.1")
-    (0.0, 0.1)
-    """
-    if name not in {f.name for f in dataclasses.fields(Params)}:
-        raise unknown_name(name)
-    kind, optional = field_type(name)
-    text = str(text).strip()
-    if optional and text.lower() in ("none", "null"):
-        return None
-    what = {bool: "true or false", int: "an integer", float: "a number",
-            tuple: "comma-separated numbers"}.get(kind, "a string")
-    try:
-        if kind is bool:
-            words = {"true": True, "yes": True, "on": True, "1": True, "false": False, "no": False, "off": False,
-                     "0": False}
-            return words[text.lower()]
-        if kind is int:
-            return int(text)
-        if kind is float:
-            return float(text)
-        if kind is tuple:
-            return tuple(float(x) for x in text.strip("[]()").split(",") if x.strip())
-    except (KeyError, ValueError):
-        raise InputError(f"{name} must be {what}{' or none' if optional else ''}, got {_shown(text)}") from None
-    return text
-
-
-def parse_assignment(text: str) -> Tuple[str, Any]:
-    """``NAME=VALUE`` as ``(name, value)`` (:func:`parse_value`); ``-`` in NAME may stand for ``_``."""
-    name, sep, value = str(text).partition("=")
-    name = name.strip().replace("-", "_")
-    if not sep or not name:
-        raise InputError(f"--set takes NAME=VALUE, got {_shown(text)}")
-    return name, parse_value(name, value)
-
-
-#: Most rings in a per-vertex fit (the neighbourhoods, and their memory, grow with the square).
-MAX_RINGS = 10
-
-
-def _choice(name: str, value: Any, allowed: tuple) -> None:
-    if not isinstance(value, str) or value not in allowed:
-        raise InputError(f"{name} must be one of {', '.join(allowed)}; got {_shown(value)}")
-
-
-#: Largest value of an integer parameter (the C++ core takes 32-bit counts).
-MAX_INT = 2**31 - 1
-
-
-def _int(name: str, value: Any, minimum: int, maximum: int = MAX_INT) -> None:
-    if isinstance(value, bool) or not isinstance(value, int) or not minimum <= value <= maximum:
-        raise InputError(f"{name} must be an integer from {minimum} to {maximum}, got {_shown(value)}")
-
-
-def _number(name: str, value: Any, ok: Callable[[float], bool], what: str) -> None:
-    """A finite number (not a bool) for which ``ok`` holds; ``what`` says which in the message."""
-    if not _finite(value) or not ok(value):
-        raise InputError(f"{name} must be {what}, got {_shown(value)}")
-
-
-def _finite(value: Any) -> bool:
-    """A real number that float64 holds and that is finite (not a bool)."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        return False
-    try:
-        return math.isfinite(value)
-    except OverflowError:  # an int beyond float64
-        return False
-
-
-def _shown(value: Any) -> str:
-    """``value`` for a message, shortened (an int of 400 digits is not shown whole)."""
-    text = repr(value)
-    return text if len(text) <= 40 else f"{text[:12]}... ({len(text)} characters)"
-
-
-def _positive(name: str, value: Any, allow_zero: bool = False) -> None:
-    ok = _finite(value) and (value >= 0 if allow_zero else value > 0)
-    if not ok:
-        raise InputError(f"{name} must be a {'non-negative' if allow_zero else 'positive'} number, got {_shown(value)}")
