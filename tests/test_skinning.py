@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from rigidseg.datasets import se3
 from rigidseg.datasets import skinning as sk
 from rigidseg.errors import InputError
 
@@ -11,7 +12,7 @@ def _random_rigid(rng, angle):
     axis = rng.normal(size=3)
     axis /= np.linalg.norm(axis)
     t = np.eye(4)
-    k = sk._skew(axis)
+    k = se3.skew(axis)
     t[:3, :3] = np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * k @ k
     t[:3, 3] = rng.normal(size=3)
     return t
@@ -34,7 +35,7 @@ def test_se3_matches_scipy_matrix_functions():
         t = _random_rigid(rng, angle)
         xi = sk.se3_log(t)
         x = np.zeros((4, 4))
-        x[:3, :3] = sk._skew(xi[:3])
+        x[:3, :3] = se3.skew(xi[:3])
         x[:3, 3] = xi[3:]
         np.testing.assert_allclose(np.real(scipy_linalg.logm(t)), x, atol=1e-8)
         np.testing.assert_allclose(sk.se3_exp(0.3 * xi), scipy_linalg.expm(0.3 * x), atol=1e-10)

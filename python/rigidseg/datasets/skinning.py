@@ -16,22 +16,23 @@ with linear blend skinning, using either the character's smooth weights or rigid
 (each vertex bound to its largest-weight bone).
 
 Conventions: coordinates float64, indices int64, transforms as ``(..., 4, 4)`` arrays
-acting on column vectors (``v' = R v + t``).
+acting on column vectors (``v' = R v + t``). The file readers are
+:mod:`rigidseg.datasets.libigl_files`, the SE(3) logarithm and exponential
+:mod:`rigidseg.datasets.se3` (all re-exported here).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import pathlib
-import re
-from typing import List, Optional, Tuple, Union
+from typing import Union
 
 import numpy as np
 
 from ..errors import InputError
 from ..evaluation.truth import bone_depths, bone_parents
-
-PathLike = Union[str, "pathlib.Path"]
+from .libigl_files import PathLike, pose_files, read_dmat, read_obj, read_tgf, read_tmat
+from .se3 import se3_exp, se3_log
 
 __all__ = [
     "Character",
@@ -51,208 +52,6 @@ __all__ = [
     "rigid_weights",
     "make_animation",
 ]
-
-
-# --------------------------------------------------------------------------- readers
-def read_obj(path: PathLike) -> Tuple[np.ndarray, np.ndarray]:
-    """Read the vertices and faces of a Wavefront OBJ file.
-
-    Only ``v`` and ``f`` records are used; ``f`` entries may carry ``/vt/vn`` parts and
-    negative (relative) indices; polygons are fan-triangulated. The vertex order is the
-    file's (the skinning weights index it) and coordinates stay float64:
-    :func:`rigidseg.io.read_mesh` (OpenMesh) stores single precision, which moves the
-    shared characters' vertices by up to 2e-7 and would blur the 1e-6 joint-set test.
-
-    Parameters
-    ----------
-    path : str or pathlib.Path
-        The OBJ file.
-
-    Returns
-    -------
-    vertices : numpy.ndarray
-        ``float64``, shape ``(n, 3)``.
-    faces : numpy.ndarray
-        ``int64``, shape ``(m, 3)``, 0-based.
-
-    Raises
-    ------
-    rigidseg.errors.InputError
-        When the file is missing, unreadable, or has an out-of-range face index.
-
-    Examples
-    --------
-    >>> import tempfile, os
-    >>> from rigidseg.datasets.skinning import read_obj
-    >>> p = os.path.join(tempfile.mkdtemp(), "t.obj")
-    >>> _ = open(p, "w").write("v 0 0 0\\nv 1 0 0\\nv 0 1 0\\nf 1/1 2/2 3/3\\n")
-    >>> v, f = read_obj(p)
-    >>> v.shape, f.tolist()
-    ((3, 3), [[0, 1, 2]])
-    """
-    path = pathlib.Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise InputError(f"{path}: cannot read OBJ file ({exc.strerror or exc})") from None
-    verts: List[List[float]] = []
-    faces: List[Tuple[int, int, int]] = []
-    for lineno, line in enumerate(text.splitlines(), 1):
-        if line.startswith("v "):
-            parts = line.split()
-            if len(parts) < 4:
-                raise InputError(f"{path}:{lineno}: vertex line needs 3 coordinates")
-            try:
-                verts.append([float(parts[1]), float(parts[2]), float(parts[3])])
-            except ValueError:
-                raise InputError(f"{path}:{lineno}: bad vertex coordinate") from None
-        elif line.startswith("f "):
-            try:
-                idx = [int(tok.split("/")[0]) for tok in line.split()[1:]]
-            except ValueError:
-                raise InputError(f"{path}:{lineno}: bad face index") from None
-            if len(idx) < 3:
-                raise InputError(f"{path}:{lineno}: face needs at least 3 vertices")
-            nv = len(verts)
-            idx = [i - 1 if i > 0 else nv + i for i in idx]
-            for j in range(1, len(idx) - 1):
-                faces.append((idx[0], idx[j], idx[j + 1]))
-    v = np.asarray(verts, dtype=np.float64).reshape(-1, 3)
-    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
-    if v.shape[0] == 0:
-        raise InputError(f"{path}: OBJ file has no vertices")
-    if f.size and (f.min() < 0 or f.max() >= v.shape[0]):
-        raise InputError(f"{path}: face index out of range 1..{v.shape[0]}")
-    return v, f
-
-
-def read_tgf(path: PathLike) -> Tuple[np.ndarray, np.ndarray]:
-    """Read a libigl TGF skeleton.
-
-    Parameters
-    ----------
-    path : str or pathlib.Path
-        File with joint lines ``index x y z``, a ``#`` line, bone lines
-        ``parent_joint child_joint`` (1-based), and optionally a closing ``#``.
-
-    Returns
-    -------
-    joints : numpy.ndarray
-        ``float64``, shape ``(J, 3)``, in file order.
-    bones : numpy.ndarray
-        ``int64``, shape ``(B, 2)``: 0-based ``(parent_joint, child_joint)``;
-        bone ``b`` is the ``b``-th bone line.
-    """
-    path = pathlib.Path(path)
-    try:
-        lines = path.read_text().splitlines()
-    except OSError as exc:
-        raise InputError(f"{path}: cannot read TGF file ({exc.strerror or exc})") from None
-    joints: List[List[float]] = []
-    bones: List[List[int]] = []
-    section = 0
-    for lineno, line in enumerate(lines, 1):
-        s = line.strip()
-        if not s:
-            continue
-        if s.startswith("#"):
-            section += 1
-            continue
-        parts = s.split()
-        try:
-            if section == 0:
-                joints.append([float(x) for x in parts[1:4]])
-                if len(joints[-1]) != 3:
-                    raise ValueError
-            elif section == 1:
-                bones.append([int(parts[0]) - 1, int(parts[1]) - 1])
-        except (ValueError, IndexError):
-            raise InputError(f"{path}:{lineno}: malformed TGF line {s!r}") from None
-    j = np.asarray(joints, dtype=np.float64).reshape(-1, 3)
-    b = np.asarray(bones, dtype=np.int64).reshape(-1, 2)
-    if b.shape[0] == 0:
-        raise InputError(f"{path}: TGF file has no bones")
-    if b.min() < 0 or b.max() >= j.shape[0]:
-        raise InputError(f"{path}: bone joint index out of range 1..{j.shape[0]}")
-    return j, b
-
-
-def read_dmat(path: PathLike) -> np.ndarray:
-    """Read a text DMAT matrix (libigl): header ``cols rows``, values column-major.
-
-    Parameters
-    ----------
-    path : str or pathlib.Path
-        The DMAT file (the text variant; binary DMAT is rejected).
-
-    Returns
-    -------
-    numpy.ndarray
-        ``float64``, shape ``(rows, cols)`` -- for skinning weights ``(vertices, bones)``.
-    """
-    path = pathlib.Path(path)
-    try:
-        tokens = path.read_text().split()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"{path}: cannot read DMAT file ({exc})") from None
-    try:
-        cols, rows = int(tokens[0]), int(tokens[1])
-        values = np.asarray(tokens[2:], dtype=np.float64)
-    except (ValueError, IndexError):
-        raise InputError(f"{path}: not a text DMAT file (header 'cols rows' then values)") from None
-    if cols <= 0 or rows <= 0:
-        raise InputError(f"{path}: DMAT header {cols} {rows} is empty or binary (unsupported)")
-    if values.size != cols * rows:
-        raise InputError(f"{path}: DMAT header says {cols}x{rows} = {cols * rows} values, "
-                         f"file has {values.size}")
-    return values.reshape(cols, rows).T.copy()
-
-
-def read_tmat(path: PathLike, n_bones: Optional[int] = None) -> np.ndarray:
-    """Read a ``.Tmat`` pose: one 4x3 block ``[R^T; t^T]`` per bone.
-
-    Parameters
-    ----------
-    path : str or pathlib.Path
-        The pose file (``4 B`` rows of 3 numbers).
-    n_bones : int, optional
-        Expected bone count; a mismatch raises :class:`~rigidseg.errors.InputError`.
-
-    Returns
-    -------
-    numpy.ndarray
-        ``float64``, shape ``(B, 4, 4)``: homogeneous ``[[R, t], [0, 1]]`` per bone.
-    """
-    path = pathlib.Path(path)
-    try:
-        a = np.loadtxt(path, dtype=np.float64, ndmin=2)
-    except (OSError, ValueError) as exc:
-        raise InputError(f"{path}: cannot read Tmat file ({exc})") from None
-    if a.shape[1] != 3 or a.shape[0] % 4 != 0:
-        raise InputError(f"{path}: Tmat must hold 4x3 blocks, shape is {a.shape}")
-    nb = a.shape[0] // 4
-    if n_bones is not None and nb != n_bones:
-        raise InputError(f"{path}: Tmat has {nb} bones, skeleton has {n_bones}")
-    blocks = a.reshape(nb, 4, 3)
-    out = np.zeros((nb, 4, 4))
-    out[:, :3, :] = np.transpose(blocks, (0, 2, 1))  # [R | t]
-    out[:, 3, 3] = 1.0
-    return out
-
-
-def _natural_key(name: str):
-    return [int(tok) if tok.isdigit() else tok for tok in re.split(r"(\d+)", name)]
-
-
-def pose_files(pose_dir: PathLike) -> List[pathlib.Path]:
-    """The ``.Tmat`` files of a ``poses-K`` folder in natural order (``2`` before ``10``)."""
-    pose_dir = pathlib.Path(pose_dir)
-    if not pose_dir.is_dir():
-        raise InputError(f"{pose_dir}: pose folder not found")
-    files = sorted(pose_dir.glob("*.Tmat"), key=lambda p: _natural_key(p.name))
-    if not files:
-        raise InputError(f"{pose_dir}: no .Tmat pose in the folder")
-    return files
 
 
 @dataclasses.dataclass
@@ -319,109 +118,6 @@ def read_character(folder: PathLike) -> Character:
                          f"expected (vertices, bones) = ({n}, {nb})")
     return Character(name, rest, faces, joints, bones, weights, folder)
 
-
-# --------------------------------------------------------------------------- SE(3)
-def _skew(w: np.ndarray) -> np.ndarray:
-    k = np.zeros(w.shape[:-1] + (3, 3))
-    k[..., 0, 1], k[..., 0, 2] = -w[..., 2], w[..., 1]
-    k[..., 1, 0], k[..., 1, 2] = w[..., 2], -w[..., 0]
-    k[..., 2, 0], k[..., 2, 1] = -w[..., 1], w[..., 0]
-    return k
-
-
-def _project_so3(r: np.ndarray) -> np.ndarray:
-    u, _, vt = np.linalg.svd(r)
-    d = np.sign(np.linalg.det(u @ vt))
-    u = u.copy()
-    u[..., :, 2] *= d[..., None]
-    return u @ vt
-
-
-def _so3_log(r: np.ndarray) -> np.ndarray:
-    """Rotation vectors ``w`` (``|w| <= pi``) of rotations ``r`` ``(..., 3, 3)``; robust near pi."""
-    anti = np.stack([r[..., 2, 1] - r[..., 1, 2],
-                     r[..., 0, 2] - r[..., 2, 0],
-                     r[..., 1, 0] - r[..., 0, 1]], axis=-1)  # 2 sin(theta) k
-    cos_t = (np.trace(r, axis1=-2, axis2=-1) - 1.0) / 2.0
-    sin_t = 0.5 * np.linalg.norm(anti, axis=-1)
-    theta = np.arctan2(sin_t, cos_t)
-    w = np.empty(anti.shape)
-    small = theta < 1e-4
-    # theta / (2 sin theta) ~ 1/2 (1 + theta^2 / 6)
-    w[small] = 0.5 * (1.0 + theta[small, None] ** 2 / 6.0) * anti[small]
-    mid = (~small) & (theta < 2.0)
-    w[mid] = (theta[mid] / (2.0 * sin_t[mid]))[:, None] * anti[mid]
-    big = theta >= 2.0
-    if np.any(big):
-        # symmetric part: (R + R^T)/2 - cos I = (1 - cos) k k^T  -> axis up to sign
-        rb, cb = r[big], cos_t[big]
-        kk = 0.5 * (rb + np.swapaxes(rb, -1, -2)) - cb[:, None, None] * np.eye(3)
-        kk /= (1.0 - cb)[:, None, None]
-        col = np.argmax(np.diagonal(kk, axis1=-2, axis2=-1), axis=-1)
-        k = kk[np.arange(kk.shape[0]), :, col]
-        k /= np.linalg.norm(k, axis=-1, keepdims=True)
-        sign = np.where(np.einsum("ij,ij->i", k, anti[big]) < 0.0, -1.0, 1.0)
-        w[big] = (sign * theta[big])[:, None] * k
-    return w
-
-
-def _left_jacobian_parts(theta: np.ndarray):
-    """Coefficients a, b of V = I + a K + b K^2 (K = skew(w)), stable for small theta."""
-    t2 = theta * theta
-    small = theta < 1e-4
-    safe = np.where(small, 1.0, theta)
-    a = np.where(small, 0.5 - t2 / 24.0, (1.0 - np.cos(safe)) / (safe * safe))
-    b = np.where(small, 1.0 / 6.0 - t2 / 120.0, (safe - np.sin(safe)) / (safe ** 3))
-    return a, b
-
-
-def se3_log(t: np.ndarray) -> np.ndarray:
-    """Closed-form logarithm of rigid transforms.
-
-    Parameters
-    ----------
-    t : numpy.ndarray
-        ``(..., 4, 4)`` rigid transforms; the rotation part is projected on SO(3) first
-        (the shared poses are stored to 6 digits).
-
-    Returns
-    -------
-    numpy.ndarray
-        ``(..., 6)`` twists ``(w, u)`` with ``|w| <= pi``: ``expm([[skew(w), u], [0, 0]]) = t``.
-    """
-    t = np.asarray(t, dtype=np.float64)
-    r = _project_so3(t[..., :3, :3])
-    w = _so3_log(r)
-    theta = np.linalg.norm(w, axis=-1)
-    k = _skew(w)
-    # V^-1 = I - K/2 + c K^2, c = (1 - theta sin / (2 (1 - cos))) / theta^2
-    small = theta < 1e-4
-    safe = np.where(small, 1.0, theta)
-    c = np.where(small, 1.0 / 12.0 + theta ** 2 / 720.0,
-                 (1.0 - safe * np.sin(safe) / (2.0 * (1.0 - np.cos(safe)))) / (safe * safe))
-    vinv = np.eye(3) - 0.5 * k + c[..., None, None] * (k @ k)
-    u = np.einsum("...ij,...j->...i", vinv, t[..., :3, 3])
-    return np.concatenate([w, u], axis=-1)
-
-
-def se3_exp(xi: np.ndarray) -> np.ndarray:
-    """Closed-form exponential of twists ``(..., 6)`` ``(w, u)`` -> ``(..., 4, 4)``."""
-    xi = np.asarray(xi, dtype=np.float64)
-    w, u = xi[..., :3], xi[..., 3:]
-    theta = np.linalg.norm(w, axis=-1)
-    k = _skew(w)
-    k2 = k @ k
-    small = theta < 1e-4
-    safe = np.where(small, 1.0, theta)
-    s1 = np.where(small, 1.0 - theta ** 2 / 6.0, np.sin(safe) / safe)
-    a, b = _left_jacobian_parts(theta)
-    r = np.eye(3) + s1[..., None, None] * k + a[..., None, None] * k2
-    v = np.eye(3) + a[..., None, None] * k + b[..., None, None] * k2
-    out = np.zeros(xi.shape[:-1] + (4, 4))
-    out[..., :3, :3] = r
-    out[..., :3, 3] = np.einsum("...ij,...j->...i", v, u)
-    out[..., 3, 3] = 1.0
-    return out
 
 
 def interpolate_keys(keys: np.ndarray, steps: int = 10) -> np.ndarray:
