@@ -1,9 +1,11 @@
-"""The result of a segmentation, and its files (labels.npz, motions.npz, summary.json)."""
+"""The result of a segmentation, and its files (labels.npz, motions.npz, summary.json).
+
+The files are written and read back by :mod:`rigidseg.result_files`; long sequences keep
+their labels in a :class:`~rigidseg.label_store.LabelStore`.
+"""
 from __future__ import annotations
 
 import json
-import zipfile
-from collections.abc import Sequence as SequenceABC
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Dict, Iterable, List, NamedTuple, Optional, Tuple, Union
@@ -16,7 +18,12 @@ if TYPE_CHECKING:  # optional extras: only for the annotations
 
 from .atomic import atomic_dir
 from .errors import InputError
-from .params import MODES, Params
+from .label_store import LabelStore
+from .params import Params
+from .result_files import (check_summary, read_labels, read_motions, read_summary, summary_events, summary_input_options,
+                           summary_params, summary_timings, write_npz)
+
+__all__ = ["FrameMotion", "LabelStore", "Segmentation", "SegmentationFrame", "write_npz"]
 
 
 @dataclass
@@ -342,182 +349,19 @@ class Segmentation:
         Every file is checked: a damaged or foreign result raises :class:`InputError`
         naming the file and what is wrong in it.
         """
-        from .io import NpzArchive
-
         out_dir = Path(out_dir)
-        if not out_dir.is_dir():
-            raise InputError(f"{out_dir}: no such result folder")
-        for name in ("summary.json", "labels.npz", "motions.npz"):
-            if not (out_dir / name).is_file():
-                raise InputError(f"{out_dir}: not a rigidseg result (no {name})")
-        where = out_dir / "summary.json"
-        try:
-            summary = json.loads((out_dir / "summary.json").read_text(encoding="utf-8"))
-        except (OSError, UnicodeDecodeError, ValueError) as exc:
-            raise InputError(f"{where}: not valid JSON ({exc})") from None
-        keys, num_clusters = _check_summary(summary, where)
-        labels = []
-        with NpzArchive(out_dir / "labels.npz", "labels.npz file") as z:
-            shared = "global/labels" in z
-            for k in keys:
-                if shared:  # a global result's one labelling: every frame's, in memory once
-                    if labels:
-                        labels.append(labels[0])
-                        continue
-                    k = "global/labels"
-                if k not in z:
-                    raise InputError(f"{z.path}: frame {k!r} of summary.json has no labels")
-                lab = z[k]
-                if lab.ndim != 1 or not np.issubdtype(lab.dtype, np.integer) or (lab.size and lab.min() < -1):
-                    raise InputError(f"{z.path}: the labels of frame {k!r} must be one integer >= -1 per "
-                                     f"vertex, they are {lab.dtype} of shape {lab.shape}")
-                labels.append(lab)
-        motions = []
-        gids = gT = None
-        with NpzArchive(out_dir / "motions.npz", "motions.npz file") as z:
-            for k, lab in zip(keys, labels):
-                ids = _array(z, f"cluster_ids/{k}", np.integer, (None,))
-                has_next = f"to_next/{k}" in z
-                to_next = _array(z, f"to_next/{k}", np.floating, (len(ids), 4, 4)) if has_next else None
-                residual = _array(z, f"residual/{k}", np.floating, (len(ids),)) if has_next else None
-                motions.append(FrameMotion(cluster_ids=ids, to_next=to_next, residual=residual))
-            if "global/transforms" in z:
-                gids = _array(z, "global/cluster_ids", np.integer, (None,))
-                gT = _array(z, "global/transforms", np.floating, (len(gids), len(keys), 4, 4))
-        events = summary.get("events", [])
-        if not isinstance(events, list) or not all(
-                isinstance(e, dict) and isinstance(e.get("frame", 0), int) and 0 <= e.get("frame", 0) < len(keys)
-                and isinstance(e.get("type", ""), str) for e in events):
-            raise InputError(f"{where}: 'events' must be a list of objects with a frame number and a type")
-        if not isinstance(summary.get("timings", {}), dict):
-            raise InputError(f"{where}: 'timings' must be a mapping")
-        params = summary.get("params", {})
-        if not isinstance(params, dict):
-            raise InputError(f"{where}: 'params' must be a mapping")
-        try:
-            params = Params.from_dict(params)
-        except InputError as exc:
-            raise InputError(f"{where}: {exc}") from None
+        summary, where = read_summary(out_dir)
+        keys, num_clusters = check_summary(summary, where)
+        labels = read_labels(out_dir / "labels.npz", keys)
+        arrays, gids, gT = read_motions(out_dir / "motions.npz", keys)
+        motions = [FrameMotion(cluster_ids=ids, to_next=to_next, residual=residual) for ids, to_next, residual in arrays]
+        events = summary_events(summary, where, len(keys))
+        timings = summary_timings(summary, where)
+        params = summary_params(summary, where)
         return cls(
             keys=keys, labels=labels, num_clusters=num_clusters, motions=motions,
             events=events, params=params, mode=summary["mode"],
             sequence=summary["sequence"], source=summary["input"], global_cluster_ids=gids,
-            global_transforms=gT, timings=dict(summary.get("timings", {})), version=str(summary.get("version", "")),
-            input_options=_input_options(summary, where),
+            global_transforms=gT, timings=timings, version=str(summary.get("version", "")),
+            input_options=summary_input_options(summary, where),
         )
-
-
-class LabelStore(SequenceABC):
-    """Per-frame labels kept out of memory, for :attr:`Segmentation.labels` of long
-    sequences: each frame's labels are appended (as int32) to an anonymous temporary file,
-    a frame equal to the one before it is stored once, and ``store[k]`` reads frame ``k``
-    back. Memory stays one frame whatever the number of frames.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> store = LabelStore()
-    >>> for k in range(3):
-    ...     store.append(np.array([0, 0, 1]) if k < 2 else np.array([0, 1, 1]))
-    >>> len(store), store[1].tolist(), store[2].tolist(), store.stored
-    (3, [0, 0, 1], [0, 1, 1], 2)
-    """
-
-    def __init__(self):
-        import tempfile
-
-        self._fh = tempfile.TemporaryFile(prefix="rigidseg-labels-")  # removed when closed, or when the process dies
-        self._where: List[Tuple[int, int]] = []  # per frame: byte offset, count
-        self._last: Optional[np.ndarray] = None
-        self.stored = 0  # distinct frames written
-
-    def append(self, labels: np.ndarray) -> None:
-        a = np.ascontiguousarray(labels, dtype=np.int32)
-        if self._last is not None and np.array_equal(self._last, a):
-            self._where.append(self._where[-1])
-            return
-        self._fh.seek(0, 2)
-        self._where.append((self._fh.tell(), a.size))
-        self._fh.write(a.tobytes())
-        self._last = a.copy()
-        self.stored += 1
-
-    def __len__(self) -> int:
-        return len(self._where)
-
-    def __getitem__(self, index):
-        if isinstance(index, slice):
-            return [self[i] for i in range(*index.indices(len(self)))]
-        offset, count = self._where[index]
-        self._fh.seek(offset)
-        return np.frombuffer(self._fh.read(4 * count), dtype=np.int32)
-
-
-def write_npz(path: Union[str, Path], arrays: Iterable[Tuple[str, np.ndarray]], compress: bool = False) -> None:
-    """Write ``(name, array)`` pairs as an ``.npz`` archive (what ``np.savez`` writes, or
-    ``np.savez_compressed`` with ``compress``, without their keyword arguments: any frame
-    name, e.g. ``file`` or ``allow_pickle``, is a member name like any other)."""
-    method = zipfile.ZIP_DEFLATED if compress else zipfile.ZIP_STORED
-    with zipfile.ZipFile(path, "w", compression=method, allowZip64=True) as zf:
-        for name, array in arrays:
-            with zf.open(f"{name}.npy", "w", force_zip64=True) as fh:
-                np.lib.format.write_array(fh, np.asanyarray(array), allow_pickle=False)
-
-
-def _input_options(summary: dict, where: Path) -> Dict[str, object]:
-    options = summary.get("input_options", {})
-    ok = isinstance(options, dict) and set(options) <= {"mesh", "fps"}
-    ok = ok and isinstance(options.get("mesh", ""), str)
-    ok = ok and (options.get("fps") is None or (isinstance(options["fps"], (int, float)) and options["fps"] > 0))
-    if not ok:
-        raise InputError(f"{where}: 'input_options' must be a mapping of 'mesh' (a path) and 'fps' (a positive number)")
-    return dict(options)
-
-
-def _check_summary(summary, where: Path) -> Tuple[List[str], List[int]]:
-    """The frame names and cluster counts of a summary.json, checked."""
-    if not isinstance(summary, dict):
-        raise InputError(f"{where}: must hold a JSON object, it holds a {type(summary).__name__}")
-    try:  # NaN and Infinity are not JSON: the viewer's page could not parse them
-        json.dumps(summary, allow_nan=False)
-    except ValueError:
-        raise InputError(f"{where}: holds NaN or Infinity") from None
-    for name, kind in (("frames", list), ("num_clusters", list), ("mode", str), ("sequence", str), ("input", str)):
-        if name not in summary:
-            raise InputError(f"{where}: no '{name}' entry (not a rigidseg result?)")
-        if not isinstance(summary[name], kind):
-            raise InputError(f"{where}: '{name}' must be a {kind.__name__}, it is {summary[name]!r:.60}")
-    keys = summary["frames"]
-    if not keys:
-        raise InputError(f"{where}: 'frames' is empty")
-    for k in keys:
-        # frame names become file names (export --ply): plain names only
-        if not isinstance(k, str) or not k or k in (".", "..") or any(c in k for c in "/\\\0"):
-            raise InputError(f"{where}: frame name {k!r:.60} is not a plain file name")
-    if len(set(keys)) != len(keys):
-        raise InputError(f"{where}: 'frames' names a frame twice")
-    counts = summary["num_clusters"]
-    if len(counts) != len(keys) or not all(isinstance(c, int) and not isinstance(c, bool) and c >= 0 for c in counts):
-        raise InputError(f"{where}: 'num_clusters' must hold one count per frame ({len(keys)})")
-    if summary["mode"] not in MODES:
-        raise InputError(f"{where}: unknown mode {summary['mode']!r:.60}")
-    if summary["sequence"] not in ("dynamic", "unconstrained"):
-        raise InputError(f"{where}: unknown sequence kind {summary['sequence']!r:.60}")
-    return list(keys), list(counts)
-
-
-def _array(z, key: str, kind, shape: tuple) -> np.ndarray:
-    """Member ``key`` of a result archive, of dtype ``kind`` and ``shape`` (None: any
-    length), finite."""
-    if key not in z:
-        raise InputError(f"{z.path}: no array {key!r}")
-    a = z[key]
-    ok = np.issubdtype(a.dtype, kind) and a.ndim == len(shape)
-    ok = ok and all(want is None or want == got for want, got in zip(shape, a.shape))
-    if not ok:
-        want = "(" + ", ".join("n" if w is None else str(w) for w in shape) + ")"
-        raise InputError(f"{z.path}: {key!r} should be {kind.__name__} of shape {want}, it is "
-                         f"{a.dtype} of shape {a.shape}")
-    if np.issubdtype(a.dtype, np.floating) and not np.isfinite(a).all():
-        raise InputError(f"{z.path}: {key!r} holds NaN or infinite values")
-    return a
