@@ -226,10 +226,31 @@ def view_data(seg, sequence, truth=None, max_faces: int = MAX_FACES, max_frames:
     ids = sorted({int(c) for lab in seg.labels for c in np.unique(lab)})
     if len(ids) > 65535:
         raise InputError(f"{len(ids)} cluster ids: the viewer shows at most 65535")
-    palette_index = {c: i for i, c in enumerate(ids)}
     lut_ids = np.array(ids, dtype=np.int64)
     colors = cluster_colors(lut_ids)
+    meshes, frames, label_arrays, positions, palettes, decimated_faces = _shown_frames(seg, sequence, shown, ids,
+                                                                                       max_faces)
+    lo, rng, blob, motions = _coded_positions(seg, frames, positions, palettes, lut_ids)
+    num_vertices = int(seg.labels[0].shape[0])
+    return {
+        "title": title or f"rigidseg: {Path(str(seg.source)).name or 'segmentation'}",
+        "source": str(seg.source), "mode": seg.mode, "sequence": seg.sequence, "num_frames": n,
+        "num_vertices": num_vertices, "stride": stride, "notes": _notes(decimated_faces, stride, len(shown), n),
+        "up": up, "lo": lo.tolist(), "range": rng.tolist(), "meshes": meshes, "labels": label_arrays,
+        "frames": frames, "positions": blob,
+        "motions": _packed(np.concatenate(motions) if motions else np.zeros((0, 12), np.float32)),
+        "palette": [{"id": c, "color": "#%02x%02x%02x" % tuple(int(x) for x in colors[i])} for i, c in enumerate(ids)],
+        "plots": plot_data(seg, truth),
+        "version": getattr(seg, "version", ""),
+    }
 
+
+def _shown_frames(seg, sequence, shown: list, ids: list, max_faces: int):
+    """Read the frames ``shown``: per distinct mesh its (decimated) faces; per frame its
+    entry of the page, its displayed positions and its palette indices; each distinct
+    labelling packed once; and the (full, displayed) face counts of every mesh."""
+    palette_index = {c: i for i, c in enumerate(ids)}
+    lut_ids = np.array(ids, dtype=np.int64)
     meshes, frames, label_arrays, label_hash = [], [], [], {}
     reducer = None
     positions, palettes = [], []
@@ -257,6 +278,13 @@ def view_data(seg, sequence, truth=None, max_faces: int = MAX_FACES, max_frames:
         uniq, counts = np.unique(lab, return_counts=True)
         frames.append({"index": k, "key": seg.keys[k], "mesh": len(meshes) - 1, "labels": label_hash[h],
                        "counts": [[palette_index[int(c)], int(m)] for c, m in zip(uniq, counts)]})
+    return meshes, frames, label_arrays, positions, palettes, decimated_faces
+
+
+def _coded_positions(seg, frames: list, positions: list, palettes: list, lut_ids: np.ndarray):
+    """Quantise the positions over their bounding box and code each frame (``RAW``,
+    ``DELTA`` or ``RIGID``, recorded in ``frames``). Returns the box's corner and size,
+    the position blob and the palette motions of the ``RIGID`` frames."""
     allp = np.concatenate(positions)
     lo, hi = allp.min(axis=0), allp.max(axis=0)
     scale = np.where(hi > lo, (hi - lo) / 65535.0, 1.0)
@@ -275,6 +303,11 @@ def view_data(seg, sequence, truth=None, max_faces: int = MAX_FACES, max_frames:
             code = RIGID
         fr["code"] = code
         codes.append(code)
+    return lo, rng, encode_positions(quantised, codes, predictions), motions
+
+
+def _notes(decimated_faces: list, stride: int, num_shown: int, n: int) -> list:
+    """What the page says about decimated meshes and strided frames."""
     notes = []
     reduced = [(a, b) for a, b in decimated_faces if b < a]
     if reduced:
@@ -282,19 +315,8 @@ def view_data(seg, sequence, truth=None, max_faces: int = MAX_FACES, max_frames:
         notes.append(f"meshes decimated for display (vertex clustering): {a:,} faces shown as {b:,}"
                      + (" (first mesh)" if len(decimated_faces) > 1 else ""))
     if stride > 1:
-        notes.append(f"every {stride}th frame shown: {len(shown)} of {n} frames (plots show all frames)")
-    num_vertices = int(seg.labels[0].shape[0])
-    return {
-        "title": title or f"rigidseg: {Path(str(seg.source)).name or 'segmentation'}",
-        "source": str(seg.source), "mode": seg.mode, "sequence": seg.sequence, "num_frames": n,
-        "num_vertices": num_vertices, "stride": stride, "notes": notes, "up": up,
-        "lo": lo.tolist(), "range": rng.tolist(), "meshes": meshes, "labels": label_arrays,
-        "frames": frames, "positions": encode_positions(quantised, codes, predictions),
-        "motions": _packed(np.concatenate(motions) if motions else np.zeros((0, 12), np.float32)),
-        "palette": [{"id": c, "color": "#%02x%02x%02x" % tuple(int(x) for x in colors[i])} for i, c in enumerate(ids)],
-        "plots": plot_data(seg, truth),
-        "version": getattr(seg, "version", ""),
-    }
+        notes.append(f"every {stride}th frame shown: {num_shown} of {n} frames (plots show all frames)")
+    return notes
 
 
 def build_view(seg, sequence, truth=None, max_faces: int = MAX_FACES, max_frames: int = MAX_FRAMES,
