@@ -100,18 +100,8 @@ def batch(inputs: Union[PathLike, Sequence[PathLike]], out: PathLike, params: Un
     >>> list(index["status"])  # doctest: +SKIP
     ['done', 'done', 'done']
     """
-    _need_pandas()
-    if not isinstance(threads_per_task, int) or isinstance(threads_per_task, bool) or threads_per_task < 1:
-        raise InputError(f"threads_per_task must be an integer >= 1, got {threads_per_task!r}")
-    if task_timeout is not None and not task_timeout > 0:
-        raise InputError(f"task_timeout must be a positive number of seconds, got {task_timeout!r}")
-    entries = plan(inputs)
-    base = _base_params(params)
-    base = base.replace(**overrides) if overrides else base
-    layout = Layout(Path(os.path.abspath(out)))
-    if layout.out.exists() and not layout.out.is_dir():
-        raise InputError(f"{out}: exists and is not a folder")
-    specs, preset = make_specs(entries, base, layout, threads_per_task, verify, export_meshes)
+    _check_options(threads_per_task, task_timeout)
+    specs, preset, layout = _prepare(inputs, out, params, overrides, threads_per_task, verify, export_meshes)
     layout.out.mkdir(parents=True, exist_ok=True)
     with BatchLock(layout.lock):
         return _run(specs, preset, layout, client=client, scheduler=scheduler,
@@ -119,7 +109,31 @@ def batch(inputs: Union[PathLike, Sequence[PathLike]], out: PathLike, params: Un
                     timeout=task_timeout, verify=verify, progress=progress)
 
 
+def _check_options(threads_per_task, task_timeout) -> None:
+    """pandas is installed, ``threads_per_task`` an integer >= 1, ``task_timeout`` None or positive."""
+    _need_pandas()
+    if not isinstance(threads_per_task, int) or isinstance(threads_per_task, bool) or threads_per_task < 1:
+        raise InputError(f"threads_per_task must be an integer >= 1, got {threads_per_task!r}")
+    if task_timeout is not None and not task_timeout > 0:
+        raise InputError(f"task_timeout must be a positive number of seconds, got {task_timeout!r}")
+
+
+def _prepare(inputs, out: PathLike, params, overrides: dict, threads: int, verify: bool,
+             export_meshes: bool) -> Tuple[List[TaskSpec], Dict[str, str], Layout]:
+    """Everything decided before anything runs: the entries, their parameters, the output
+    folder (which must not be a file) and the tasks; a bad input or parameter raises here."""
+    entries = plan(inputs)
+    base = _base_params(params)
+    base = base.replace(**overrides) if overrides else base
+    layout = Layout(Path(os.path.abspath(out)))
+    if layout.out.exists() and not layout.out.is_dir():
+        raise InputError(f"{out}: exists and is not a folder")
+    specs, preset = make_specs(entries, base, layout, threads, verify, export_meshes)
+    return specs, preset, layout
+
+
 def _need_pandas() -> None:
+    """Refuse to start without pandas (the index is a DataFrame)."""
     try:
         import pandas  # noqa: F401
     except ImportError:
