@@ -1,2 +1,3 @@
-"""Animations to test and measure on: skinned characters (:mod:`~rigidseg.datasets.skinning`),
+"""Animations to test and measure on: skinned characters (:mod:`~rigidseg.datasets.skinning`, reading
+:mod:`~.libigl_files`, interpolating in :mod:`~.se3`),
 re-meshed frames (:mod:`~.remesh`) and the procedural figure (:mod:`~.synthetic`)."""
