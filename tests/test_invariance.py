@@ -132,6 +132,34 @@ def test_unconstrained_labels_do_not_depend_on_units_placement_or_orientation(re
         assert_same_parts(rigidseg.segment(moved, mode=mode), ref)
 
 
+def degenerate_normals(vertices, faces) -> int:
+    """Vertices whose summed face normal is at rounding level against their faces' edges."""
+    a, b, c = (vertices[faces[:, i]] for i in range(3))
+    cross = np.cross(b - a, c - a)
+    size = np.linalg.norm(b - a, axis=1) * np.linalg.norm(c - a, axis=1)
+    total, scale = np.zeros_like(vertices), np.zeros(len(vertices))
+    for i in range(3):
+        np.add.at(total, faces[:, i], cross)
+        np.add.at(scale, faces[:, i], size)
+    used = scale > 0
+    return int((np.linalg.norm(total, axis=1)[used] <= 1e-8 * scale[used]).sum())
+
+
+def test_sliver_islands_do_not_break_unconstrained_invariance():
+    """Re-meshed frames with sliver islands (``oversample``): a sliver's cross product is
+    rounding noise, so its normal would flip with the units and move the surface stage's
+    boundaries; such vertices have no normal."""
+    fig = articulated_figure(num_vertices=800, num_frames=8, seed=1)
+    frames = [remesh.retriangulate(v, fig.faces, 760 + 30 * k, seed=k, oversample=3)
+              for k, v in enumerate(fig.vertices)]
+    assert sum(degenerate_normals(fr.vertices, fr.faces) for fr in frames) > 0  # the case this is about
+    source = [(fr.vertices, fr.faces) for fr in frames]
+    ref = rigidseg.segment(source, mode="global")
+    extent = float(np.ptp(frames[0].vertices, axis=0).max())
+    moved = [(transform(v[None], 3.0, 0.0, IDENTITY, extent)[0], f) for v, f in source]
+    assert_same_parts(rigidseg.segment(moved, mode="global"), ref)
+
+
 def write_obj(path, vertices, faces) -> None:
     lines = [f"v {x!r} {y!r} {z!r}" for x, y, z in vertices.tolist()]
     lines += [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in faces.tolist()]

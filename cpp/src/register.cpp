@@ -37,6 +37,9 @@ constexpr double kGeodesicQuantumEdges = 1.0 / (1 << 20);
 /// A vertex normal's weight is a^2 / (a^2 + tau^2), a its area-weighted length, tau this
 /// fraction of the mean a over the vertices: normals on zero-area slivers are rounding noise.
 constexpr double kNormalReliability = 1e-2;
+/// vertex_normals: a vertex has no normal when its summed face normal is under this
+/// fraction of its faces' summed edge products (the sine of a sliver's angle at rounding level).
+constexpr double kDegenerateNormal = 1e-8;
 /// A pair's weight ramps from 0 to 1 as its query's squared distances to its first and
 /// second nearest points differ by 0 .. this many squared mean edge lengths of the
 /// queried mesh, so that a nearest-neighbour switch at a near tie changes nothing.
@@ -466,15 +469,25 @@ RowMatrixX3d vertex_normals(const Eigen::Ref<const RowMatrixX3d>& vertices,
                             const Eigen::Ref<const RowMatrixX3i>& faces) {
   check_faces(faces, vertices.rows(), "vertex_normals:");
   RowMatrixX3d n = RowMatrixX3d::Zero(vertices.rows(), 3);
+  Eigen::VectorXd scale = Eigen::VectorXd::Zero(vertices.rows());  // summed |b - a| |c - a|
   for (Index f = 0; f < faces.rows(); ++f) {
     const Eigen::Vector3d a = vertices.row(faces(f, 0)), b = vertices.row(faces(f, 1)),
                           c = vertices.row(faces(f, 2));
     const Eigen::Vector3d fn = (b - a).cross(c - a);  // twice the area times the unit normal
-    for (int k = 0; k < 3; ++k) n.row(faces(f, k)) += fn.transpose();
+    const double s = (b - a).norm() * (c - a).norm();
+    for (int k = 0; k < 3; ++k) {
+      n.row(faces(f, k)) += fn.transpose();
+      scale[faces(f, k)] += s;
+    }
   }
   for (Index v = 0; v < n.rows(); ++v) {
     const double len = n.row(v).norm();
-    if (len > 0.0) n.row(v) /= len;
+    // a sliver's cross product is rounding noise: its direction would flip with the units
+    if (len > kDegenerateNormal * scale[v]) {
+      n.row(v) /= len;
+    } else {
+      n.row(v).setZero();
+    }
   }
   return n;
 }

@@ -491,3 +491,30 @@ TEST_CASE("geodesic patches break exact ties by vertex order, not by rounding", 
   CHECK(rotated_centers == centers);
   CHECK(centers.size() > 10);
 }
+
+TEST_CASE("vertex_normals: unit on a sphere at any scale, zero on a sliver island", "[register]") {
+  RowMatrixX3d V;
+  RowMatrixX3i F;
+  sphere(12, 8, 1.0, Eigen::Vector3d(0.3, -0.2, 0.1), 0.0, V, F);
+  const Index n = V.rows();
+  // a sliver island: three nearly collinear points whose cross product is rounding noise
+  RowMatrixX3d W(n + 3, 3);
+  W.topRows(n) = V;
+  const Eigen::RowVector3d a(5.1, 5.3, 5.7), d(0.1, 0.3, 0.7);
+  W.row(n) = a;
+  W.row(n + 1) = a + d / 3.0;
+  W.row(n + 2) = a + d * (2.9 / 3.0);
+  RowMatrixX3i G(F.rows() + 1, 3);
+  G.topRows(F.rows()) = F;
+  G.row(F.rows()) << static_cast<int>(n), static_cast<int>(n + 1), static_cast<int>(n + 2);
+  const RowMatrixX3d N = vertex_normals(W, G);
+  for (Index v = 0; v < n; ++v) {
+    CHECK(std::abs(N.row(v).norm() - 1.0) < 1e-12);
+    CHECK(N.row(v).dot((V.row(v) - Eigen::RowVector3d(0.3, -0.2, 0.1)).normalized()) > 0.95);  // outward
+  }
+  for (Index v = n; v < n + 3; ++v) CHECK(N.row(v).norm() == 0.0);
+  for (const double scale : {1e-6, 1e3, 1e6}) {  // the same normals in other units, sliver included
+    const RowMatrixX3d Ns = vertex_normals(W * scale, G);
+    CHECK((Ns - N).cwiseAbs().maxCoeff() < 1e-12);
+  }
+}

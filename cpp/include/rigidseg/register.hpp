@@ -175,7 +175,9 @@ RegisterResult register_meshes(const Eigen::Ref<const RowMatrixX3d>& source_vert
                                const RowMatrixX3d* initial = nullptr,
                                const RowMatrixX3d* predicted = nullptr);
 
-/// Area-weighted vertex normals (unit; zero for vertices in no face).
+/// Area-weighted vertex normals (unit; zero for vertices in no face, and for vertices whose
+/// faces are degenerate: summed normal under 1e-8 times the summed edge
+/// products, so that its direction would be rounding noise).
 /// @return @c size = [#V, 3]
 RowMatrixX3d vertex_normals(const Eigen::Ref<const RowMatrixX3d>& vertices,
                             const Eigen::Ref<const RowMatrixX3i>& faces);
