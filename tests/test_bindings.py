@@ -60,7 +60,7 @@ def test_identical_motions_give_finite_weights():
 
 
 def test_local_frame_removes_the_distance_to_origin_effect():
-    """Trap (a) of the issue: the same articulation far from the origin must give the same
+    """The same articulation far from the origin must give the same
     distances when translations are taken about the edge midpoint."""
     from rigidseg.datasets.synthetic import two_boxes
 

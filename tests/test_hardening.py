@@ -1,4 +1,4 @@
-"""Issue 19's findings, one named regression test each: every bad input gets a one-line
+"""Hardening findings, one named regression test each: every bad input gets a one-line
 error naming what is wrong, nothing hangs, nothing is silently wrong, nothing leaks.
 
 The writers at the top build every input format by hand, to its specification; the fuzz

@@ -1,7 +1,8 @@
-"""Segmentation quality on the shared data (issue 3 targets), as regression guards.
+"""Segmentation quality on the shared data, as regression guards.
 
 These run the whole pipeline on real sequences; they use ``shared_data`` (skipped
-without ``RIGIDSEG_DATA``). Each asserts an issue-3 target with the default parameters.
+without ``RIGIDSEG_DATA``). Each asserts a quality target with the default parameters
+(the measured values are in ``bench/bench_quality.py``'s table).
 """
 
 import numpy as np
@@ -14,7 +15,7 @@ from rigidseg.datasets import skinning as sk
 from rigidseg.evaluation import truth as tr
 
 # Dem Bones rigid (py-dem-bones 0.13.1, max_influences=1, iterations=30) on horse-gallop,
-# measured with rigidseg.evaluation.rigid_reconstruction_error (issue 3 gives the same).
+# measured with rigidseg.evaluation.rigid_reconstruction_error.
 DEM_BONES_ERMS = {10: 6.29, 20: 3.30}
 
 
@@ -28,8 +29,7 @@ def _horse(shared_data):
 def test_horse_refined_erms_beats_dem_bones(shared_data, k):
     v, f = _horse(shared_data)
     # the rigid assignment: ERMS measures rigid reconstruction, which the default skinning
-    # assignment trades for the largest-weight parts (at K = 10 the refined ERMS is then
-    # 5.54 instead of 5.25; at rigidseg's own K, 26, 1.76 instead of 1.70: bench_quality)
+    # assignment trades for the largest-weight parts
     seg = rigidseg.segment(v, faces=f, mode="global", num_clusters=k, sequence_assign="rigid")
     labels = seg.labels[0].astype(np.int64)
     refined = bd.refine_labels(v, f, labels, method="graphcut", swaps=10)
@@ -37,7 +37,7 @@ def test_horse_refined_erms_beats_dem_bones(shared_data, k):
     erms_plain = ev.rigid_reconstruction_error(v, labels)
     erms = ev.rigid_reconstruction_error(v, refined)
     assert erms <= erms_plain
-    # issue 3: at most 0.85x Dem Bones rigid at the same K (measured 5.25 at K=10, 2.30 at K=20)
+    # at most 0.85x Dem Bones rigid at the same K
     assert erms <= 0.85 * DEM_BONES_ERMS[k], f"ERMS {erms:.2f} at K={k}"
 
 
@@ -51,7 +51,7 @@ def test_cylinder_rigid_global_recovered(shared_data):
     anim, gt = _skinned(shared_data, "cylinder", "poses-1", rigid=True)
     seg = rigidseg.segment(anim.vertices, faces=anim.faces, mode="global")
     fae = ev.frame_assignment_error(seg.labels[0].astype(np.int64), gt.global_labels)
-    assert fae <= 0.02                     # issue 3: rigid weights, global FAE <= 2%
+    assert fae <= 0.02                     # rigid weights: global FAE <= 2%
 
 
 def test_cylinder_smooth_global_near_oracle(shared_data):
@@ -63,8 +63,7 @@ def test_cylinder_smooth_global_near_oracle(shared_data):
 
 
 def test_wolf_smooth_global_near_oracle(shared_data):
-    # issue 3: global FAE <= oracle + 5 points. Measured 6.9% against the oracle's 5.0%;
-    # with the rigid assignment (sequence_assign="rigid"), 12.2%.
+    # global FAE <= oracle + 5 points, and the skinning assignment is what reaches it
     anim, gt = _skinned(shared_data, "wolf", "poses-1", rigid=False)
     fae = {}
     for assign in ("skinning", "rigid"):
@@ -76,9 +75,7 @@ def test_wolf_smooth_global_near_oracle(shared_data):
 
 
 def test_cheburashka_smooth_global_near_oracle(shared_data):
-    # issue 3: global FAE <= oracle + 5 points (16.1%). Measured 15.9%, so the guard
-    # allows one point more; the rigid assignment gives 43.4%, the skinning assignment
-    # with adjacent candidate clusters only 26.1%.
+    # global FAE <= oracle + 5 points, one point of slack for the guard
     anim, gt = _skinned(shared_data, "cheburashka", "poses-2", rigid=False)
     seg = rigidseg.segment(anim.vertices, faces=anim.faces, mode="global")
     fae = ev.frame_assignment_error(seg.labels[0].astype(np.int64), gt.global_labels)
@@ -98,8 +95,7 @@ def test_cylinder_rigid_time_varying_recovered(shared_data):
         strict=True, reason="2.1% with the area-weighted core: the 0.98%-area part joins the body "
                             "and the arm splits instead (K right, FAE 0.1 points over)"))])
 def test_rigid_characters_global_recovered(shared_data, name, poses):
-    # issue 3: rigid weights, global FAE <= 2% (measured 0.0% on wolf, 0.8% on
-    # cheburashka; without the whole-sequence split, 2.8% and 12.6%)
+    # rigid weights: global FAE <= 2%
     anim, gt = _skinned(shared_data, name, poses, rigid=True)
     seg = rigidseg.segment(anim.vertices, faces=anim.faces, mode="global")
     labels = seg.labels[0].astype(np.int64)
@@ -115,11 +111,7 @@ def test_rigid_characters_global_recovered(shared_data, name, poses):
         strict=True, reason="worst frame 37.7% (frame 27, where the body halves start moving apart, "
                             "is split one frame late); the mean, 6.7%, meets its target"))])
 def test_smooth_time_varying_near_oracle(shared_data, name, poses):
-    # issue 3: mean FAE <= oracle mean + 5 points, worst frame <= oracle worst + 10.
-    # Measured: cylinder 0.0% / 0.0% against 0.3% / 3.1% (the rigid assignment: 1.9% /
-    # 1.9%; the paper's streaming loop: 4.3% / 6.4%); wolf 3.9% / 9.8% against 3.3% / 7.9%
-    # (the rigid assignment 5.8% / 11.5%; without the bridged merges of
-    # rigidseg.dynamic.window_merge.merge_static, window_merge_bridges=False: 7.2% / 21.4%)
+    # mean FAE <= oracle mean + 5 points, worst frame <= oracle worst + 10
     anim, gt = _skinned(shared_data, name, poses, rigid=False)
     seg = rigidseg.segment(anim.vertices, faces=anim.faces, mode="time-varying")
     fae = ev.frame_assignment_errors(np.stack(seg.labels).astype(np.int64), gt.tv_labels)
@@ -129,10 +121,7 @@ def test_smooth_time_varying_near_oracle(shared_data, name, poses):
 
 
 def test_cheburashka_smooth_time_varying_near_oracle(shared_data):
-    # issue 3's target on the softest character: measured 8.2% mean / 34.1% worst against
-    # the oracle's 3.7% / 26.9% (+5 / +10); without the soft test and the gate of
-    # rigidseg.dynamic.window_merge.merge_static (window_merge_soft_ratio=0, window_merge_gate=0)
-    # 16.4% / 48.1%
+    # the same target on the softest character, which needs merge_static's soft test and gate
     anim, gt = _skinned(shared_data, "cheburashka", "poses-2", rigid=False)
     seg = rigidseg.segment(anim.vertices, faces=anim.faces, mode="time-varying")
     fae = ev.frame_assignment_errors(np.stack(seg.labels).astype(np.int64), gt.tv_labels)
@@ -143,9 +132,7 @@ def test_cheburashka_smooth_time_varying_near_oracle(shared_data):
 
 @pytest.mark.parametrize("name, poses", [("wolf", "poses-1"), ("cheburashka", "poses-2")])
 def test_rigid_characters_time_varying_mean_within_2_percent(shared_data, name, poses):
-    # issue 3: rigid weights, time-varying mean FAE <= 2% (measured 0.6% on wolf, 1.3% on
-    # cheburashka with time_varying_method="global-merge"; 1.9% without the gate of
-    # merge_static, window_merge_gate=0; 2.9% and 3.1% streaming)
+    # rigid weights: time-varying mean FAE <= 2%
     anim, gt = _skinned(shared_data, name, poses, rigid=True)
     seg = rigidseg.segment(anim.vertices, faces=anim.faces, mode="time-varying")
     fae = ev.frame_assignment_errors(np.stack(seg.labels).astype(np.int64), gt.tv_labels)
@@ -156,7 +143,7 @@ def test_one_cluster_left_is_retried_when_the_mesh_is_not_rigid(shared_data):
     # The cheburashka's poses-3 with rigid weights: no window's eigengap score reaches the
     # default threshold, and the whole-sequence split cannot start from one cluster (its
     # first cut of the whole mesh divides the rigid cost by 1.2); the retry at
-    # retry_eigengap_threshold recovers most parts (measured 6.2%; without it 52.5%).
+    # retry_eigengap_threshold recovers most parts.
     anim, gt = _skinned(shared_data, "cheburashka", "poses-3", rigid=True)
     seg = rigidseg.segment(anim.vertices, faces=anim.faces, mode="global")
     assert seg.events and seg.events[0]["type"] == "retry"

@@ -1,4 +1,4 @@
-"""Registration, kd-tree and matching (issue 4). Seeded randomness, brute-force oracles."""
+"""Registration, kd-tree and matching. Seeded randomness, brute-force oracles."""
 import numpy as np
 import pytest
 

@@ -1,4 +1,4 @@
-"""Label transfer between frames and re-meshed sequences with truth (issue 4)."""
+"""Label transfer between frames and re-meshed sequences with truth."""
 import numpy as np
 import pytest
 

@@ -112,7 +112,7 @@ def test_cheburashka_piece_counts(shared_data):
     js = tr.joint_sets(anim.transforms)
     assert js.max() + 1 == 11
     raw = tr.clean_labels(js[vb], ch.faces, min_fraction=0)
-    assert raw.max() + 1 == 42           # the count without the cleaning
+    assert raw.max() + 1 == 42           # small pieces not absorbed (min_fraction=0)
     assert tr.clean_labels(js[vb], ch.faces).max() + 1 == 12
 
 

@@ -1,4 +1,4 @@
-"""Unconstrained mesh sequences end to end (issue 4): chaining, label transfer with stable
+"""Unconstrained mesh sequences end to end: chaining, label transfer with stable
 ids, topology changes, executors (Dask), the command line (--sequence auto, --matches,
 --displacements) and segmentation quality on re-meshed sequences with carried truth."""
 import json
@@ -204,10 +204,9 @@ def test_figure_registered_is_connected_and_finds_the_parts(figure_sequence, reg
 
 
 def test_figure_registered_reaches_fae_under_10_percent(figure_sequence, registered_global):
-    """Issue 4's target, with the registration and the default parameters: the surface
-    refinement (``unconstrained_boundaries = "surface"``) gives 10 clusters and FAE 0.073
-    mean / 0.084 worst (0.058 / 0.074 before session 9's retries and merge on the tracked
-    points); on the tracked boundaries alone it was 11 clusters, 0.19 / 0.22."""
+    """With the registration and the default parameters (the surface refinement,
+    ``unconstrained_boundaries = "surface"``), the re-meshed figure's parts within 10% FAE
+    in every frame."""
     fae = [frame_assignment_error(l, t) for l, t in zip(registered_global.labels, figure_sequence["truth"])]
     assert max(fae) < 0.10
 
