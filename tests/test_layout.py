@@ -1,6 +1,7 @@
 """The package's layout: one-way layers (import-linter, ``.importlinter``), no import
-cycles, no module taking another module's private names, and the old module paths still
-importable for one release (with a DeprecationWarning)."""
+cycles, no module taking another module's private names, modules and functions small
+enough to read, and the old module paths still importable for one release (with a
+DeprecationWarning)."""
 from __future__ import annotations
 
 import ast
@@ -27,6 +28,11 @@ MOVED = {
     "rigidseg.view": "rigidseg.viz.view", "rigidseg.exports": "rigidseg.export.writers",
     "rigidseg.commands.segment": "rigidseg.cli.segment",
 }
+
+
+#: Longest module and function (lines, docstrings included): one purpose each.
+MAX_MODULE_LINES = 400
+MAX_FUNCTION_LINES = 80
 
 
 def _modules():
@@ -179,3 +185,18 @@ def test_public_names_where_users_import_them():
     assert callable(cli.main)
     with pytest.warns(DeprecationWarning, match="rigidseg.pipeline.frame_motion has moved"):
         from rigidseg.pipeline import frame_motion  # noqa: F401
+
+
+def test_modules_and_functions_stay_small():
+    long_modules, long_functions = [], []
+    for name, (path, _) in _modules().items():
+        text = path.read_text("utf-8")
+        if text.count("\n") > MAX_MODULE_LINES:
+            long_modules.append((name, text.count("\n")))
+        for node in ast.walk(ast.parse(text)):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                length = node.end_lineno - node.lineno + 1
+                if length > MAX_FUNCTION_LINES:
+                    long_functions.append((f"{name}.{node.name}", length))
+    assert not long_modules, f"modules over {MAX_MODULE_LINES} lines: {long_modules}"
+    assert not long_functions, f"functions over {MAX_FUNCTION_LINES} lines: {long_functions}"
