@@ -1,5 +1,6 @@
 """The peer of bench/bench_view.py: rigidseg's viewer before WebGL (a 2D-canvas painter's
-algorithm), kept unchanged but for its imports so the bench measures both in one run.
+algorithm), kept unchanged but for its imports (the mesh decimation is the viewer's own) so the
+bench measures both in one run.
 
 A self-contained HTML viewer of a segmentation: one file, offline, no server.
 
@@ -33,12 +34,13 @@ import html
 import json
 import re
 from pathlib import Path
-from typing import Dict, Optional, Tuple, Union
+from typing import Dict, Optional, Union
 
 import numpy as np
 
 from rigidseg.errors import InputError
 from rigidseg.colors import cluster_colors
+from rigidseg.viz.view import DisplayReducer  # the same decimation as the viewer it is measured against
 
 MAX_FACES = 20000
 MAX_FRAMES = 150
@@ -46,80 +48,6 @@ MAX_FRAMES = 150
 
 def _b64(array: np.ndarray) -> str:
     return base64.b64encode(np.ascontiguousarray(array).tobytes()).decode("ascii")
-
-
-def grid_decimation(vertices: np.ndarray, faces: np.ndarray, max_faces: int) -> Optional[Tuple[np.ndarray, int, np.ndarray]]:
-    """Vertex clustering on a grid so that at most ``max_faces`` faces remain.
-
-    Returns
-    -------
-    None when the mesh is small enough, else ``(cell, num_cells, faces)``: the cell of
-    every vertex ``(V,)``, the number of cells, and the faces between cells ``(F', 3)``.
-    """
-    faces = np.asarray(faces, dtype=np.int64)
-    if len(faces) <= max_faces:
-        return None
-    v = np.asarray(vertices, dtype=np.float64)
-    lo = v.min(axis=0)
-    diag = float(np.linalg.norm(v.max(axis=0) - lo)) or 1.0
-
-    def attempt(resolution: float):
-        q = np.floor((v - lo) / (diag / resolution)).astype(np.int64)
-        _, cell = np.unique(q, axis=0, return_inverse=True)
-        cell = cell.ravel()
-        f = cell[faces]
-        alive = np.flatnonzero((f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2]))
-        first = np.unique(np.sort(f[alive], axis=1), axis=0, return_index=True)[1]
-        return cell, alive[first]
-
-    lo_r, hi_r = 2.0, 4.0 * np.sqrt(len(faces)) + 8
-    best = None
-    for _ in range(14):
-        mid = np.sqrt(lo_r * hi_r)
-        cell, kept = attempt(mid)
-        if len(kept) <= max_faces:
-            best, lo_r = (mid, cell, kept), mid
-        else:
-            hi_r = mid
-    if best is None:
-        cell, kept = attempt(lo_r)
-    else:
-        _, cell, kept = best
-    # the surviving faces keep their original orientation; unused cells are dropped
-    f = cell[faces[np.sort(kept)]]
-    used, f = np.unique(f, return_inverse=True)
-    remap = np.full(int(cell.max()) + 1, -1, dtype=np.int64)
-    remap[used] = np.arange(len(used))
-    return remap[cell], len(used), f.reshape(-1, 3)
-
-
-class _Reducer:
-    """Maps full-resolution frames to the displayed (decimated) ones."""
-
-    def __init__(self, vertices0: np.ndarray, faces: np.ndarray, max_faces: int):
-        dec = grid_decimation(vertices0, faces, max_faces)
-        self.full_faces = len(faces)
-        if dec is None:
-            self.cell = None
-            self.faces = np.asarray(faces, dtype=np.int64)
-            self.count = len(vertices0)
-        else:
-            cell, self.count, self.faces = dec
-            self.members = np.flatnonzero(cell >= 0)       # vertices on a displayed face
-            self.cell = cell[self.members]
-            self.weight = np.bincount(self.cell, minlength=self.count).astype(np.float64)
-            self.rep = np.full(self.count, len(vertices0), dtype=np.int64)
-            np.minimum.at(self.rep, self.cell, self.members)
-
-    def positions(self, v: np.ndarray) -> np.ndarray:
-        if self.cell is None:
-            return v
-        v = v[self.members]
-        return np.stack([np.bincount(self.cell, weights=v[:, d], minlength=self.count) for d in range(3)],
-                        axis=1) / self.weight[:, None]
-
-    def labels(self, labels: np.ndarray) -> np.ndarray:
-        return labels if self.cell is None else labels[self.rep]
 
 
 def view_data(seg, sequence, truth=None, max_faces: int = MAX_FACES, max_frames: int = MAX_FRAMES,
@@ -157,7 +85,7 @@ def view_data(seg, sequence, truth=None, max_faces: int = MAX_FACES, max_frames:
                              f"{lab.shape[0]} (is it the result's input?)")
         same_mesh = reducer is not None and seg.sequence == "dynamic" and len(f) == reducer.full_faces
         if not same_mesh:
-            reducer = _Reducer(v, f, max_faces)
+            reducer = DisplayReducer(v, f, max_faces)
             meshes.append({"faces": _b64(reducer.faces.astype("<u4")), "num_faces": int(len(reducer.faces)),
                            "num_vertices": int(reducer.count)})
             decimated_faces.append((len(f), len(reducer.faces)))

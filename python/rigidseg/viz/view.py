@@ -178,7 +178,7 @@ def grid_decimation(vertices: np.ndarray, faces: np.ndarray, max_faces: int) -> 
     return remap[cell], len(used), f.reshape(-1, 3)
 
 
-class _Reducer:
+class DisplayReducer:
     """Maps full-resolution frames to the displayed (decimated) ones."""
 
     def __init__(self, vertices0: np.ndarray, faces: np.ndarray, max_faces: int):
@@ -263,7 +263,7 @@ def _shown_frames(seg, sequence, shown: list, ids: list, max_faces: int):
                              f"{lab.shape[0]} (is it the result's input?)")
         same_mesh = reducer is not None and seg.sequence == "dynamic" and len(f) == reducer.full_faces
         if not same_mesh:
-            reducer = _Reducer(v, f, max_faces)
+            reducer = DisplayReducer(v, f, max_faces)
             meshes.append({"faces": _packed(reducer.faces.astype("<u4")), "num_faces": int(len(reducer.faces)),
                            "num_vertices": int(reducer.count)})
             decimated_faces.append((len(f), len(reducer.faces)))
