@@ -11,6 +11,9 @@ changes between the rows is the triangulation's doing. Copies (``--copies``):
 * ``x1-irregular``: the same count with unrelaxed random seeds (irregular triangles, as
   real meshers produce) and a few tiny sliver islands of three vertices each.
 
+``--seeds N`` makes N re-triangulations of each kind (``x2``, ``x2#1``, ...): one copy's
+result often turns on a single split decided either way, and several show the spread.
+
 On a copy, only the vertices whose source triangle carries one optimal label are scored
 (the others move as a blend of two parts: no label is right for them); the count left out
 is reported. Horse-gallop has no truth: global mode is scored by ERMS on each mesh.
@@ -23,6 +26,7 @@ within 10%. JSON with machine info in ``results/triangulation.json``.
 
     python bench/bench_triangulation.py
     python bench/bench_triangulation.py --only wolf --modes global
+    python bench/bench_triangulation.py --seeds 3
     python bench/bench_triangulation.py --configs '{"default": {}, "paper": {"preset": "paper"}}'
 """
 from __future__ import annotations
@@ -76,20 +80,24 @@ def add_slivers(frame, count: int, rng: np.random.Generator):
     return out
 
 
-def copies_of(V: np.ndarray, faces: np.ndarray, names, seed: int = 100):
-    """[(name, RemeshedFrame)] of the first frame of ``V``."""
+def copies_of(V: np.ndarray, faces: np.ndarray, names, seeds: int = 1):
+    """[(name, RemeshedFrame)] of the first frame of ``V``: ``seeds`` re-triangulations
+    of each kind, the first named as the kind, the others ``kind#s``."""
     from rigidseg.datasets import remesh
 
     out = []
-    for c, name in enumerate(names):
-        factor, lloyd, slivers = COPIES[name]
-        frame = remesh.retriangulate(V[0], faces, int(round(factor * len(V[0]))), seed=seed + c,
-                                     lloyd_steps=lloyd, oversample=3 if factor <= 1 else 2)
-        out.append((name, add_slivers(frame, slivers, np.random.default_rng(seed + c))))
+    for s in range(seeds):
+        seed = 100 + 10 * s
+        for c, name in enumerate(names):
+            factor, lloyd, slivers = COPIES[name]
+            frame = remesh.retriangulate(V[0], faces, int(round(factor * len(V[0]))), seed=seed + c,
+                                         lloyd_steps=lloyd, oversample=3 if factor <= 1 else 2)
+            out.append((name if s == 0 else f"{name}#{s}",
+                        add_slivers(frame, slivers, np.random.default_rng(seed + c))))
     return out
 
 
-def datasets(data: pathlib.Path, only, names):
+def datasets(data: pathlib.Path, only, names, seeds: int = 1):
     """Yield (dataset, weights, mesh name, frames, faces, global truth, tv truth, scored mask)."""
     from rigidseg.datasets import remesh
     from rigidseg.io import load_sequence
@@ -108,7 +116,7 @@ def datasets(data: pathlib.Path, only, names):
             label = f"{character}/{poses}"
             weights = "rigid" if rigid else "smooth"
             yield label, weights, "original", V, F, truth, tv, np.ones(V.shape[1], bool)
-            for name, fr in copies_of(V, F, names):
+            for name, fr in copies_of(V, F, names, seeds):
                 frames = np.stack([remesh.true_positions(fr, v) for v in V])
                 corners = F[fr.face]
                 single = (truth[corners[:, 0]] == truth[corners[:, 1]]) & (truth[corners[:, 1]] == truth[corners[:, 2]])
@@ -119,7 +127,7 @@ def datasets(data: pathlib.Path, only, names):
         V = np.stack([seq.read(i)[0] for i in range(len(seq))])
         F = seq.read(0)[1]
         yield "horse-gallop", "-", "original", V, F, None, None, None
-        for name, fr in copies_of(V, F, names):
+        for name, fr in copies_of(V, F, names, seeds):
             yield "horse-gallop", "-", name, np.stack([remesh.true_positions(fr, v) for v in V]), fr.faces, \
                 None, None, None
 
@@ -153,6 +161,9 @@ def main(argv=None) -> int:
     ap.add_argument("--only", action="append", help="datasets whose name contains this (repeatable)")
     ap.add_argument("--modes", default="global,time-varying")
     ap.add_argument("--configs", default=json.dumps(CONFIGS), help="JSON object: name -> Params overrides")
+    ap.add_argument("--seeds", type=int, default=1,
+                    help="re-triangulations of each kind of copy (a single copy's result is often one split "
+                         "decided either way: several show the spread)")
     ap.add_argument("--workers", type=int, default=2, help="processes (one mesh each)")
     ap.add_argument("--json", default=str(HERE / "results" / "triangulation.json"))
     args = ap.parse_args(argv)
@@ -167,7 +178,7 @@ def main(argv=None) -> int:
     print(f"{'dataset':22s} {'weights':7s} {'mesh':13s} {'mode':13s} " + " ".join(f"{n:>24s}" for n in configs),
           flush=True)
     with ProcessPoolExecutor(args.workers) as pool:
-        for label, weights, name, frames, faces, truth, tv, mask in datasets(data, args.only, names):
+        for label, weights, name, frames, faces, truth, tv, mask in datasets(data, args.only, names, args.seeds):
             for mode in modes:
                 if truth is None and mode != "global":
                     continue
@@ -186,7 +197,11 @@ def main(argv=None) -> int:
                       flush=True)
     print()
     print(summary_table(rows, list(configs)))
-    out = {"machine": machine_info(), "configs": configs, "copies": {n: COPIES[n] for n in names}, "rows": rows}
+    if args.seeds > 1:
+        print()
+        print(kind_table(rows, list(configs), names))
+    out = {"machine": machine_info(), "configs": configs, "copies": {n: COPIES[n] for n in names},
+           "seeds": args.seeds, "rows": rows}
     print(f"\nmachine: {out['machine']}\nwritten {write_json(args.json, out)}")
     return 0
 
@@ -223,6 +238,39 @@ def summary_table(rows, names) -> str:
                 cells = (f"ERMS {e0:.2f}", f"{np.mean(es):.2f}", f"{max(es):.2f}")
             lines.append(f"| {key[0]} | {key[1]} | {key[2]} | {n} | {cells[0]} | {cells[1]} | {cells[2]} | "
                          f"{k0:.1f} | {min(ks):.1f}-{max(ks):.1f} | {left} | {'met' if ok else 'not met'} |")
+    return "\n".join(lines)
+
+
+def kind_table(rows, names, kinds) -> str:
+    """Per dataset, weights, mode and parameter set: each kind of copy's mean FAE (ERMS
+    for horse-gallop) over its re-triangulations, with their range."""
+    lines = ["| dataset | weights | mode | set | original | " + " | ".join(kinds) + " |",
+             "|---|---|---|---|---|" + "---|" * len(kinds)]
+    keys = []
+    for r in rows:
+        if (r["dataset"], r["weights"], r["mode"]) not in keys:
+            keys.append((r["dataset"], r["weights"], r["mode"]))
+
+    def value(result):
+        return 100 * result["fae"] if "fae" in result else result["erms"]
+
+    def fmt(v, erms):
+        return f"{v:.2f}" if erms else f"{v:.1f}"
+
+    for key in keys:
+        group = [r for r in rows if (r["dataset"], r["weights"], r["mode"]) == key]
+        orig = [r for r in group if r["mesh"] == "original"]
+        if not orig:
+            continue
+        for n in names:
+            erms = "fae" not in orig[0]["results"][n]
+            cells = []
+            for kind in kinds:
+                vals = [value(r["results"][n]) for r in group if r["mesh"].split("#")[0] == kind]
+                cells.append(f"{fmt(np.mean(vals), erms)} ({fmt(min(vals), erms)}-{fmt(max(vals), erms)})"
+                             if vals else "-")
+            lines.append(f"| {key[0]} | {key[1]} | {key[2]} | {n} | {fmt(value(orig[0]['results'][n]), erms)} | "
+                         + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
