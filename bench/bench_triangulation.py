@@ -206,17 +206,19 @@ def main(argv=None) -> int:
     return 0
 
 
+def row_groups(rows):
+    """[((dataset, weights, mode), rows)] in the order the rows came."""
+    groups: dict = {}
+    for r in rows:
+        groups.setdefault((r["dataset"], r["weights"], r["mode"]), []).append(r)
+    return list(groups.items())
+
+
 def summary_table(rows, names) -> str:
     """Per dataset, weights, mode and parameter set: the original against its copies."""
     lines = ["| dataset | weights | mode | set | original | copies mean | worst copy | K original | K copies | "
              "left out | targets |", "|---|---|---|---|---|---|---|---|---|---|---|"]
-    keys = []
-    for r in rows:
-        key = (r["dataset"], r["weights"], r["mode"])
-        if key not in keys:
-            keys.append(key)
-    for key in keys:
-        group = [r for r in rows if (r["dataset"], r["weights"], r["mode"]) == key]
+    for key, group in row_groups(rows):
         orig = [r for r in group if r["mesh"] == "original"]
         copies = [r for r in group if r["mesh"] != "original"]
         if not orig or not copies:
@@ -246,19 +248,13 @@ def kind_table(rows, names, kinds) -> str:
     for horse-gallop) over its re-triangulations, with their range."""
     lines = ["| dataset | weights | mode | set | original | " + " | ".join(kinds) + " |",
              "|---|---|---|---|---|" + "---|" * len(kinds)]
-    keys = []
-    for r in rows:
-        if (r["dataset"], r["weights"], r["mode"]) not in keys:
-            keys.append((r["dataset"], r["weights"], r["mode"]))
-
     def value(result):
         return 100 * result["fae"] if "fae" in result else result["erms"]
 
     def fmt(v, erms):
         return f"{v:.2f}" if erms else f"{v:.1f}"
 
-    for key in keys:
-        group = [r for r in rows if (r["dataset"], r["weights"], r["mode"]) == key]
+    for key, group in row_groups(rows):
         orig = [r for r in group if r["mesh"] == "original"]
         if not orig:
             continue
