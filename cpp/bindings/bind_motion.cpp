@@ -107,5 +107,16 @@ void bind_motion(py::module_& m) {
       py::arg("reference"), py::arg("targets"), py::arg("labels"), py::arg("num_clusters"),
       py::arg("pairs"), py::arg("centers"), py::arg("distance") = "log", py::arg("length_unit") = 1.0,
       py::arg("local_frame") = true, "Merge distance between cluster motions, summed over the window.");
+  m.def(
+      "cluster_pair_residuals",
+      [](const Eigen::Ref<const RowMatrixX3d>& reference, const Eigen::Ref<const RowMatrixX3d>& targets,
+         const Eigen::Ref<const VectorXi>& labels, Index num_clusters,
+         const Eigen::Ref<const RowMatrixX2i>& pairs) {
+        py::gil_scoped_release release;
+        return cluster_pair_residuals(reference, targets, labels, num_clusters, pairs);
+      },
+      py::arg("reference"), py::arg("targets"), py::arg("labels"), py::arg("num_clusters"), py::arg("pairs"),
+      "Mean squared residual of each pair's union rigid fit, frame by frame: (m, P); a pair (c, c) gives "
+      "cluster c's own.");
 }
 }  // namespace rigidseg::bindings

@@ -129,10 +129,10 @@ Eigen::VectorXd edge_motion_distances(const Eigen::Ref<const RowMatrixX3d>& refe
   return d;
 }
 
-ClusterMotions fit_cluster_motions(const Eigen::Ref<const RowMatrixX3d>& reference,
-                                   const Eigen::Ref<const RowMatrixX3d>& targets,
-                                   const Eigen::Ref<const VectorXi>& labels,
-                                   Index num_clusters) {
+std::vector<PairMoments> cluster_moments(const Eigen::Ref<const RowMatrixX3d>& reference,
+                                         const Eigen::Ref<const RowMatrixX3d>& targets,
+                                         const Eigen::Ref<const VectorXi>& labels,
+                                         Index num_clusters) {
   const Index n = reference.rows();
   const Index m = check_window(reference, targets);
   if (labels.size() != n) {
@@ -147,14 +147,7 @@ ClusterMotions fit_cluster_motions(const Eigen::Ref<const RowMatrixX3d>& referen
                                   std::to_string(num_clusters));
     }
   }
-  ClusterMotions out;
-  out.num_clusters = num_clusters;
-  out.num_frames = m;
-  const size_t cm = static_cast<size_t>(num_clusters * m);
-  out.moments.assign(cm, PairMoments{});
-  out.transforms.assign(cm, Eigen::Matrix4d::Identity());
-  out.rms.assign(cm, 0.0);
-  out.mean_residual.assign(cm, 0.0);
+  std::vector<PairMoments> moments(static_cast<size_t>(num_clusters * m));
   // One origin for all clusters keeps the moments additive (the union of two clusters
   // is the sum of their moments) and well conditioned.
   const Eigen::Vector3d origin = reference.colwise().mean().transpose();
@@ -164,9 +157,29 @@ ClusterMotions fit_cluster_motions(const Eigen::Ref<const RowMatrixX3d>& referen
     for (Index v = 0; v < n; ++v) {
       const Index c = labels[v];
       if (c < 0) continue;
-      out.moments[c * m + f].add(reference.row(v).transpose() - origin,
-                                 targets.row(f * n + v).transpose() - origin);
+      moments[c * m + f].add(reference.row(v).transpose() - origin,
+                             targets.row(f * n + v).transpose() - origin);
     }
+  }
+  return moments;
+}
+
+ClusterMotions fit_cluster_motions(const Eigen::Ref<const RowMatrixX3d>& reference,
+                                   const Eigen::Ref<const RowMatrixX3d>& targets,
+                                   const Eigen::Ref<const VectorXi>& labels,
+                                   Index num_clusters) {
+  const Index n = reference.rows();
+  const Index m = check_window(reference, targets);
+  ClusterMotions out;
+  out.num_clusters = num_clusters;
+  out.num_frames = m;
+  const size_t cm = static_cast<size_t>(num_clusters * m);
+  out.moments = cluster_moments(reference, targets, labels, num_clusters);
+  out.transforms.assign(cm, Eigen::Matrix4d::Identity());
+  out.rms.assign(cm, 0.0);
+  out.mean_residual.assign(cm, 0.0);
+  const Eigen::Vector3d origin = reference.colwise().mean().transpose();
+  for (Index f = 0; f < m; ++f) {
     for (Index c = 0; c < num_clusters; ++c) {
       const RigidFit fit = fit_rigid(out.moments[c * m + f], origin);
       out.transforms[c * m + f] = fit.transform;
@@ -194,6 +207,17 @@ ClusterMotions fit_cluster_motions(const Eigen::Ref<const RowMatrixX3d>& referen
   return out;
 }
 
+double union_rms(const PairMoments& a, const PairMoments& b) {
+  PairMoments u = a;
+  u.count += b.count;
+  u.sum_p += b.sum_p;
+  u.sum_q += b.sum_q;
+  u.sum_pq += b.sum_pq;
+  u.sum_pp += b.sum_pp;
+  u.sum_qq += b.sum_qq;
+  return fit_rigid(u).rms;
+}
+
 Eigen::VectorXd cluster_pair_distances(const ClusterMotions& motions,
                                        const Eigen::Ref<const RowMatrixX2i>& pairs,
                                        const Eigen::Ref<const RowMatrixX3d>& centers,
@@ -213,15 +237,7 @@ Eigen::VectorXd cluster_pair_distances(const ClusterMotions& motions,
     for (Index f = 0; f < m; ++f) {
       if (options.kind == DistanceKind::Residual) {
         // The union's own rigid fit: how far the two clusters are from moving as one.
-        PairMoments u = motions.moments[a * m + f];
-        const PairMoments& mb = motions.moments[b * m + f];
-        u.count += mb.count;
-        u.sum_p += mb.sum_p;
-        u.sum_q += mb.sum_q;
-        u.sum_pq += mb.sum_pq;
-        u.sum_pp += mb.sum_pp;
-        u.sum_qq += mb.sum_qq;
-        const double rms = fit_rigid(u).rms / options.length_unit;
+        const double rms = union_rms(motions.moments[a * m + f], motions.moments[b * m + f]) / options.length_unit;
         sum += rms * rms;
       } else {
         sum += transform_distance_sq(motions.transforms[a * m + f], motions.transforms[b * m + f],
@@ -231,6 +247,29 @@ Eigen::VectorXd cluster_pair_distances(const ClusterMotions& motions,
     d[p] = sum;
   }
   return d;
+}
+
+RowMatrixXd cluster_pair_residuals(const Eigen::Ref<const RowMatrixX3d>& reference,
+                                   const Eigen::Ref<const RowMatrixX3d>& targets,
+                                   const Eigen::Ref<const VectorXi>& labels,
+                                   Index num_clusters,
+                                   const Eigen::Ref<const RowMatrixX2i>& pairs) {
+  const std::vector<PairMoments> moments = cluster_moments(reference, targets, labels, num_clusters);
+  const Index m = check_window(reference, targets);
+  for (Index p = 0; p < pairs.rows(); ++p) {
+    if (pairs(p, 0) < 0 || pairs(p, 0) >= num_clusters || pairs(p, 1) < 0 || pairs(p, 1) >= num_clusters) {
+      throw std::invalid_argument("cluster pair " + std::to_string(p) + " is out of range [0, " +
+                                  std::to_string(num_clusters) + ")");
+    }
+  }
+  RowMatrixXd out(m, pairs.rows());
+  for (Index f = 0; f < m; ++f) {
+    for (Index p = 0; p < pairs.rows(); ++p) {
+      const double rms = union_rms(moments[pairs(p, 0) * m + f], moments[pairs(p, 1) * m + f]);
+      out(f, p) = rms * rms;
+    }
+  }
+  return out;
 }
 
 }  // namespace rigidseg

@@ -21,6 +21,25 @@ Eigen::Matrix3d hat(const Eigen::Vector3d& w) {
 Eigen::Matrix3d rotation_between(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
   return Eigen::Quaterniond::FromTwoVectors(a, b).toRotationMatrix();
 }
+// The affine rank fit_rigid's eigenvalue test gives (2 or 3), read from the scatter's
+// invariants where they decide it beyond round-off, else -1: most fits then need no
+// eigendecomposition, and every decision is the one the eigenvalues would make.
+// Bounds for eigenvalues 0 <= e0 <= e1 <= e2 of a PSD matrix with trace tr,
+// c2 = e0 e1 + e0 e2 + e1 e2 and det = e0 e1 e2: tr / 3 <= e2 <= tr, e1 >= c2 / (3 tr),
+// det / c2 <= e0 <= 3 det / c2. Margins of 1e-14 tr^k cover the invariants' round-off.
+int clear_rank(const Eigen::Matrix3d& S, double coord_sq) {
+  const double tr = S.trace();
+  const double c2 = S(0, 0) * S(1, 1) - S(0, 1) * S(1, 0) + S(0, 0) * S(2, 2) - S(0, 2) * S(2, 0) +
+                    S(1, 1) * S(2, 2) - S(1, 2) * S(2, 1);
+  const double tol_hi = 1e-12 * std::max(std::max(tr, 1e-300), 1e-6 * coord_sq);
+  const double tol_lo = 1e-12 * std::max(std::max(tr / 3.0, 1e-300), 1e-6 * coord_sq);
+  const double margin2 = 1e-14 * tr * tr, margin3 = 1e-14 * tr * tr * tr;
+  if (!(c2 - margin2 > 6.0 * tol_hi * tr)) return -1;  // e1 > 2 tol: rank >= 2
+  const double det = S.determinant();
+  if (det - margin3 > 2.0 * tol_hi * (c2 + margin2)) return 3;
+  if (3.0 * (det + margin3) < 0.5 * tol_lo * (c2 - margin2)) return 2;
+  return -1;
+}
 }  // namespace
 
 RigidFit fit_rigid(const PairMoments& m) {
@@ -33,18 +52,21 @@ RigidFit fit_rigid(const PairMoments& m) {
   const Eigen::Matrix3d cov = m.sum_pq / n - cp * cq.transpose();
   const Eigen::Matrix3d scatter = m.sum_pp / n - cp * cp.transpose();
 
-  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es;
-  es.compute(scatter);
-  const Eigen::Vector3d ev = es.eigenvalues().cwiseMax(0.0);  // ascending
-  // Affine rank of the source: eigenvalues that are not round-off relative to the
-  // largest spread (and to the coordinates' magnitude, so a point far from the origin
-  // is still rank 0).
-  const double scale_sq = std::max(ev(2), 1e-300);
   const double coord_sq = (m.sum_pp.trace() / n);
-  const double tol = 1e-12 * std::max(scale_sq, 1e-6 * coord_sq);
-  int rank = 0;
-  for (int i = 0; i < 3; ++i) rank += ev(i) > tol ? 1 : 0;
-  if (ev(2) <= 1e-24 * std::max(coord_sq, 1e-300)) rank = 0;
+  int rank = clear_rank(scatter, coord_sq);
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es;
+  if (rank < 0) {
+    es.compute(scatter);
+    const Eigen::Vector3d ev = es.eigenvalues().cwiseMax(0.0);  // ascending
+    // Affine rank of the source: eigenvalues that are not round-off relative to the
+    // largest spread (and to the coordinates' magnitude, so a point far from the origin
+    // is still rank 0).
+    const double scale_sq = std::max(ev(2), 1e-300);
+    const double tol = 1e-12 * std::max(scale_sq, 1e-6 * coord_sq);
+    rank = 0;
+    for (int i = 0; i < 3; ++i) rank += ev(i) > tol ? 1 : 0;
+    if (ev(2) <= 1e-24 * std::max(coord_sq, 1e-300)) rank = 0;
+  }
   fit.rank = rank;
 
   Eigen::Matrix3d R = Eigen::Matrix3d::Identity();

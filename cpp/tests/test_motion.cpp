@@ -111,3 +111,46 @@ TEST_CASE("cluster motions recover each part's transform; merge distance separat
   opt.kind = DistanceKind::Residual;
   CHECK(cluster_pair_distances(cm, pairs, centers, opt)[0] > 1e-3);
 }
+
+TEST_CASE("per-frame pair residuals are each frame's union fit, own residuals vanish for rigid parts",
+          "[motion]") {
+  const Strip s = make_strip(20);
+  const Index n = s.points.rows();
+  const Eigen::Matrix4d moves[2][2] = {
+      {rotation_about(0.2, {0, 0, 1}, {0, 0, 0}), rotation_about(-0.6, {0, 1, 0}, {10, 0, 0})},
+      {rotation_about(0.1, {1, 0, 0}, {3, 0, 0}), rotation_about(0.4, {0, 0, 1}, {10, 0, 0})}};
+  RowMatrixX3d targets(2 * n, 3);
+  VectorXi labels(n);
+  for (Index v = 0; v < n; ++v) labels[v] = s.points(v, 0) > 10.5 ? 1 : 0;
+  for (int f = 0; f < 2; ++f) {
+    for (Index v = 0; v < n; ++v) {
+      const Eigen::Matrix4d& T = moves[f][labels[v]];
+      targets.row(f * n + v) =
+          (T.topLeftCorner<3, 3>() * s.points.row(v).transpose() + T.topRightCorner<3, 1>()).transpose();
+    }
+  }
+  RowMatrixX2i pairs(3, 2);
+  pairs << 0, 0, 1, 1, 0, 1;
+  const RowMatrixXd r = cluster_pair_residuals(s.points, targets, labels, 2, pairs);
+  REQUIRE(r.rows() == 2);
+  REQUIRE(r.cols() == 3);
+  for (int f = 0; f < 2; ++f) {
+    CHECK(r(f, 0) < 1e-18);
+    CHECK(r(f, 1) < 1e-18);
+    // the union's residual is the whole strip's rigid fit to frame f, from the points
+    const RigidFit whole = fit_rigid(s.points, targets.middleRows(f * n, n));
+    CHECK(r(f, 2) == Approx(whole.rms * whole.rms).epsilon(1e-9));
+    CHECK(r(f, 2) > 1e-3);
+  }
+  // the window's sum is the residual merge distance, to the last bit
+  const ClusterMotions cm = fit_cluster_motions(s.points, targets, labels, 2);
+  DistanceOptions opt;
+  opt.kind = DistanceKind::Residual;
+  const Eigen::VectorXd d = cluster_pair_distances(cm, pairs, RowMatrixX3d::Zero(3, 3), opt);
+  for (int p = 0; p < 3; ++p) CHECK(d[p] == r(0, p) + r(1, p));
+  labels[0] = 2;
+  CHECK_THROWS_AS(cluster_pair_residuals(s.points, targets, labels, 2, pairs), std::invalid_argument);
+  labels[0] = 0;
+  pairs(2, 1) = 2;
+  CHECK_THROWS_AS(cluster_pair_residuals(s.points, targets, labels, 2, pairs), std::invalid_argument);
+}

@@ -1,6 +1,7 @@
 #include <catch2/catch.hpp>
 
 #include <Eigen/Geometry>
+#include <Eigen/Eigenvalues>
 #include <random>
 
 #include "rigidseg/rigid.hpp"
@@ -84,6 +85,39 @@ TEST_CASE("degenerate sources give finite, documented results", "[rigid]") {
     CHECK(fit.rank == 0);
     CHECK(fit.transform.allFinite());
   }
+}
+
+TEST_CASE("the affine rank is the eigenvalue test's on nearly planar and nearly collinear points", "[rigid]") {
+  // fit_rigid skips the eigendecomposition where the scatter's invariants decide the rank:
+  // the rank must still be the one the eigenvalues give, on both sides of the tolerance.
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  int seen[4] = {0, 0, 0, 0};
+  for (int trial = 0; trial < 400; ++trial) {
+    RowMatrixX3d p = random_points(7, 100 + trial);
+    const double flat = std::pow(10.0, -9.0 + 8.0 * (trial % 20) / 19.0);  // 1e-9 .. 1e-1
+    p.col(2) *= (trial % 2) ? flat : 1.0;
+    if (trial % 4 == 3) p.col(1) *= flat;  // nearly collinear
+    p.rowwise() += Eigen::RowVector3d(u(rng), u(rng), u(rng)) * std::pow(10.0, trial % 7);
+    const RigidFit fit = fit_rigid(p, apply(make_transform(0.3, {1, 2, 3}, {0, 1, 0}), p));
+    // the rule of fit_rigid's documentation, from an explicit eigendecomposition
+    const Eigen::RowVector3d c = p.colwise().mean();
+    const RowMatrixX3d d = p.rowwise() - c;
+    PairMoments m;
+    for (Index i = 0; i < p.rows(); ++i) m.add(d.row(i).transpose(), d.row(i).transpose());
+    const Eigen::Vector3d cp = m.sum_p / m.count;
+    const Eigen::Matrix3d S = m.sum_pp / m.count - cp * cp.transpose();
+    const Eigen::Vector3d ev = Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(S).eigenvalues().cwiseMax(0.0);
+    const double coord_sq = m.sum_pp.trace() / m.count;
+    const double tol = 1e-12 * std::max(std::max(ev(2), 1e-300), 1e-6 * coord_sq);
+    int rank = (ev(0) > tol) + (ev(1) > tol) + (ev(2) > tol);
+    if (ev(2) <= 1e-24 * std::max(coord_sq, 1e-300)) rank = 0;
+    CHECK(fit.rank == rank);
+    ++seen[fit.rank];
+  }
+  CHECK(seen[2] > 20);  // both sides of the planar tolerance were exercised
+  CHECK(seen[3] > 20);
+  CHECK(seen[1] > 5);
 }
 
 TEST_CASE("kabsch_moments equal the sums they are defined by", "[rigid]") {

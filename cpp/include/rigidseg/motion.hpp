@@ -102,4 +102,29 @@ Eigen::VectorXd cluster_pair_distances(const ClusterMotions& motions,
                                        const Eigen::Ref<const RowMatrixX3d>& centers,
                                        const DistanceOptions& options);
 
+/// Each cluster's rigid-fit moments to each target frame, [c * m + f], summed in vertex
+/// order about the reference's mean (so that the moments of a union are the sum).
+/// @param labels @c size = [#V], values in [0, num_clusters) or negative (ignored)
+/// @throws std::invalid_argument on inconsistent sizes or labels out of range
+std::vector<PairMoments> cluster_moments(const Eigen::Ref<const RowMatrixX3d>& reference,
+                                         const Eigen::Ref<const RowMatrixX3d>& targets,
+                                         const Eigen::Ref<const VectorXi>& labels,
+                                         Index num_clusters);
+
+/// Rms residual of the best rigid fit of the union of two moment sets.
+/// A pair (a, a) doubles the moments, which fits a's own motion and gives a's residual.
+double union_rms(const PairMoments& a, const PairMoments& b);
+
+/// Frame by frame, the mean squared residual of each pair's union rigid fit: the
+/// per-frame terms of cluster_pair_distances with DistanceKind::Residual and unit length,
+/// from one pass over the vertices per frame.
+/// @param pairs @c size = [#P, 2] cluster indices; (c, c) gives cluster c's own residual
+/// @return @c size = [m, #P]
+/// @throws std::invalid_argument on inconsistent sizes or indices out of range
+RowMatrixXd cluster_pair_residuals(const Eigen::Ref<const RowMatrixX3d>& reference,
+                                   const Eigen::Ref<const RowMatrixX3d>& targets,
+                                   const Eigen::Ref<const VectorXi>& labels,
+                                   Index num_clusters,
+                                   const Eigen::Ref<const RowMatrixX2i>& pairs);
+
 }  // namespace rigidseg

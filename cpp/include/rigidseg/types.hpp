@@ -17,5 +17,7 @@ using RowMatrixX2i = Eigen::Matrix<Index, Eigen::Dynamic, 2, Eigen::RowMajor>;
 /// Row-major 4x4 transforms stacked: @c size = [#transforms, 16].
 using RowMatrixX16d = Eigen::Matrix<double, Eigen::Dynamic, 16, Eigen::RowMajor>;
 using VectorXi = Eigen::Matrix<Index, Eigen::Dynamic, 1>;
+/// A dense row-major table, e.g. frames x pairs.
+using RowMatrixXd = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
 }  // namespace rigidseg

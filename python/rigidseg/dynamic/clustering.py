@@ -36,13 +36,13 @@ def cluster_motions(ctx: FrameContext, labels: np.ndarray):
     return ids, T, rms, mean
 
 
-def cluster_adjacency(dense: np.ndarray, edges: np.ndarray, points: np.ndarray, num_clusters: int):
+def cluster_adjacency(dense: np.ndarray, edges: np.ndarray, points: Optional[np.ndarray], num_clusters: int):
     """Pairs of clusters that share mesh edges, with the centroid of their shared edges.
 
     Returns
     -------
     pairs : (P, 2) int64 dense cluster indices, a < b
-    centers : (P, 3) float64
+    centers : (P, 3) float64, or None when ``points`` is None
     counts : (P,) int64 shared edges
     members : (E_cross,) int64 pair index of each crossing edge, and the edge indices
     """
@@ -53,10 +53,12 @@ def cluster_adjacency(dense: np.ndarray, edges: np.ndarray, points: np.ndarray, 
     keys, inv = np.unique(lo * num_clusters + hi, return_inverse=True)
     pairs = np.stack([keys // num_clusters, keys % num_clusters], axis=1).astype(np.int64)
     counts = np.bincount(inv, minlength=len(keys))
-    mid = 0.5 * (points[edges[idx, 0]] + points[edges[idx, 1]])
-    centers = np.zeros((len(keys), 3))
-    np.add.at(centers, inv, mid)
-    centers /= np.maximum(counts, 1)[:, None]
+    centers = None
+    if points is not None:
+        mid = 0.5 * (points[edges[idx, 0]] + points[edges[idx, 1]])
+        # bincount sums in input order, as np.add.at does, and is many times faster
+        centers = np.stack([np.bincount(inv, weights=mid[:, j], minlength=len(keys)) for j in range(3)], axis=1)
+        centers /= np.maximum(counts, 1)[:, None]
     return pairs, centers, counts, (inv, idx)
 
 

@@ -100,7 +100,14 @@ class ClusterState:
 def dense_labels(labels: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
     """Cluster ids present (ascending) and each vertex's index into them (-1 stays -1)."""
     valid = labels >= 0
-    ids, inv = np.unique(labels[valid], return_inverse=True)
+    present = labels[valid]
     dense = np.full(labels.shape, -1, dtype=np.int64)
+    top = int(present.max()) + 1 if present.size else 0
+    if top <= 4 * labels.size + 64:  # ids are small integers: count them instead of sorting
+        counts = np.bincount(present, minlength=top)
+        ids = np.flatnonzero(counts).astype(labels.dtype)
+        dense[valid] = (np.cumsum(counts > 0) - 1)[present]
+        return ids, dense
+    ids, inv = np.unique(present, return_inverse=True)
     dense[valid] = inv
     return ids, dense

@@ -206,7 +206,7 @@ def merge_by_fit(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, gain
         if k < 2:
             return labels
         own = None
-        pairs = cluster_adjacency(dense, edges, frames[0], k)[0]
+        pairs = cluster_adjacency(dense, edges, None, k)[0]
         best = None
         for p, q in pairs:
             key = (int(ids[p]), int(ids[q]))

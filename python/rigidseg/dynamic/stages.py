@@ -197,7 +197,7 @@ def force_cluster_count(state: ClusterState, edges: np.ndarray, V0: np.ndarray, 
         if C == K:
             return len(state.events) > events_before
         if C > K:
-            pairs, _, counts, (inv, idx) = cluster_adjacency(dense, edges, V0, C)
+            pairs, _, counts, (inv, idx) = cluster_adjacency(dense, edges, None, C)
             if len(pairs) == 0:
                 return len(state.events) > events_before  # disconnected components cannot merge
             mean_d = np.bincount(inv, weights=mean_distance[idx], minlength=len(pairs)) / counts

@@ -146,11 +146,11 @@ class _Merger:
         k = len(ids)
         if k < 2:
             return None, None
-        pairs, centers, _, _ = cluster_adjacency(dense, self.edges, window.reference, k)
+        pairs, _, _, _ = cluster_adjacency(dense, self.edges, None, k)
         if len(pairs) == 0:
             return None, None
         size = np.bincount(dense[dense >= 0], minlength=k).astype(np.float64)
-        own, union, parts, worst = window.pair_costs(dense, k, pairs, centers, size)
+        own, union, parts, worst = window.pair_costs(dense, k, pairs, size)
         n_union = size[pairs[:, 0]] + size[pairs[:, 1]]
         ok, within, per_vertex = _static(union, parts, worst, n_union, self.ratio, self.floor, window.frames)
         limit = np.full(len(pairs), self.gate if self.gate > 0 else np.inf)
@@ -162,7 +162,7 @@ class _Merger:
             ok |= soft
         group = self._gated_pair(ids, dense, pairs, own, ok, within, per_vertex, limit)
         if group is None and self.bridges:
-            group = _bridge(window, dense, k, pairs, centers, size, own, self.ratio, self.floor)
+            group = _bridge(window, dense, k, pairs, size, own, self.ratio, self.floor)
         return group, size
 
     def _gated_pair(self, ids, dense, pairs, own, ok, within, per_vertex, limit) -> Optional[List[int]]:
@@ -187,17 +187,17 @@ class _Window:
         self.reference = reference
         self.n = reference.shape[0]
         self.frames = max(1, targets.shape[0] // max(1, self.n))
-        self.targets = [np.ascontiguousarray(targets[f * self.n:(f + 1) * self.n]) for f in range(self.frames)]
+        self.stacked_targets = np.ascontiguousarray(targets[:self.frames * self.n])
+        self.targets = [self.stacked_targets[f * self.n:(f + 1) * self.n] for f in range(self.frames)]
         self._stacked: Optional[np.ndarray] = None
 
-    def _residuals(self, dense, k, pairs, centers):
+    def _residuals(self, dense, k, pairs):
+        """Per frame, each pair's union residual (mean squared, rms per vertex): ``(frames, P)``."""
         from .. import _core
 
-        return [np.asarray(_core.cluster_pair_distances(self.reference, t, dense, k, pairs, centers,
-                                                        distance="residual", length_unit=1.0, local_frame=True))
-                for t in self.targets]
+        return _core.cluster_pair_residuals(self.reference, self.stacked_targets, dense, k, pairs)
 
-    def pair_costs(self, dense, k, pairs, centers, size, own=None):
+    def pair_costs(self, dense, k, pairs, size, own=None):
         """Per pair: the union's cost over the window, the sum of the two clusters' own,
         and the worst frame's extra cost; also the clusters' own cost in each frame,
         ``(frames, k)``. One fit gives both costs: the residual of a cluster paired with
@@ -211,12 +211,11 @@ class _Window:
         n_union = size[pairs[:, 0]] + size[pairs[:, 1]]
         if own is None:
             own_pairs = np.repeat(np.arange(k, dtype=np.int64)[:, None], 2, axis=1)
-            fits = self._residuals(dense, k, np.concatenate([own_pairs, pairs]),
-                                   np.concatenate([np.zeros((k, 3)), centers]))
+            fits = self._residuals(dense, k, np.concatenate([own_pairs, pairs]))
             own = np.stack([size * msq[:k] for msq in fits])
             unions = [msq[k:] for msq in fits]
         else:
-            unions = self._residuals(dense, k, pairs, centers)
+            unions = self._residuals(dense, k, pairs)
         union = np.zeros(len(pairs))
         parts = np.zeros(len(pairs))
         worst = np.zeros(len(pairs))
@@ -242,7 +241,7 @@ class _Window:
         merged = np.where(np.isin(dense, group), group[0], dense)
         together = float(np.sum(size[group]))
         union = sum(together * float(msq[0]) for msq in self._residuals(
-            merged, k, np.array([[group[0], group[0]]], dtype=np.int64), np.zeros((1, 3))))
+            merged, k, np.array([[group[0], group[0]]], dtype=np.int64)))
         return union / max(float(own[:, group].sum()), 1e-300)
 
 
@@ -265,7 +264,7 @@ def _soft(own, union, parts, n_union, size, pairs, frames, soft_ratio, mean_edge
     return passed, passed & ~both
 
 
-def _bridge(window: _Window, dense, k, pairs, centers, size, own, ratio, floor) -> Optional[List[int]]:
+def _bridge(window: _Window, dense, k, pairs, size, own, ratio, floor) -> Optional[List[int]]:
     """The bridged merge of merge_static: clusters (a, c), not adjacent, with a common
     neighbour b smaller than both, that pass the merge test, the one adding the least
     cost per vertex, if one motion explains a, b and c within BRIDGE_RATIO. Returns
@@ -276,8 +275,7 @@ def _bridge(window: _Window, dense, k, pairs, centers, size, own, ratio, floor) 
         bridged, via = bridged[thin], via[thin]
     if not len(bridged):
         return None
-    mid = 0.5 * (centers[via[:, 0]] + centers[via[:, 1]])
-    _, union, parts, worst = window.pair_costs(dense, k, bridged, mid, size, own)
+    _, union, parts, worst = window.pair_costs(dense, k, bridged, size, own)
     ok, _, per_vertex = _static(union, parts, worst, size[bridged[:, 0]] + size[bridged[:, 1]], ratio, floor,
                                 window.frames)
     for q in np.flatnonzero(ok)[np.argsort(per_vertex[ok], kind="stable")]:
