@@ -182,10 +182,10 @@ def _two_halves(deform, cut=0.5):
         t[:, 2] += deform(v[:, 0], j)
         targets.append(t)
     targets = np.concatenate(targets)
-    window = wm._Window(v, targets)
+    window = wm._Window(v, targets, labels)
     pairs, _, _, _ = cluster_adjacency(labels, edges, None, 2)
     size = np.bincount(labels).astype(np.float64)
-    own, union, parts, _ = window.pair_costs(labels, 2, pairs, size)
+    own, union, parts, _ = window.pair_costs(2, pairs, size)
     # the soft test's constants are lengths in square roots of the surface area
     unit = float(np.sqrt(vertex_masses(v, f).sum()))
     costs = {"ratio": union[0] / parts[0],

@@ -118,5 +118,21 @@ void bind_motion(py::module_& m) {
       py::arg("reference"), py::arg("targets"), py::arg("labels"), py::arg("num_clusters"), py::arg("pairs"),
       "Mean squared residual of each pair's union rigid fit, frame by frame: (m, P); a pair (c, c) gives "
       "cluster c's own.");
+  py::class_<MergingClusterMoments>(m, "MergingClusterMoments",
+                                    "Rigid-fit moments of clusters that only merge: residuals as "
+                                    "cluster_pair_residuals on the merged labels gives them.")
+      .def(py::init([](const Eigen::Ref<const RowMatrixX3d>& reference, const Eigen::Ref<const RowMatrixX3d>& targets,
+                       const Eigen::Ref<const VectorXi>& labels, Index num_clusters) {
+             py::gil_scoped_release release;
+             return new MergingClusterMoments(reference, targets, labels, num_clusters);
+           }),
+           py::arg("reference"), py::arg("targets"), py::arg("labels"), py::arg("num_clusters"))
+      .def("merge", &MergingClusterMoments::merge, py::arg("keep"), py::arg("gone"),
+           py::call_guard<py::gil_scoped_release>(), "Slot gone joins slot keep.")
+      .def("pair_residuals", &MergingClusterMoments::pair_residuals, py::arg("pairs"),
+           py::call_guard<py::gil_scoped_release>(), "(m, P) mean squared residuals of the slot pairs' unions.")
+      .def("group_residual", &MergingClusterMoments::group_residual, py::arg("group"),
+           py::call_guard<py::gil_scoped_release>(), "(m,) mean squared residual of one fit to the group's union.")
+      .def_property_readonly("num_frames", &MergingClusterMoments::num_frames);
 }
 }  // namespace rigidseg::bindings

@@ -1,5 +1,6 @@
 #include "rigidseg/motion.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <stdexcept>
 #include <string>
@@ -268,6 +269,84 @@ RowMatrixXd cluster_pair_residuals(const Eigen::Ref<const RowMatrixX3d>& referen
       const double rms = union_rms(moments[pairs(p, 0) * m + f], moments[pairs(p, 1) * m + f]);
       out(f, p) = rms * rms;
     }
+  }
+  return out;
+}
+
+MergingClusterMoments::MergingClusterMoments(const Eigen::Ref<const RowMatrixX3d>& reference,
+                                             const Eigen::Ref<const RowMatrixX3d>& targets,
+                                             const Eigen::Ref<const VectorXi>& labels, Index num_clusters)
+    : moments_(cluster_moments(reference, targets, labels, num_clusters)) {
+  reference_ = reference;
+  targets_ = targets;
+  n_ = reference.rows();
+  m_ = check_window(reference, targets);
+  origin_ = reference.colwise().mean().transpose();  // cluster_moments' origin
+  members_.assign(static_cast<size_t>(num_clusters), {});
+  for (Index v = 0; v < n_; ++v)
+    if (labels[v] >= 0) members_[static_cast<size_t>(labels[v])].push_back(v);
+}
+
+void MergingClusterMoments::check_slot(Index c) const {
+  if (c < 0 || c >= static_cast<Index>(members_.size())) {
+    throw std::invalid_argument("cluster slot " + std::to_string(c) + " is out of range [0, " +
+                                std::to_string(members_.size()) + ")");
+  }
+}
+
+PairMoments MergingClusterMoments::sum_over(const std::vector<Index>& vertices, Index f) const {
+  PairMoments mom;
+  for (const Index v : vertices) {
+    mom.add(reference_.row(v).transpose() - origin_, targets_.row(f * n_ + v).transpose() - origin_);
+  }
+  return mom;
+}
+
+void MergingClusterMoments::merge(Index keep, Index gone) {
+  check_slot(keep);
+  check_slot(gone);
+  if (keep == gone) throw std::invalid_argument("a cluster slot cannot merge with itself");
+  std::vector<Index>& a = members_[static_cast<size_t>(keep)];
+  std::vector<Index>& b = members_[static_cast<size_t>(gone)];
+  std::vector<Index> both(a.size() + b.size());
+  std::merge(a.begin(), a.end(), b.begin(), b.end(), both.begin());
+  a.swap(both);
+  b.clear();
+  for (Index f = 0; f < m_; ++f) {
+    moments_[keep * m_ + f] = sum_over(a, f);  // in vertex order, as a fresh pass sums them
+    moments_[gone * m_ + f] = PairMoments{};
+  }
+}
+
+RowMatrixXd MergingClusterMoments::pair_residuals(const Eigen::Ref<const RowMatrixX2i>& pairs) const {
+  for (Index p = 0; p < pairs.rows(); ++p) {
+    check_slot(pairs(p, 0));
+    check_slot(pairs(p, 1));
+  }
+  RowMatrixXd out(m_, pairs.rows());
+  for (Index f = 0; f < m_; ++f) {
+    for (Index p = 0; p < pairs.rows(); ++p) {
+      const double rms = union_rms(moments_[pairs(p, 0) * m_ + f], moments_[pairs(p, 1) * m_ + f]);
+      out(f, p) = rms * rms;
+    }
+  }
+  return out;
+}
+
+Eigen::VectorXd MergingClusterMoments::group_residual(const std::vector<Index>& group) const {
+  std::vector<Index> all;
+  for (const Index c : group) {
+    check_slot(c);
+    const std::vector<Index>& more = members_[static_cast<size_t>(c)];
+    std::vector<Index> next(all.size() + more.size());
+    std::merge(all.begin(), all.end(), more.begin(), more.end(), next.begin());
+    all.swap(next);
+  }
+  Eigen::VectorXd out(m_);
+  for (Index f = 0; f < m_; ++f) {
+    const PairMoments mom = sum_over(all, f);
+    const double rms = union_rms(mom, mom);
+    out[f] = rms * rms;
   }
   return out;
 }

@@ -154,3 +154,43 @@ TEST_CASE("per-frame pair residuals are each frame's union fit, own residuals va
   pairs(2, 1) = 2;
   CHECK_THROWS_AS(cluster_pair_residuals(s.points, targets, labels, 2, pairs), std::invalid_argument);
 }
+
+TEST_CASE("merged cluster moments give the residuals of a fresh pass over the merged labels, to the bit",
+          "[motion]") {
+  const Strip s = make_strip(30);
+  const Index n = s.points.rows();
+  RowMatrixX3d targets(3 * n, 3);
+  for (int f = 0; f < 3; ++f) {
+    for (Index v = 0; v < n; ++v) {
+      const double x = s.points(v, 0);  // a bend growing along the strip: no part is rigid
+      const Eigen::Matrix4d T = rotation_about(0.01 * (f + 1) * x, {0, 1, 0}, {0, 0, 0});
+      targets.row(f * n + v) =
+          (T.topLeftCorner<3, 3>() * s.points.row(v).transpose() + T.topRightCorner<3, 1>()).transpose();
+    }
+  }
+  VectorXi labels(n);
+  for (Index v = 0; v < n; ++v) labels[v] = v == 5 ? -1 : (static_cast<Index>(s.points(v, 0)) / 6 + v) % 5;
+  MergingClusterMoments table(s.points, targets, labels, 5);
+  RowMatrixX2i pairs(4, 2);
+  pairs << 0, 1, 1, 2, 2, 2, 3, 4;
+  CHECK(table.pair_residuals(pairs) == cluster_pair_residuals(s.points, targets, labels, 5, pairs));
+  table.merge(1, 3);
+  table.merge(1, 0);
+  VectorXi merged = labels;
+  for (Index v = 0; v < n; ++v)
+    if (merged[v] == 3 || merged[v] == 0) merged[v] = 1;
+  const RowMatrixXd fresh = cluster_pair_residuals(s.points, targets, merged, 5, pairs);
+  const RowMatrixXd kept = table.pair_residuals(pairs);
+  CHECK(kept.col(1) == fresh.col(1));
+  CHECK(kept.col(2) == fresh.col(2));
+  CHECK(kept.col(1).minCoeff() > 1e-8);
+  VectorXi grouped = merged;
+  for (Index v = 0; v < n; ++v)
+    if (grouped[v] == 4) grouped[v] = 2;
+  RowMatrixX2i self(1, 2);
+  self << 2, 2;
+  const Eigen::VectorXd group = table.group_residual({2, 4});
+  CHECK(group == cluster_pair_residuals(s.points, targets, grouped, 5, self).col(0));
+  CHECK_THROWS_AS(table.merge(1, 1), std::invalid_argument);
+  CHECK_THROWS_AS(table.merge(1, 7), std::invalid_argument);
+}

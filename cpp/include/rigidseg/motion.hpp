@@ -127,4 +127,42 @@ RowMatrixXd cluster_pair_residuals(const Eigen::Ref<const RowMatrixX3d>& referen
                                    Index num_clusters,
                                    const Eigen::Ref<const RowMatrixX2i>& pairs);
 
+/// Rigid-fit moments of clusters that only merge, as in the per-window merges of the
+/// time-varying segmentation. A merge re-sums the kept cluster's moments over its
+/// vertices in vertex order, so every residual equals, to the last bit, what
+/// cluster_pair_residuals gives on the merged labels, without a pass over the mesh.
+class MergingClusterMoments {
+ public:
+  /// @param labels @c size = [#V], values in [0, num_clusters) or negative (ignored);
+  ///        cluster c of the labels is slot c here, and keeps that slot when it merges.
+  /// @throws std::invalid_argument on inconsistent sizes or labels out of range
+  MergingClusterMoments(const Eigen::Ref<const RowMatrixX3d>& reference,
+                        const Eigen::Ref<const RowMatrixX3d>& targets,
+                        const Eigen::Ref<const VectorXi>& labels, Index num_clusters);
+
+  /// Slot @p gone joins slot @p keep (and is empty afterwards).
+  /// @throws std::invalid_argument on slots out of range or equal
+  void merge(Index keep, Index gone);
+
+  /// As cluster_pair_residuals, for pairs of slots: @c size = [m, #P].
+  RowMatrixXd pair_residuals(const Eigen::Ref<const RowMatrixX2i>& pairs) const;
+
+  /// Frame by frame, the mean squared residual of one rigid fit to the union of the
+  /// slots in @p group: @c size = [m].
+  Eigen::VectorXd group_residual(const std::vector<Index>& group) const;
+
+  Index num_frames() const { return m_; }
+
+ private:
+  void check_slot(Index c) const;
+  PairMoments sum_over(const std::vector<Index>& vertices, Index frame) const;
+
+  RowMatrixX3d reference_;
+  RowMatrixX3d targets_;
+  Eigen::Vector3d origin_;
+  Index n_ = 0, m_ = 0;
+  std::vector<std::vector<Index>> members_;  ///< each slot's vertices, ascending
+  std::vector<PairMoments> moments_;         ///< [slot * m + f]
+};
+
 }  // namespace rigidseg

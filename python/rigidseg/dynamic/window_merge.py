@@ -109,11 +109,12 @@ def merge_static(reference: np.ndarray, targets: np.ndarray, labels: np.ndarray,
     merges : list of (kept, gone) id pairs, in order.
     """
     labels = np.asarray(labels, dtype=np.int64).copy()
-    merger = _Merger(_Window(reference, targets), edges, ratio, (tolerance * mean_edge) ** 2, mean_edge,
-                     bridges, soft_ratio, gate)
+    window = _Window(reference, targets, labels)
+    merger = _Merger(window, edges, ratio, (tolerance * mean_edge) ** 2, mean_edge, bridges, soft_ratio, gate)
     merges: List[Tuple[int, int]] = []
     while True:
         ids, dense = dense_labels(labels)
+        window.use_ids(ids)
         group, size = merger.next_group(ids, dense)
         if group is None:
             return labels, merges
@@ -122,6 +123,7 @@ def merge_static(reference: np.ndarray, targets: np.ndarray, labels: np.ndarray,
         for g in group:
             if g != keep:
                 labels[labels == ids[g]] = ids[keep]
+                window.merge(keep, g)
                 merges.append((int(ids[keep]), int(ids[g])))
 
 
@@ -150,7 +152,7 @@ class _Merger:
         if len(pairs) == 0:
             return None, None
         size = np.bincount(dense[dense >= 0], minlength=k).astype(np.float64)
-        own, union, parts, worst = window.pair_costs(dense, k, pairs, size)
+        own, union, parts, worst = window.pair_costs(k, pairs, size)
         n_union = size[pairs[:, 0]] + size[pairs[:, 1]]
         ok, within, per_vertex = _static(union, parts, worst, n_union, self.ratio, self.floor, window.frames)
         limit = np.full(len(pairs), self.gate if self.gate > 0 else np.inf)
@@ -162,7 +164,7 @@ class _Merger:
             ok |= soft
         group = self._gated_pair(ids, dense, pairs, own, ok, within, per_vertex, limit)
         if group is None and self.bridges:
-            group = _bridge(window, dense, k, pairs, size, own, self.ratio, self.floor)
+            group = _bridge(window, k, pairs, size, own, self.ratio, self.floor)
         return group, size
 
     def _gated_pair(self, ids, dense, pairs, own, ok, within, per_vertex, limit) -> Optional[List[int]]:
@@ -183,21 +185,35 @@ class _Merger:
 class _Window:
     """A window's frames and the per-frame rigid costs of clusters and of their unions."""
 
-    def __init__(self, reference: np.ndarray, targets: np.ndarray):
+    def __init__(self, reference: np.ndarray, targets: np.ndarray, labels: np.ndarray):
+        from .. import _core
+
         self.reference = reference
         self.n = reference.shape[0]
         self.frames = max(1, targets.shape[0] // max(1, self.n))
-        self.stacked_targets = np.ascontiguousarray(targets[:self.frames * self.n])
-        self.targets = [self.stacked_targets[f * self.n:(f + 1) * self.n] for f in range(self.frames)]
+        self.targets = [np.ascontiguousarray(targets[f * self.n:(f + 1) * self.n]) for f in range(self.frames)]
         self._stacked: Optional[np.ndarray] = None
+        # The clusters' moments, kept across merges (a merge re-sums only the kept one);
+        # slots are the clusters of ``labels``, ``self.slots`` those of the current ids.
+        ids, dense = dense_labels(labels)
+        self._moments = _core.MergingClusterMoments(reference, np.ascontiguousarray(targets[:self.frames * self.n]),
+                                                    dense, len(ids))
+        self._slot_of = {int(c): s for s, c in enumerate(ids)}
+        self.slots = np.arange(len(ids), dtype=np.int64)
 
-    def _residuals(self, dense, k, pairs):
+    def use_ids(self, ids: np.ndarray) -> None:
+        """The clusters present now (dense index -> id), after merges."""
+        self.slots = np.array([self._slot_of[int(c)] for c in ids], dtype=np.int64)
+
+    def merge(self, keep: int, gone: int) -> None:
+        """Cluster ``gone`` joins ``keep`` (dense indices of the current ids)."""
+        self._moments.merge(int(self.slots[keep]), int(self.slots[gone]))
+
+    def _residuals(self, pairs):
         """Per frame, each pair's union residual (mean squared, rms per vertex): ``(frames, P)``."""
-        from .. import _core
+        return self._moments.pair_residuals(self.slots[pairs].reshape(-1, 2))
 
-        return _core.cluster_pair_residuals(self.reference, self.stacked_targets, dense, k, pairs)
-
-    def pair_costs(self, dense, k, pairs, size, own=None):
+    def pair_costs(self, k, pairs, size, own=None):
         """Per pair: the union's cost over the window, the sum of the two clusters' own,
         and the worst frame's extra cost; also the clusters' own cost in each frame,
         ``(frames, k)``. One fit gives both costs: the residual of a cluster paired with
@@ -211,11 +227,11 @@ class _Window:
         n_union = size[pairs[:, 0]] + size[pairs[:, 1]]
         if own is None:
             own_pairs = np.repeat(np.arange(k, dtype=np.int64)[:, None], 2, axis=1)
-            fits = self._residuals(dense, k, np.concatenate([own_pairs, pairs]))
+            fits = self._residuals(np.concatenate([own_pairs, pairs]))
             own = np.stack([size * msq[:k] for msq in fits])
             unions = [msq[k:] for msq in fits]
         else:
-            unions = self._residuals(dense, k, pairs)
+            unions = self._residuals(pairs)
         union = np.zeros(len(pairs))
         parts = np.zeros(len(pairs))
         worst = np.zeros(len(pairs))
@@ -235,13 +251,11 @@ class _Window:
             self._stacked = np.stack([self.reference] + self.targets)
         return union_fit_factor(self._stacked, dense, a, b, float(own[:, a].sum()), float(own[:, b].sum()), floor)
 
-    def group_ratio(self, dense, k, group, size, own) -> float:
+    def group_ratio(self, group, size, own) -> float:
         """One motion for the union of ``group`` against their own motions (``own``, the
         clusters' per-frame costs from pair_costs), over the window."""
-        merged = np.where(np.isin(dense, group), group[0], dense)
         together = float(np.sum(size[group]))
-        union = sum(together * float(msq[0]) for msq in self._residuals(
-            merged, k, np.array([[group[0], group[0]]], dtype=np.int64)))
+        union = sum(together * float(msq) for msq in self._moments.group_residual([int(self.slots[g]) for g in group]))
         return union / max(float(own[:, group].sum()), 1e-300)
 
 
@@ -264,7 +278,7 @@ def _soft(own, union, parts, n_union, size, pairs, frames, soft_ratio, mean_edge
     return passed, passed & ~both
 
 
-def _bridge(window: _Window, dense, k, pairs, size, own, ratio, floor) -> Optional[List[int]]:
+def _bridge(window: _Window, k, pairs, size, own, ratio, floor) -> Optional[List[int]]:
     """The bridged merge of merge_static: clusters (a, c), not adjacent, with a common
     neighbour b smaller than both, that pass the merge test, the one adding the least
     cost per vertex, if one motion explains a, b and c within BRIDGE_RATIO. Returns
@@ -275,12 +289,12 @@ def _bridge(window: _Window, dense, k, pairs, size, own, ratio, floor) -> Option
         bridged, via = bridged[thin], via[thin]
     if not len(bridged):
         return None
-    _, union, parts, worst = window.pair_costs(dense, k, bridged, size, own)
+    _, union, parts, worst = window.pair_costs(k, bridged, size, own)
     ok, _, per_vertex = _static(union, parts, worst, size[bridged[:, 0]] + size[bridged[:, 1]], ratio, floor,
                                 window.frames)
     for q in np.flatnonzero(ok)[np.argsort(per_vertex[ok], kind="stable")]:
         group = [int(bridged[q, 0]), int(bridged[q, 1]), int(via[q, 2])]
-        if window.group_ratio(dense, k, group, size, own) <= BRIDGE_RATIO:
+        if window.group_ratio(group, size, own) <= BRIDGE_RATIO:
             return group
     return None
 
