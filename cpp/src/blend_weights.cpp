@@ -180,9 +180,10 @@ KabschMoments blend_bone_moments(const Eigen::Ref<const RowMatrixX3d>& rest,
         const Index j = bones[b];
         const double w = weights(v, j), w2 = w * w;
         const Eigen::Vector3d q = rest_of / w + pred.row(static_cast<Index>(b)).transpose();
-        for (int c = 0; c < 3; ++c) {
-          m.target_sum(j, 3 * f + c) += w2 * q[c];
-          for (int a = 0; a < 3; ++a) m.cross(3 * j + a, 3 * f + c) += (p[a] - centroid(j, a)) * w2 * q[c];
+        for (int c = 0; c < 3; ++c) m.target_sum(j, 3 * f + c) += w2 * q[c];
+        for (int a = 0; a < 3; ++a) {  // along rows of the row-major moments
+          const double pa = p[a] - centroid(j, a);
+          for (int c = 0; c < 3; ++c) m.cross(3 * j + a, 3 * f + c) += pa * w2 * q[c];
         }
       }
     }
