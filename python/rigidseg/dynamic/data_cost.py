@@ -12,7 +12,7 @@ from typing import Tuple
 
 import numpy as np
 
-from .motions import best_rigid_motions
+from .motions import best_rigid_motions, vertex_frames
 
 __all__ = ["cluster_motions", "motion_costs", "cluster_cost", "labelling_cost"]
 
@@ -60,7 +60,7 @@ def motion_costs(vertices: np.ndarray, rotations: np.ndarray, translations: np.n
 
 def cluster_cost(v: np.ndarray, mask: np.ndarray, reference: int) -> float:
     """Summed data cost of the vertices ``mask`` moved by one common best rigid motion."""
-    sub = v[:, mask]
+    sub = vertex_frames(v, mask)
     r, t = best_rigid_motions(sub[reference], sub, np.zeros(sub.shape[1], dtype=np.int64))
     return float(motion_costs(sub, r, t, reference).sum())
 

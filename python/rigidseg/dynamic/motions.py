@@ -19,6 +19,14 @@ def frame_motion(ref: np.ndarray, nxt: np.ndarray, labels: np.ndarray) -> FrameM
     return FrameMotion(cluster_ids=ids, to_next=T[:, 0], residual=mean[:, 0])
 
 
+def vertex_frames(frames: np.ndarray, vertices: np.ndarray) -> np.ndarray:
+    """``frames[:, vertices]`` (``vertices``: indices or a boolean mask) as a C-contiguous
+    ``(F, m, 3)`` array. Indexing the second axis directly lays the result out vertex by
+    vertex, and every fit would then copy it again."""
+    index = np.flatnonzero(vertices) if vertices.dtype == bool else vertices
+    return np.take(frames, index, axis=1)
+
+
 def best_rigid_motions(source: np.ndarray, target: np.ndarray, labels: np.ndarray,
                        weights: Optional[np.ndarray] = None) -> Tuple[np.ndarray, np.ndarray]:
     """Least-squares rigid motion of every cluster (Kabsch), vectorised over frames.

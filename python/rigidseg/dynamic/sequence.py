@@ -36,6 +36,7 @@ import numpy as np
 
 from .boundary import cluster_cost, split_two, cluster_motions, motion_costs
 from .clustering import cluster_adjacency, dense_labels
+from .motions import vertex_frames
 
 __all__ = ["absorb_small", "split_by_gain", "merge_by_fit", "union_fit_factor", "ISLAND_FRACTION"]
 
@@ -95,7 +96,7 @@ def absorb_small(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, min_
         members = dense == c
         # only the small cluster's vertices under its neighbours' motions are needed
         r, t = cluster_motions(frames, dense)
-        cost = motion_costs(frames[:, members], r[:, near], t[:, near])
+        cost = motion_costs(vertex_frames(frames, members), r[:, near], t[:, near])
         best = int(near[np.argmin(cost.sum(axis=0))])
         labels[members] = ids[best]
         if log:
@@ -251,7 +252,7 @@ def union_fit_factor(frames: np.ndarray, dense: np.ndarray, a: int, b: int, own_
     float
     """
     members = np.flatnonzero((dense == a) | (dense == b))
-    sub = frames[:, members]
+    sub = vertex_frames(frames, members)
     r, t = cluster_motions(sub, np.zeros(members.size, dtype=np.int64))
     under = motion_costs(sub, r, t)[:, 0]
     side = dense[members] == a

@@ -16,7 +16,7 @@ import numpy as np
 
 from .data_cost import cluster_cost, cluster_motions, motion_costs
 from .label_graph import compact_labels, enforce_connected
-from .motions import best_rigid_motions
+from .motions import best_rigid_motions, vertex_frames
 
 __all__ = ["split_two", "swap_candidates", "merge_rigid"]
 
@@ -29,7 +29,7 @@ def split_two(v: np.ndarray, members: np.ndarray, edges: np.ndarray, reference: 
     trajectories under the cluster's own motion. Returns a boolean mask over ``members``
     (the second part, connected) or None when no useful split exists.
     """
-    sub = v[:, members]
+    sub = vertex_frames(v, members)
     m = members.size
     if m < 8:
         return None

@@ -13,7 +13,7 @@ from ..params import Params
 from ..segmentation import FrameMotion, LabelStore
 from .boundary import refine_labels
 from .clustering import ClusterState, FrameContext, apply_split, cluster_adjacency, dense_labels, spectral_split
-from .motions import frame_motion
+from .motions import frame_motion, vertex_frames
 from .sequence import absorb_small, merge_by_fit, split_by_gain
 from .skin_assignment import skinning_labels
 from .temporal import smooth_groupings
@@ -122,7 +122,7 @@ def refine_over_sequence(state: ClusterState, read, N: int, faces: np.ndarray, e
     frames = np.stack([np.array(read(int(i))) for i in picks])
     valid = state.labels >= 0
     # the stage works on the labelled vertices (those on a face) only
-    sub = frames[:, valid]
+    sub = vertex_frames(frames, valid)
     remap = np.full(valid.size, -1, dtype=np.int64)
     remap[valid] = np.arange(int(valid.sum()))
     inner = edges[valid[edges[:, 0]] & valid[edges[:, 1]]]
