@@ -120,3 +120,39 @@ def test_fit_rings_is_a_validated_parameter():
     assert p.fit_rings == 1                                  # the paper's one-ring
     with pytest.raises(rigidseg.InputError, match="fit_rings"):
         p.replace(fit_rings=0)
+
+
+def test_merged_cluster_moments_match_a_fresh_pass_over_the_merged_labels():
+    # The window merges keep the clusters' moments across merges: every residual must be
+    # the one a fresh pass over the merged labels gives, to the last bit.
+    rng = np.random.default_rng(3)
+    ref = rng.normal(size=(300, 3)) + 50.0
+    targets = np.concatenate([ref @ random_rotation(rng).T + rng.normal(scale=0.05, size=ref.shape)
+                              for _ in range(3)])
+    labels = rng.integers(-1, 6, size=300)
+    table = _core.MergingClusterMoments(ref, targets, labels, 6)
+    pairs = np.array([[0, 1], [2, 2], [1, 4], [3, 5]], dtype=np.int64)
+    assert np.array_equal(table.pair_residuals(pairs), _core.cluster_pair_residuals(ref, targets, labels, 6, pairs))
+    table.merge(1, 4)
+    merged = np.where(labels == 4, 1, labels)
+    fresh = _core.cluster_pair_residuals(ref, targets, merged, 6, pairs)
+    assert np.array_equal(table.pair_residuals(pairs)[:, :2], fresh[:, :2])
+    assert np.all(fresh[:, 1] > 1e-6)  # the noise leaves a residual to compare
+    group = np.where(np.isin(merged, [3, 5]), 3, merged)
+    assert np.array_equal(table.group_residual([3, 5]),
+                          _core.cluster_pair_residuals(ref, targets, group, 6, np.array([[3, 3]]))[:, 0])
+    with pytest.raises(ValueError, match="slot"):
+        table.merge(1, 9)
+
+
+def test_dense_labels_are_ranks_of_the_ids_present():
+    from rigidseg.dynamic.frame_state import dense_labels
+
+    rng = np.random.default_rng(1)
+    for top in (5, 1000, 10**9):  # small ids are counted, huge ones sorted: the same answer
+        labels = rng.integers(-1, top, size=400)
+        ids, dense = dense_labels(labels)
+        want_ids, inverse = np.unique(labels[labels >= 0], return_inverse=True)
+        assert np.array_equal(ids, want_ids)
+        assert np.array_equal(dense[labels >= 0], inverse)
+        assert np.all(dense[labels < 0] == -1)
