@@ -118,6 +118,10 @@ void bind_motion(py::module_& m) {
       py::arg("reference"), py::arg("targets"), py::arg("labels"), py::arg("num_clusters"), py::arg("pairs"),
       "Mean squared residual of each pair's union rigid fit, frame by frame: (m, P); a pair (c, c) gives "
       "cluster c's own.");
+  m.def("vertex_cluster_costs", &vertex_cluster_costs, py::arg("reference"), py::arg("targets"), py::arg("labels"),
+        py::arg("num_clusters"), py::arg("vertices"), py::arg("clusters"), py::call_guard<py::gil_scoped_release>(),
+        "Per (vertex, cluster) pair, the squared error of the cluster's window motion at the vertex, summed over "
+        "the frames: (P,).");
   py::class_<MergingClusterMoments>(m, "MergingClusterMoments",
                                     "Rigid-fit moments of clusters that only merge: residuals as "
                                     "cluster_pair_residuals on the merged labels gives them.")

@@ -273,6 +273,41 @@ RowMatrixXd cluster_pair_residuals(const Eigen::Ref<const RowMatrixX3d>& referen
   return out;
 }
 
+Eigen::VectorXd vertex_cluster_costs(const Eigen::Ref<const RowMatrixX3d>& reference,
+                                     const Eigen::Ref<const RowMatrixX3d>& targets,
+                                     const Eigen::Ref<const VectorXi>& labels, Index num_clusters,
+                                     const Eigen::Ref<const VectorXi>& vertices,
+                                     const Eigen::Ref<const VectorXi>& clusters) {
+  const Index n = reference.rows();
+  const std::vector<PairMoments> moments = cluster_moments(reference, targets, labels, num_clusters);
+  const Index m = check_window(reference, targets);
+  if (vertices.size() != clusters.size()) {
+    throw std::invalid_argument("vertices and clusters must have one entry per pair");
+  }
+  for (Index p = 0; p < vertices.size(); ++p) {
+    if (vertices[p] < 0 || vertices[p] >= n || clusters[p] < 0 || clusters[p] >= num_clusters) {
+      throw std::invalid_argument("pair " + std::to_string(p) + " (vertex " + std::to_string(vertices[p]) +
+                                  ", cluster " + std::to_string(clusters[p]) + ") is out of range");
+    }
+  }
+  const Eigen::Vector3d origin = reference.colwise().mean().transpose();  // cluster_moments' origin
+  std::vector<Eigen::Matrix4d> transforms(moments.size());
+  for (size_t i = 0; i < moments.size(); ++i) transforms[i] = fit_rigid(moments[i], origin).transform;
+  Eigen::VectorXd out(vertices.size());
+  for (Index p = 0; p < vertices.size(); ++p) {
+    const Index v = vertices[p], c = clusters[p];
+    const Eigen::Vector3d x = reference.row(v).transpose();
+    double sum = 0.0;
+    for (Index f = 0; f < m; ++f) {
+      const Eigen::Matrix4d& T = transforms[static_cast<size_t>(c * m + f)];
+      sum += (T.topLeftCorner<3, 3>() * x + T.topRightCorner<3, 1>() - targets.row(f * n + v).transpose())
+                 .squaredNorm();
+    }
+    out[p] = sum;
+  }
+  return out;
+}
+
 MergingClusterMoments::MergingClusterMoments(const Eigen::Ref<const RowMatrixX3d>& reference,
                                              const Eigen::Ref<const RowMatrixX3d>& targets,
                                              const Eigen::Ref<const VectorXi>& labels, Index num_clusters)

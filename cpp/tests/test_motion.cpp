@@ -194,3 +194,37 @@ TEST_CASE("merged cluster moments give the residuals of a fresh pass over the me
   CHECK_THROWS_AS(table.merge(1, 1), std::invalid_argument);
   CHECK_THROWS_AS(table.merge(1, 7), std::invalid_argument);
 }
+
+TEST_CASE("vertex-cluster costs: zero under a vertex's own rigid motion, the displacement otherwise", "[motion]") {
+  const Strip s = make_strip(20);
+  const Index n = s.points.rows();
+  const Eigen::Matrix4d A = rotation_about(0.3, {0, 0, 1}, {0, 0, 0});
+  RowMatrixX3d targets(2 * n, 3);
+  VectorXi labels(n);
+  for (Index v = 0; v < n; ++v) {
+    labels[v] = s.points(v, 0) > 10.5 ? 1 : 0;
+    const Eigen::Vector3d p = s.points.row(v).transpose();
+    // cluster 0 turns by A in both frames; cluster 1 shifts by (0, 0, 1) and then (0, 0, 2)
+    const Eigen::Vector3d turned = A.topLeftCorner<3, 3>() * p;
+    const Eigen::Vector3d up1 = p + Eigen::Vector3d(0, 0, 1), up2 = p + Eigen::Vector3d(0, 0, 2);
+    targets.row(v) = (labels[v] ? up1 : turned).transpose();
+    targets.row(n + v) = (labels[v] ? up2 : turned).transpose();
+  }
+  VectorXi vertices(3), clusters(3);
+  vertices << 30, 30, 4;  // vertex 30 (x = 15) is in cluster 1, vertex 4 (x = 2) in cluster 0
+  clusters << 1, 0, 1;
+  const Eigen::VectorXd cost = vertex_cluster_costs(s.points, targets, labels, 2, vertices, clusters);
+  CHECK(cost[0] < 1e-18);
+  // vertex 30 under cluster 0's rotation: its true positions are p + (0,0,1), p + (0,0,2)
+  const Eigen::Vector3d p30 = s.points.row(30).transpose();
+  const Eigen::Vector3d r = A.topLeftCorner<3, 3>() * p30 - p30;
+  const double want = (r - Eigen::Vector3d(0, 0, 1)).squaredNorm() + (r - Eigen::Vector3d(0, 0, 2)).squaredNorm();
+  CHECK(cost[1] == Approx(want).epsilon(1e-9));
+  // vertex 4 under cluster 1's translation
+  const Eigen::Vector3d p4 = s.points.row(4).transpose();
+  const Eigen::Vector3d q4 = A.topLeftCorner<3, 3>() * p4;
+  CHECK(cost[2] == Approx((p4 + Eigen::Vector3d(0, 0, 1) - q4).squaredNorm() +
+                          (p4 + Eigen::Vector3d(0, 0, 2) - q4).squaredNorm()).epsilon(1e-9));
+  clusters[2] = 2;
+  CHECK_THROWS_AS(vertex_cluster_costs(s.points, targets, labels, 2, vertices, clusters), std::invalid_argument);
+}

@@ -127,6 +127,20 @@ RowMatrixXd cluster_pair_residuals(const Eigen::Ref<const RowMatrixX3d>& referen
                                    Index num_clusters,
                                    const Eigen::Ref<const RowMatrixX2i>& pairs);
 
+/// For each (vertex, cluster) pair, how badly the cluster's rigid motion over the window
+/// moves the vertex: sum over the target frames of |R_cf p_v + t_cf - q_fv|^2, with each
+/// cluster's motion to each frame fitted on all its vertices (as fit_cluster_motions).
+/// @param labels   @c size = [#V], values in [0, num_clusters) or negative (ignored)
+/// @param vertices @c size = [#P] vertex indices
+/// @param clusters @c size = [#P] cluster indices
+/// @return @c size = [#P], squared lengths summed over the frames
+/// @throws std::invalid_argument on inconsistent sizes or indices out of range
+Eigen::VectorXd vertex_cluster_costs(const Eigen::Ref<const RowMatrixX3d>& reference,
+                                     const Eigen::Ref<const RowMatrixX3d>& targets,
+                                     const Eigen::Ref<const VectorXi>& labels, Index num_clusters,
+                                     const Eigen::Ref<const VectorXi>& vertices,
+                                     const Eigen::Ref<const VectorXi>& clusters);
+
 /// Rigid-fit moments of clusters that only merge, as in the per-window merges of the
 /// time-varying segmentation. A merge re-sums the kept cluster's moments over its
 /// vertices in vertex order, so every residual equals, to the last bit, what

@@ -296,12 +296,10 @@ def reassign_boundary(ctx: FrameContext, state: ClusterState, params: Params, sw
     edges = ctx.edges
     n = ctx.reference.shape[0]
     m = ctx.targets.shape[0] // n
-    targets = ctx.targets.reshape(m, n, 3)
     for _ in range(sweeps):
         ids, dense = dense_labels(state.labels)
         if len(ids) < 2:
             break
-        T, _, _ = _core.fit_cluster_motions(ctx.reference, ctx.targets, dense, len(ids))
         a, b = dense[edges[:, 0]], dense[edges[:, 1]]
         cross = (a != b) & (a >= 0) & (b >= 0)
         if not cross.any():
@@ -312,14 +310,10 @@ def reassign_boundary(ctx: FrameContext, state: ClusterState, params: Params, sw
         key = np.unique(v * len(ids) + c)
         v, c = key // len(ids), key % len(ids)
         own = dense[v]
-
-        def cost(verts, clusters):
-            R = T[clusters, :, :3, :3]            # (P, m, 3, 3)
-            t = T[clusters, :, :3, 3]             # (P, m, 3)
-            pred = np.einsum("pfij,pj->pfi", R, ctx.reference[verts]) + t
-            return ((pred - targets[:, verts].transpose(1, 0, 2)) ** 2).sum(axis=(1, 2))
-
-        other_cost, own_cost = cost(v, c), cost(v, own)
+        # each candidate's squared error under the other cluster's and its own motion
+        costs = _core.vertex_cluster_costs(ctx.reference, ctx.targets, dense, len(ids), np.concatenate([v, v]),
+                                           np.concatenate([c, own]))
+        other_cost, own_cost = costs[:v.size], costs[v.size:]
         better = other_cost < params.boundary_factor * own_cost
         better &= (own_cost - other_cost) > (1.4e-5 * ctx.mean_edge) ** 2 * m  # gains under round-off do not count
         if not better.any():
