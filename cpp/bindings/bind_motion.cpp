@@ -70,12 +70,12 @@ void bind_motion(py::module_& m) {
         const Adjacency& rings = topology_rings(topology);
         const DistanceOptions options = make_options(distance, length_unit, local_frame);
         py::gil_scoped_release release;
-        const VertexMotions vm = fit_vertex_motions(reference, targets, rings);
-        return edge_motion_distances(reference, targets, vm, edges, options);
+        return window_edge_distances(reference, targets, rings, edges, options);
       },
       py::arg("topology"), py::arg("reference"), py::arg("targets"), py::arg("edges"),
       py::arg("distance") = "log", py::arg("length_unit") = 1.0, py::arg("local_frame") = true,
-      "Per-edge motion distance d_ij summed over the window (one-ring fits done inside).");
+      "Per-edge motion distance d_ij summed over the window (the one-rings of the edges' endpoints fitted "
+      "inside).");
   m.def(
       "fit_cluster_motions",
       [](const Eigen::Ref<const RowMatrixX3d>& reference, const Eigen::Ref<const RowMatrixX3d>& targets,

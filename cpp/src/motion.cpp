@@ -30,19 +30,30 @@ Eigen::Vector3d local_translation(const Eigen::Matrix4d& M, const Eigen::Vector3
 VertexMotions fit_vertex_motions(const Eigen::Ref<const RowMatrixX3d>& reference,
                                  const Eigen::Ref<const RowMatrixX3d>& targets,
                                  const Adjacency& rings) {
+  return fit_vertex_motions(reference, targets, rings, std::vector<char>(static_cast<size_t>(reference.rows()), 1));
+}
+
+VertexMotions fit_vertex_motions(const Eigen::Ref<const RowMatrixX3d>& reference,
+                                 const Eigen::Ref<const RowMatrixX3d>& targets,
+                                 const Adjacency& rings, const std::vector<char>& fit) {
   const Index n = reference.rows();
   const Index m = check_window(reference, targets);
   if (rings.num_vertices() != n) {
     throw std::invalid_argument("one-ring adjacency has " + std::to_string(rings.num_vertices()) +
                                 " vertices, the frame has " + std::to_string(n));
   }
+  if (static_cast<Index>(fit.size()) != n) {
+    throw std::invalid_argument("the mask of vertices to fit has " + std::to_string(fit.size()) +
+                                " entries, the frame has " + std::to_string(n) + " vertices");
+  }
   VertexMotions out;
   out.num_vertices = n;
   out.num_frames = m;
-  out.transforms.resize(static_cast<size_t>(n * m));
-  out.rms.resize(static_cast<size_t>(n * m));
+  out.transforms.assign(static_cast<size_t>(n * m), Eigen::Matrix4d::Identity());
+  out.rms.assign(static_cast<size_t>(n * m), 0.0);
 #pragma omp parallel for schedule(static)
   for (Index v = 0; v < n; ++v) {
+    if (!fit[static_cast<size_t>(v)]) continue;
     const Eigen::Vector3d origin = reference.row(v).transpose();
     for (Index f = 0; f < m; ++f) {
       const Index base = f * n;
@@ -58,6 +69,26 @@ VertexMotions fit_vertex_motions(const Eigen::Ref<const RowMatrixX3d>& reference
     }
   }
   return out;
+}
+
+Eigen::VectorXd window_edge_distances(const Eigen::Ref<const RowMatrixX3d>& reference,
+                                      const Eigen::Ref<const RowMatrixX3d>& targets, const Adjacency& rings,
+                                      const Eigen::Ref<const RowMatrixX2i>& edges,
+                                      const DistanceOptions& options) {
+  const Index n = reference.rows();
+  std::vector<char> ends(static_cast<size_t>(n), 0);
+  for (Index e = 0; e < edges.rows(); ++e) {
+    for (int s = 0; s < 2; ++s) {
+      const Index v = edges(e, s);
+      if (v < 0 || v >= n) {
+        throw std::invalid_argument("edge " + std::to_string(e) + " has a vertex index out of range [0, " +
+                                    std::to_string(n) + ")");
+      }
+      ends[static_cast<size_t>(v)] = 1;
+    }
+  }
+  const VertexMotions motions = fit_vertex_motions(reference, targets, rings, ends);
+  return edge_motion_distances(reference, targets, motions, edges, options);
 }
 
 double transform_distance_sq(const Eigen::Matrix4d& a, const Eigen::Matrix4d& b,

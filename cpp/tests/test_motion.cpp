@@ -228,3 +228,31 @@ TEST_CASE("vertex-cluster costs: zero under a vertex's own rigid motion, the dis
   clusters[2] = 2;
   CHECK_THROWS_AS(vertex_cluster_costs(s.points, targets, labels, 2, vertices, clusters), std::invalid_argument);
 }
+
+TEST_CASE("distances of a subset of edges are the full computation's, fitting their endpoints only", "[motion]") {
+  const Strip s = make_strip(16);
+  const Index n = s.points.rows();
+  const RowMatrixX2i edges = mesh_edges(s.faces, n);
+  const Adjacency rings = vertex_adjacency(edges, n);
+  RowMatrixX3d targets(2 * n, 3);
+  for (int f = 0; f < 2; ++f) {
+    for (Index v = 0; v < n; ++v) {
+      const double x = s.points(v, 0);  // a bend growing along the strip
+      const Eigen::Matrix4d T = rotation_about(0.02 * (f + 1) * x, {0, 1, 0}, {0, 0, 0});
+      targets.row(f * n + v) =
+          (T.topLeftCorner<3, 3>() * s.points.row(v).transpose() + T.topRightCorner<3, 1>()).transpose();
+    }
+  }
+  DistanceOptions opt;
+  const Eigen::VectorXd all = window_edge_distances(s.points, targets, rings, edges, opt);
+  CHECK(all == edge_motion_distances(s.points, targets, fit_vertex_motions(s.points, targets, rings), edges, opt));
+  RowMatrixX2i some(3, 2);
+  some << edges.row(4), edges.row(17), edges.row(edges.rows() - 1);
+  const Eigen::VectorXd part = window_edge_distances(s.points, targets, rings, some, opt);
+  CHECK(part[0] == all[4]);
+  CHECK(part[1] == all[17]);
+  CHECK(part[2] == all[edges.rows() - 1]);
+  CHECK(part.minCoeff() > 0.0);
+  some(1, 0) = n;
+  CHECK_THROWS_AS(window_edge_distances(s.points, targets, rings, some, opt), std::invalid_argument);
+}

@@ -54,6 +54,20 @@ VertexMotions fit_vertex_motions(const Eigen::Ref<const RowMatrixX3d>& reference
                                  const Eigen::Ref<const RowMatrixX3d>& targets,
                                  const Adjacency& rings);
 
+/// As above, for the vertices with @p fit[v] set only (the others keep the identity and
+/// rms 0): each one-ring's fit depends on its own vertices alone, so the fitted ones are
+/// those of a call on every vertex.
+/// @param fit @c size = [#V]
+VertexMotions fit_vertex_motions(const Eigen::Ref<const RowMatrixX3d>& reference,
+                                 const Eigen::Ref<const RowMatrixX3d>& targets,
+                                 const Adjacency& rings, const std::vector<char>& fit);
+
+/// edge_motion_distances of @p edges, fitting the one-rings of their endpoints only.
+Eigen::VectorXd window_edge_distances(const Eigen::Ref<const RowMatrixX3d>& reference,
+                                      const Eigen::Ref<const RowMatrixX3d>& targets, const Adjacency& rings,
+                                      const Eigen::Ref<const RowMatrixX2i>& edges,
+                                      const DistanceOptions& options);
+
 /// Squared distance between two rigid motions @p a and @p b (same source frame),
 /// with translations expressed about @p center when options.local_frame is set.
 /// For DistanceKind::Residual, use edge_motion_distances (it needs the points).

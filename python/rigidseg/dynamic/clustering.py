@@ -68,12 +68,12 @@ def spectral_split(ctx: FrameContext, mask: np.ndarray, params: Params, num_clus
 
     Returns the C++ result dict (``labels`` local to ``vertices``) and ``vertices``.
     """
-    if weights is None or distances is None:
-        distances, weights = ctx.motion_graph()
     vertices = np.flatnonzero(mask)
     local = np.full(mask.shape[0], -1, dtype=np.int64)
     local[vertices] = np.arange(len(vertices))
     inside = mask[ctx.edges[:, 0]] & mask[ctx.edges[:, 1]]
+    if weights is None or distances is None:
+        distances, weights = ctx.motion_graph(inside)
     result = _core.spectral_split(
         local[ctx.edges[inside]], weights[inside], distances[inside], len(vertices),
         max_clusters=params.max_clusters, num_clusters=num_clusters,

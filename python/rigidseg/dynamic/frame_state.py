@@ -30,10 +30,11 @@ class FrameContext:
     targets : (m * V, 3) float64
         Positions of the same vertices in frames k+1 .. k+m, frame-major.
     edges : (E, 2) int64
-    distances : (E,) float64, or a callable returning it
-        Motion distance d_ij summed over the window. A callable is evaluated on first
-        use (see :meth:`motion_graph`): frames whose clusters are all skipped as rigid
-        never pay for the per-vertex fits.
+    distances : (E,) float64, or a callable of edge indices returning theirs
+        Motion distance d_ij summed over the window. A callable is evaluated on use,
+        for the edges a split needs (see :meth:`motion_graph`): frames whose clusters
+        are all skipped as rigid never pay for the per-vertex fits, and the others pay
+        only for the clusters they split.
     weights : (E,) float64 or None
         1 / (d_ij + eps); computed with the distances when None.
     length_unit : float
@@ -63,14 +64,36 @@ class FrameContext:
         """The masses of ``vertices`` (indices)."""
         return np.ones(len(vertices)) if self.mass is None else self.mass[vertices]
 
-    def motion_graph(self) -> Tuple[np.ndarray, np.ndarray]:
-        """The edge distances and weights, computed now if they were deferred."""
+    def motion_graph(self, inside: Optional[np.ndarray] = None) -> Tuple[np.ndarray, np.ndarray]:
+        """The edge distances and weights, ``(E,)`` each. Deferred distances are computed
+        now for the edges in ``inside`` (a boolean mask over the edges; None: all), and
+        only those entries are meant to be read: an edge's distance depends on the
+        one-ring fits of its two endpoints alone."""
         if callable(self.distances):
-            self.distances = np.asarray(self.distances())
-            self.weights = None
+            self.distances = _DeferredDistances(self.distances, len(self.edges))
+        if isinstance(self.distances, _DeferredDistances):
+            d = self.distances.get(np.ones(len(self.edges), bool) if inside is None else inside)
+            return d, 1.0 / (d + self.eps)
         if self.weights is None:
             self.weights = 1.0 / (self.distances + self.eps)
         return self.distances, self.weights
+
+
+class _DeferredDistances:
+    """A window's edge distances, computed edge set by edge set as splits ask for them
+    (``compute(edge_indices)`` gives theirs)."""
+
+    def __init__(self, compute, num_edges: int):
+        self.compute = compute
+        self.values = np.zeros(num_edges)
+        self.known = np.zeros(num_edges, dtype=bool)
+
+    def get(self, inside: np.ndarray) -> np.ndarray:
+        missing = np.flatnonzero(inside & ~self.known)
+        if missing.size:
+            self.values[missing] = self.compute(missing)
+            self.known[missing] = True
+        return self.values
 
 
 @dataclass

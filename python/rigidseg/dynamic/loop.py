@@ -191,15 +191,15 @@ def _frame_loop(seq: MeshSequence, source: _Frames, mesh: _FirstFrame, state: Cl
             targets = np.concatenate(list(window)[1:], axis=0)
             snapshot = tuple(window)
 
-            def distances(k=k, snapshot=snapshot):
+            def distances(edge_index=None, k=k, snapshot=snapshot):
                 with timer("motion"):
-                    return motion_field.window_distances(k, snapshot)
+                    return motion_field.window_distances(k, snapshot, edge_index)
 
             if params.num_clusters is not None:  # the sequence-wide sum needs every frame
                 d = distances()
                 distance_sum += d
             else:
-                d = distances  # deferred: computed only if a cluster is re-split
+                d = distances  # deferred: computed for the edges of the clusters a split needs
             ctx = frame_context(k, seq.keys[k], ref, targets, edges, d, loop, mesh.length_unit, mesh.mass)
             segment_step(ctx, state, loop, timer)
             if not is_global:
@@ -322,12 +322,18 @@ class WindowDistances:
                                                         self.params.distance, self.unit, True)
         return self.pairs[m]
 
-    def window_distances(self, k: int, window) -> np.ndarray:
+    def window_distances(self, k: int, window, edge_index: Optional[np.ndarray] = None) -> np.ndarray:
+        """The window's distances of the edges ``edge_index`` (None: every edge)."""
         frames = list(window)
         if self.params.motion == "cumulative":
             targets = np.concatenate(frames[1:], axis=0)
-            return _core.window_edge_distances(self.topology, frames[0], targets, self.edges,
+            edges = self.edges if edge_index is None else self.edges[edge_index]
+            return _core.window_edge_distances(self.topology, frames[0], targets, edges,
                                                self.params.distance, self.unit, True)
+        full = self._incremental(k, frames)  # each pair is kept for the next windows, so every edge
+        return full if edge_index is None else full[edge_index]
+
+    def _incremental(self, k: int, frames: List[np.ndarray]) -> np.ndarray:
         for old in [m for m in self.pairs if m < k]:
             del self.pairs[old]
         total = np.zeros(len(self.edges))
