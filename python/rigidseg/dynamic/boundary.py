@@ -43,7 +43,7 @@ import numpy as np
 from scipy.sparse import coo_matrix, csr_matrix
 
 from ..canonical import vertex_masses
-from .data_cost import cluster_cost, cluster_motions, labelling_cost, motion_costs
+from .data_cost import VertexCosts, cluster_cost, cluster_motions, labelling_cost, motion_costs
 from .label_graph import compact_labels, dilate, enforce_connected, expansion_round, mesh_edges, vertex_adjacency
 from .split_merge import merge_rigid, split_two, swap_candidates
 
@@ -78,9 +78,10 @@ class _BoundaryRounds:
         v, edges, reference, valid = self.v, self.edges, self.reference, self.valid
         n = lab.shape[0]
         mass, edge_weights = self.weighting if self.weighting is not None else (None, None)
+        costs = VertexCosts(v, reference)  # the same frames every round
         for _ in range(iterations):
             r, t = cluster_motions(v, lab, reference)
-            cost = motion_costs(v, r, t, reference)
+            cost = costs(r, t)
             if mass is not None:
                 cost = cost * mass[:, None]
             cost[~valid] = 0.0

@@ -14,7 +14,7 @@ import numpy as np
 
 from .motions import best_rigid_motions, vertex_frames
 
-__all__ = ["cluster_motions", "motion_costs", "cluster_cost", "labelling_cost"]
+__all__ = ["cluster_motions", "motion_costs", "VertexCosts", "cluster_cost", "labelling_cost"]
 
 
 def cluster_motions(vertices: np.ndarray, labels: np.ndarray,
@@ -41,21 +41,35 @@ def motion_costs(vertices: np.ndarray, rotations: np.ndarray, translations: np.n
 
     Computed in closed form with two matrix products (no ``(F, K, n, 3)`` temporary).
     """
-    q = np.asarray(vertices, dtype=np.float64)
-    r = np.asarray(rotations, dtype=np.float64)
-    t = np.asarray(translations, dtype=np.float64)
-    n_frames, n = q.shape[0], q.shape[1]
-    k = r.shape[1]
-    p = q[reference]
-    qm = np.transpose(q, (1, 0, 2)).reshape(n, n_frames * 3)          # [v, (f, a)]
-    rm = np.transpose(r, (0, 2, 1, 3)).reshape(n_frames * 3, k * 3)  # [(f, a), (c, b)]
-    tm = np.transpose(t, (0, 2, 1)).reshape(n_frames * 3, k)         # [(f, a), c]
-    q_rp = np.einsum("vcb,vb->vc", (qm @ rm).reshape(n, k, 3), p)    # sum_f q . R p
-    q_t = qm @ tm                                                    # sum_f q . t
-    rt = np.einsum("fcab,fca->cb", r, t)                             # sum_f R^T t
-    cost = (n_frames * (p * p).sum(axis=1)[:, None] + (t * t).sum(axis=(0, 2))[None, :]
-            + (qm * qm).sum(axis=1)[:, None] + 2.0 * p @ rt.T - 2.0 * q_rp - 2.0 * q_t)
-    return np.maximum(cost, 0.0)
+    return VertexCosts(vertices, reference)(rotations, translations)
+
+
+class VertexCosts:
+    """:func:`motion_costs` of one set of frames under several sets of motions (the
+    rounds of a boundary refinement): the frames' vertex-major layout and squared norms
+    are made once."""
+
+    def __init__(self, vertices: np.ndarray, reference: int = 0):
+        q = np.asarray(vertices, dtype=np.float64)
+        self.n_frames, self.n = q.shape[0], q.shape[1]
+        self.p = q[reference]
+        self.qm = np.transpose(q, (1, 0, 2)).reshape(self.n, self.n_frames * 3)  # [v, (f, a)]
+        self.pp = (self.p * self.p).sum(axis=1)
+        self.qq = (self.qm * self.qm).sum(axis=1)
+
+    def __call__(self, rotations: np.ndarray, translations: np.ndarray) -> np.ndarray:
+        """``D (n, K)`` under ``rotations (F, K, 3, 3)`` and ``translations (F, K, 3)``."""
+        r = np.asarray(rotations, dtype=np.float64)
+        t = np.asarray(translations, dtype=np.float64)
+        n_frames, n, k = self.n_frames, self.n, r.shape[1]
+        rm = np.transpose(r, (0, 2, 1, 3)).reshape(n_frames * 3, k * 3)  # [(f, a), (c, b)]
+        tm = np.transpose(t, (0, 2, 1)).reshape(n_frames * 3, k)         # [(f, a), c]
+        q_rp = np.einsum("vcb,vb->vc", (self.qm @ rm).reshape(n, k, 3), self.p)  # sum_f q . R p
+        q_t = self.qm @ tm                                                     # sum_f q . t
+        rt = np.einsum("fcab,fca->cb", r, t)                                   # sum_f R^T t
+        cost = (n_frames * self.pp[:, None] + (t * t).sum(axis=(0, 2))[None, :]
+                + self.qq[:, None] + 2.0 * self.p @ rt.T - 2.0 * q_rp - 2.0 * q_t)
+        return np.maximum(cost, 0.0)
 
 
 def cluster_cost(v: np.ndarray, mask: np.ndarray, reference: int) -> float:
