@@ -126,7 +126,7 @@ def dense_labels(labels: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
     present = labels[valid]
     dense = np.full(labels.shape, -1, dtype=np.int64)
     top = int(present.max()) + 1 if present.size else 0
-    if top <= 4 * labels.size + 64:  # ids are small integers: count them instead of sorting
+    if np.issubdtype(labels.dtype, np.integer) and top <= 4 * labels.size + 64:  # small ids: count, not sort
         counts = np.bincount(present, minlength=top)
         ids = np.flatnonzero(counts).astype(labels.dtype)
         dense[valid] = (np.cumsum(counts > 0) - 1)[present]

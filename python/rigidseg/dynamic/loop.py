@@ -330,7 +330,7 @@ class WindowDistances:
             edges = self.edges if edge_index is None else self.edges[edge_index]
             return _core.window_edge_distances(self.topology, frames[0], targets, edges,
                                                self.params.distance, self.unit, True)
-        full = self._incremental(k, frames)  # each pair is kept for the next windows, so every edge
+        full = self._incremental(k, frames)  # its pairs serve the next windows too: every edge
         return full if edge_index is None else full[edge_index]
 
     def _incremental(self, k: int, frames: List[np.ndarray]) -> np.ndarray:
