@@ -56,8 +56,9 @@ def cluster_adjacency(dense: np.ndarray, edges: np.ndarray, points: Optional[np.
     centers = None
     if points is not None:
         mid = 0.5 * (points[edges[idx, 0]] + points[edges[idx, 1]])
-        # bincount sums in input order, as np.add.at does, and is many times faster
-        centers = np.stack([np.bincount(inv, weights=mid[:, j], minlength=len(keys)) for j in range(3)], axis=1)
+        centers = np.zeros((len(keys), 3))
+        for j in range(3):  # bincount sums in input order, as np.add.at does, and is many times faster
+            centers[:, j] = np.bincount(inv, weights=mid[:, j], minlength=len(keys))
         centers /= np.maximum(counts, 1)[:, None]
     return pairs, centers, counts, (inv, idx)
 
