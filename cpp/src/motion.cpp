@@ -20,6 +20,10 @@ Index check_window(const Eigen::Ref<const RowMatrixX3d>& reference,
   return targets.rows() / n;
 }
 
+// Per frame, each pair's union rms squared from moments stored [cluster * m + frame].
+RowMatrixXd pair_residual_table(const std::vector<PairMoments>& moments, Index m, Index num_clusters,
+                                const Eigen::Ref<const RowMatrixX2i>& pairs);
+
 // Conjugate a relative motion so that its translation is taken about `center`:
 // Tr(-c) M Tr(c). Rotation unchanged; t' = R c + t - c.
 Eigen::Vector3d local_translation(const Eigen::Matrix4d& M, const Eigen::Vector3d& center) {
@@ -250,6 +254,26 @@ double union_rms(const PairMoments& a, const PairMoments& b) {
   return fit_rigid(u).rms;
 }
 
+namespace {
+RowMatrixXd pair_residual_table(const std::vector<PairMoments>& moments, Index m, Index num_clusters,
+                                const Eigen::Ref<const RowMatrixX2i>& pairs) {
+  for (Index p = 0; p < pairs.rows(); ++p) {
+    if (pairs(p, 0) < 0 || pairs(p, 0) >= num_clusters || pairs(p, 1) < 0 || pairs(p, 1) >= num_clusters) {
+      throw std::invalid_argument("cluster pair " + std::to_string(p) + " is out of range [0, " +
+                                  std::to_string(num_clusters) + ")");
+    }
+  }
+  RowMatrixXd out(m, pairs.rows());
+  for (Index f = 0; f < m; ++f) {
+    for (Index p = 0; p < pairs.rows(); ++p) {
+      const double rms = union_rms(moments[pairs(p, 0) * m + f], moments[pairs(p, 1) * m + f]);
+      out(f, p) = rms * rms;
+    }
+  }
+  return out;
+}
+}  // namespace
+
 Eigen::VectorXd cluster_pair_distances(const ClusterMotions& motions,
                                        const Eigen::Ref<const RowMatrixX2i>& pairs,
                                        const Eigen::Ref<const RowMatrixX3d>& centers,
@@ -286,22 +310,8 @@ RowMatrixXd cluster_pair_residuals(const Eigen::Ref<const RowMatrixX3d>& referen
                                    const Eigen::Ref<const VectorXi>& labels,
                                    Index num_clusters,
                                    const Eigen::Ref<const RowMatrixX2i>& pairs) {
-  const std::vector<PairMoments> moments = cluster_moments(reference, targets, labels, num_clusters);
-  const Index m = check_window(reference, targets);
-  for (Index p = 0; p < pairs.rows(); ++p) {
-    if (pairs(p, 0) < 0 || pairs(p, 0) >= num_clusters || pairs(p, 1) < 0 || pairs(p, 1) >= num_clusters) {
-      throw std::invalid_argument("cluster pair " + std::to_string(p) + " is out of range [0, " +
-                                  std::to_string(num_clusters) + ")");
-    }
-  }
-  RowMatrixXd out(m, pairs.rows());
-  for (Index f = 0; f < m; ++f) {
-    for (Index p = 0; p < pairs.rows(); ++p) {
-      const double rms = union_rms(moments[pairs(p, 0) * m + f], moments[pairs(p, 1) * m + f]);
-      out(f, p) = rms * rms;
-    }
-  }
-  return out;
+  return pair_residual_table(cluster_moments(reference, targets, labels, num_clusters),
+                             check_window(reference, targets), num_clusters, pairs);
 }
 
 Eigen::VectorXd vertex_cluster_costs(const Eigen::Ref<const RowMatrixX3d>& reference,
@@ -385,18 +395,7 @@ void MergingClusterMoments::merge(Index keep, Index gone) {
 }
 
 RowMatrixXd MergingClusterMoments::pair_residuals(const Eigen::Ref<const RowMatrixX2i>& pairs) const {
-  for (Index p = 0; p < pairs.rows(); ++p) {
-    check_slot(pairs(p, 0));
-    check_slot(pairs(p, 1));
-  }
-  RowMatrixXd out(m_, pairs.rows());
-  for (Index f = 0; f < m_; ++f) {
-    for (Index p = 0; p < pairs.rows(); ++p) {
-      const double rms = union_rms(moments_[pairs(p, 0) * m_ + f], moments_[pairs(p, 1) * m_ + f]);
-      out(f, p) = rms * rms;
-    }
-  }
-  return out;
+  return pair_residual_table(moments_, m_, static_cast<Index>(members_.size()), pairs);
 }
 
 Eigen::VectorXd MergingClusterMoments::group_residual(const std::vector<Index>& group) const {
