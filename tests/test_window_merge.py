@@ -192,8 +192,8 @@ def _two_halves(deform, cut=0.5):
              "extra": np.sqrt(max(union[0] - parts[0], 0.0) / (size.sum() * window.frames)) / mean_edge,
              "extra_area": np.sqrt(max(union[0] - parts[0], 0.0) / (size.sum() * window.frames)) / unit,
              "level_area": np.sqrt(own.sum(axis=0) / (size * window.frames)) / unit,
-             "factor": window.side_factor(labels, 0, 1, own, (0.1 * mean_edge) ** 2),
-             "factor_area": window.side_factor(labels, 0, 1, own, (SOFT_TOLERANCE * unit) ** 2),
+             "factor": window.side_factor(0, 1, own, size, (0.1 * mean_edge) ** 2),
+             "factor_area": window.side_factor(0, 1, own, size, (SOFT_TOLERANCE * unit) ** 2),
              "unit": unit, "tolerance": SOFT_TOLERANCE}
     return v, targets, labels, edges, mean_edge, costs
 
@@ -255,6 +255,29 @@ def test_gate_keeps_a_small_part_moving_against_a_large_deforming_one():
     v, targets, labels, edges, mean_edge, c = _two_halves(lambda x, j: 0.01 * j + 0 * x, cut=0.8)
     out, merges = wm.merge_static(v, targets, labels, edges, 1.25, 0.1, mean_edge, gate=10)
     assert len(merges) == 1
+
+
+def test_gate_factor_from_moments_is_the_explicit_union_fit():
+    """The gate's factor from the clusters' moments equals the explicit one: the union's
+    Kabsch fit over the stacked window frames and each side's summed cost under it
+    (``union_fit_factor``), for a soft pair, a pair moving apart and a rigid pair."""
+    from rigidseg.dynamic.sequence import union_fit_factor
+
+    cases = [(lambda x, j: 0.03 * j * np.sin(np.pi * x / 0.8) ** 2 * (x < 0.8) + 0.005 * j * (x >= 0.8), 0.8),
+             (lambda x, j: 0.002 * j * np.sin(2 * np.pi * x) ** 2 + 0.004 * j * np.abs(x - 0.5), 0.5),
+             (lambda x, j: 0.01 * j + 0 * x, 0.5)]
+    factors = []
+    for deform, cut in cases:
+        v, targets, labels, edges, mean_edge, c = _two_halves(deform, cut=cut)
+        window = wm._Window(v, targets, labels)
+        size = np.bincount(labels).astype(np.float64)
+        own = window.pair_costs(2, np.array([[0, 1]]), size)[0]
+        floor = (0.1 * mean_edge) ** 2
+        stacked = np.concatenate([v[None], targets.reshape(-1, v.shape[0], 3)])
+        explicit = union_fit_factor(stacked, labels, 0, 1, float(own[:, 0].sum()), float(own[:, 1].sum()), floor)
+        assert window.side_factor(0, 1, own, size, floor) == pytest.approx(explicit, rel=1e-9, abs=1e-12)
+        factors.append(explicit)
+    assert factors[0] > 10 and factors[2] == pytest.approx(1.0)
 
 
 def test_soft_ratio_and_gate_are_checked_parameters(figure, monkeypatch):

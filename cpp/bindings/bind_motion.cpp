@@ -137,6 +137,9 @@ void bind_motion(py::module_& m) {
            py::call_guard<py::gil_scoped_release>(), "(m, P) mean squared residuals of the slot pairs' unions.")
       .def("group_residual", &MergingClusterMoments::group_residual, py::arg("group"),
            py::call_guard<py::gil_scoped_release>(), "(m,) mean squared residual of one fit to the group's union.")
+      .def("side_costs", &MergingClusterMoments::side_costs, py::arg("a"), py::arg("b"),
+           py::call_guard<py::gil_scoped_release>(),
+           "(2,) each side's squared residual under the union's rigid fits, summed over the frames.")
       .def_property_readonly("num_frames", &MergingClusterMoments::num_frames);
 }
 }  // namespace rigidseg::bindings

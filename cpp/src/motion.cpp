@@ -245,12 +245,7 @@ ClusterMotions fit_cluster_motions(const Eigen::Ref<const RowMatrixX3d>& referen
 
 double union_rms(const PairMoments& a, const PairMoments& b) {
   PairMoments u = a;
-  u.count += b.count;
-  u.sum_p += b.sum_p;
-  u.sum_q += b.sum_q;
-  u.sum_pq += b.sum_pq;
-  u.sum_pp += b.sum_pp;
-  u.sum_qq += b.sum_qq;
+  u += b;
   return fit_rigid(u).rms;
 }
 
@@ -396,6 +391,22 @@ void MergingClusterMoments::merge(Index keep, Index gone) {
 
 RowMatrixXd MergingClusterMoments::pair_residuals(const Eigen::Ref<const RowMatrixX2i>& pairs) const {
   return pair_residual_table(moments_, m_, static_cast<Index>(members_.size()), pairs);
+}
+
+Eigen::Vector2d MergingClusterMoments::side_costs(Index a, Index b) const {
+  check_slot(a);
+  check_slot(b);
+  Eigen::Vector2d out = Eigen::Vector2d::Zero();
+  for (Index f = 0; f < m_; ++f) {
+    const PairMoments& ma = moments_[a * m_ + f];
+    const PairMoments& mb = moments_[b * m_ + f];
+    PairMoments u = ma;
+    u += mb;
+    const Eigen::Matrix4d T = fit_rigid(u).transform;  // on points about origin_, as the moments
+    out[0] += moments_cost(ma, T);
+    out[1] += moments_cost(mb, T);
+  }
+  return out;
 }
 
 Eigen::VectorXd MergingClusterMoments::group_residual(const std::vector<Index>& group) const {

@@ -4,6 +4,7 @@
 #include <Eigen/SVD>
 #include <Eigen/Eigenvalues>
 
+#include <algorithm>
 #include <cmath>
 #include <stdexcept>
 #include <string>
@@ -41,6 +42,15 @@ int clear_rank(const Eigen::Matrix3d& S, double coord_sq) {
   return -1;
 }
 }  // namespace
+
+double moments_cost(const PairMoments& moments, const Eigen::Matrix4d& transform) {
+  const Eigen::Matrix3d R = transform.topLeftCorner<3, 3>();
+  const Eigen::Vector3d t = transform.topRightCorner<3, 1>();
+  // |R p + t - q|^2 = p.p + q.q + t.t + 2 t.(R p) - 2 t.q - 2 q.(R p); R^T R = I
+  const double cost = moments.sum_pp.trace() + moments.sum_qq + moments.count * t.squaredNorm() +
+                      2.0 * t.dot(R * moments.sum_p - moments.sum_q) - 2.0 * (R * moments.sum_pq).trace();
+  return std::max(cost, 0.0);
+}
 
 RigidFit fit_rigid(const PairMoments& m) {
   RigidFit fit;

@@ -2,6 +2,8 @@
 
 #include <Eigen/Geometry>
 
+#include <vector>
+
 #include "rigidseg/graph.hpp"
 #include "rigidseg/motion.hpp"
 
@@ -193,6 +195,41 @@ TEST_CASE("merged cluster moments give the residuals of a fresh pass over the me
   CHECK(group == cluster_pair_residuals(s.points, targets, grouped, 5, self).col(0));
   CHECK_THROWS_AS(table.merge(1, 1), std::invalid_argument);
   CHECK_THROWS_AS(table.merge(1, 7), std::invalid_argument);
+
+  // side costs: each side's squared residual under the union's own fit in every frame
+  const Eigen::Vector2d sides = table.side_costs(1, 2);
+  Eigen::Vector2d expected = Eigen::Vector2d::Zero();
+  for (int f = 0; f < 3; ++f) {
+    std::vector<Index> both;
+    for (Index v = 0; v < n; ++v)
+      if (merged[v] == 1 || merged[v] == 2) both.push_back(v);
+    RowMatrixX3d src(both.size(), 3), dst(both.size(), 3);
+    for (size_t i = 0; i < both.size(); ++i) {
+      src.row(i) = s.points.row(both[i]);
+      dst.row(i) = targets.row(f * n + both[i]);
+    }
+    const Eigen::Matrix4d T = fit_rigid(src, dst).transform;
+    for (size_t i = 0; i < both.size(); ++i) {
+      const Eigen::Vector3d r = T.topLeftCorner<3, 3>() * src.row(i).transpose() + T.topRightCorner<3, 1>() -
+                                dst.row(i).transpose();
+      expected[merged[both[i]] == 1 ? 0 : 1] += r.squaredNorm();
+    }
+  }
+  CHECK(sides[0] == Approx(expected[0]).epsilon(1e-8));
+  CHECK(sides[1] == Approx(expected[1]).epsilon(1e-8));
+  CHECK(sides.minCoeff() > 1e-8);
+  // a side's cost under the union's motion is at least its own fit's
+  RowMatrixX2i own(2, 2);
+  own << 1, 1, 2, 2;
+  const RowMatrixXd own_msq = table.pair_residuals(own);
+  Index count1 = 0, count2 = 0;
+  for (Index v = 0; v < n; ++v) {
+    count1 += merged[v] == 1;
+    count2 += merged[v] == 2;
+  }
+  CHECK(sides[0] >= own_msq.col(0).sum() * count1 * (1 - 1e-9));
+  CHECK(sides[1] >= own_msq.col(1).sum() * count2 * (1 - 1e-9));
+  CHECK_THROWS_AS(table.side_costs(1, 9), std::invalid_argument);
 }
 
 TEST_CASE("vertex-cluster costs: zero under a vertex's own rigid motion, the displacement otherwise", "[motion]") {

@@ -163,6 +163,28 @@ TEST_CASE("kabsch_moments equal the sums they are defined by", "[rigid]") {
   CHECK_THROWS_AS(kabsch_moments(p, q, lab, K, w.head(3)), std::invalid_argument);
 }
 
+TEST_CASE("moments_cost is the summed squared residual under a given rigid transform", "[rigid]") {
+  const RowMatrixX3d p = random_points(50, 11);
+  const Eigen::Matrix4d T = make_transform(0.7, {1, 2, -1}, {0.5, -2.0, 1.0});
+  RowMatrixX3d q = apply(T, p) + 0.05 * random_points(50, 12);
+  PairMoments m;
+  for (Index i = 0; i < p.rows(); ++i) m.add(p.row(i).transpose(), q.row(i).transpose());
+  for (const Eigen::Matrix4d& S : {T, make_transform(-1.2, {0, 1, 1}, {3.0, 0.0, -1.0}), fit_rigid(m).transform}) {
+    const double explicit_cost = (apply(S, p) - q).squaredNorm();
+    CHECK(moments_cost(m, S) == Approx(explicit_cost).epsilon(1e-10));
+  }
+  // the best fit's cost is its rms residual over the points, and no transform does better
+  const RigidFit best = fit_rigid(m);
+  CHECK(moments_cost(m, best.transform) == Approx(best.rms * best.rms * 50).epsilon(1e-9));
+  CHECK(moments_cost(m, best.transform) <= moments_cost(m, T));
+  // an exact fit is zero, not a negative round-off
+  PairMoments exact;
+  const RowMatrixX3d moved = apply(T, p);
+  for (Index i = 0; i < p.rows(); ++i) exact.add(p.row(i).transpose(), moved.row(i).transpose());
+  CHECK(moments_cost(exact, T) >= 0.0);
+  CHECK(moments_cost(exact, T) < 1e-10);
+}
+
 TEST_CASE("SE(3) log/exp round trip, including near identity and half turns", "[rigid]") {
   for (double angle : {0.0, 1e-9, 1e-5, 0.5, 2.5, 3.14159, M_PI - 1e-9}) {
     const Eigen::Matrix4d T = make_transform(angle, {0.2, 1, -0.4}, {0.3, -2, 1});

@@ -179,6 +179,11 @@ class MergingClusterMoments {
   /// slots in @p group: @c size = [m].
   Eigen::VectorXd group_residual(const std::vector<Index>& group) const;
 
+  /// Each side's squared residual under the best rigid fit to the union of slots @p a
+  /// and @p b, frame by frame, summed over the frames: (cost of a, cost of b).
+  /// @throws std::invalid_argument on slots out of range
+  Eigen::Vector2d side_costs(Index a, Index b) const;
+
   Index num_frames() const { return m_; }
 
  private:

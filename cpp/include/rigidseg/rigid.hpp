@@ -34,7 +34,22 @@ struct PairMoments {
     sum_pp.noalias() += p * p.transpose();
     sum_qq += q.squaredNorm();
   }
+  /// The moments of the union of two pair sets.
+  PairMoments& operator+=(const PairMoments& other) {
+    count += other.count;
+    sum_p += other.sum_p;
+    sum_q += other.sum_q;
+    sum_pq += other.sum_pq;
+    sum_pp += other.sum_pp;
+    sum_qq += other.sum_qq;
+    return *this;
+  }
 };
+
+/// Summed squared residual sum_i |R p_i + t - q_i|^2 of the pairs under a rigid
+/// @p transform (R orthonormal), from their moments: exact up to the round-off of terms
+/// of the size of the squared coordinates, and clamped at zero.
+double moments_cost(const PairMoments& moments, const Eigen::Matrix4d& transform);
 
 /// Best rigid transform (least squares) from accumulated moments.
 ///

@@ -38,7 +38,8 @@ from .boundary import cluster_cost, split_two, cluster_motions, motion_costs
 from .clustering import cluster_adjacency, dense_labels
 from .motions import vertex_frames
 
-__all__ = ["absorb_small", "split_by_gain", "merge_by_fit", "union_fit_factor", "ISLAND_FRACTION"]
+__all__ = ["absorb_small", "split_by_gain", "merge_by_fit", "union_fit_factor", "side_fit_factor",
+           "ISLAND_FRACTION"]
 
 #: absorb_small: a mesh component smaller than this share of the minimum cluster size is
 #: a sliver, not a part
@@ -256,8 +257,17 @@ def union_fit_factor(frames: np.ndarray, dense: np.ndarray, a: int, b: int, own_
     r, t = cluster_motions(sub, np.zeros(members.size, dtype=np.int64))
     under = motion_costs(sub, r, t)[:, 0]
     side = dense[members] == a
+    return side_fit_factor((float(under[side].sum()), float(under[~side].sum())), (own_a, own_b),
+                           (int(np.count_nonzero(side)), int(np.count_nonzero(~side))), floor)
+
+
+def side_fit_factor(under: Tuple[float, float], own: Tuple[float, float], counts: Tuple[int, int],
+                    floor: float) -> float:
+    """The larger of the two sides' ``(under + floor * count) / (own + floor * count)``:
+    :func:`union_fit_factor` from each side's cost under the union's motion (``under``)
+    and under its own (``own``), and its vertex count."""
     factor = 0.0
-    for mask, own in ((side, own_a), (~side, own_b)):
-        extra = floor * float(np.count_nonzero(mask))
-        factor = max(factor, (float(under[mask].sum()) + extra) / (float(own) + extra))
+    for u, o, c in zip(under, own, counts):
+        extra = floor * float(c)
+        factor = max(factor, (float(u) + extra) / (float(o) + extra))
     return factor

@@ -14,7 +14,7 @@ from typing import Dict, List, Optional, Set, Tuple
 import numpy as np
 
 from .clustering import cluster_adjacency, dense_labels
-from .sequence import union_fit_factor
+from .sequence import side_fit_factor
 
 __all__ = ["merge_static"]
 
@@ -162,12 +162,12 @@ class _Merger:
             soft &= ~ok
             limit[soft & combined_only] = np.minimum(limit[soft & combined_only], SOFT_COMBINED_GATE)
             ok |= soft
-        group = self._gated_pair(ids, dense, pairs, own, ok, within, per_vertex, limit)
+        group = self._gated_pair(ids, pairs, own, size, ok, within, per_vertex, limit)
         if group is None and self.bridges:
             group = _bridge(window, k, pairs, size, own, self.ratio, self.floor)
         return group, size
 
-    def _gated_pair(self, ids, dense, pairs, own, ok, within, per_vertex, limit) -> Optional[List[int]]:
+    def _gated_pair(self, ids, pairs, own, size, ok, within, per_vertex, limit) -> Optional[List[int]]:
         """The passing pair adding the least cost per vertex that the tolerance covers or
         whose gate factor is within its ``limit``, or None."""
         for p in np.flatnonzero(ok)[np.argsort(per_vertex[ok], kind="stable")]:  # least extra cost first
@@ -176,7 +176,7 @@ class _Merger:
                 return [a, b]
             key = (int(ids[a]), int(ids[b]))
             if key not in self.factors:
-                self.factors[key] = self.window.side_factor(dense, a, b, own, self.floor)
+                self.factors[key] = self.window.side_factor(a, b, own, size, self.floor)
             if self.factors[key] <= limit[p]:
                 return [a, b]
         return None
@@ -192,7 +192,6 @@ class _Window:
         self.n = reference.shape[0]
         self.frames = max(1, targets.shape[0] // max(1, self.n))
         self.targets = [np.ascontiguousarray(targets[f * self.n:(f + 1) * self.n]) for f in range(self.frames)]
-        self._stacked: Optional[np.ndarray] = None
         # The clusters' moments, kept across merges (a merge re-sums only the kept one);
         # slots are the clusters of ``labels``, ``self.slots`` those of the current ids.
         ids, dense = dense_labels(labels)
@@ -243,13 +242,15 @@ class _Window:
             worst = np.maximum(worst, union_f - parts_f)
         return own, union, parts, worst
 
-    def side_factor(self, dense, a, b, own, floor) -> float:
+    def side_factor(self, a, b, own, size, floor) -> float:
         """The gate of merge_static: ``rigidseg.dynamic.sequence.union_fit_factor`` over the
-        window's frames, the sides' own costs from ``own`` (pair_costs' per-frame costs),
-        both raised by ``floor`` per vertex (once over the window)."""
-        if self._stacked is None:  # only a merge the gate decides needs the frames stacked
-            self._stacked = np.stack([self.reference] + self.targets)
-        return union_fit_factor(self._stacked, dense, a, b, float(own[:, a].sum()), float(own[:, b].sum()), floor)
+        window's frames, from the clusters' moments (the union's motion in each frame,
+        each side's cost under it), the sides' own costs from ``own`` (pair_costs'
+        per-frame costs), both raised by ``floor`` per vertex (once over the window);
+        ``size``: the clusters' vertex counts."""
+        under = self._moments.side_costs(int(self.slots[a]), int(self.slots[b]))
+        return side_fit_factor((under[0], under[1]), (float(own[:, a].sum()), float(own[:, b].sum())),
+                               (int(size[a]), int(size[b])), floor)
 
     def group_ratio(self, group, size, own) -> float:
         """One motion for the union of ``group`` against their own motions (``own``, the
