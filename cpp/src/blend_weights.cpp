@@ -5,6 +5,7 @@
 #include <numeric>
 #include <stdexcept>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace rigidseg {
@@ -62,15 +63,65 @@ Eigen::VectorXd nnls_normal(const Eigen::MatrixXd& gram, const Eigen::VectorXd& 
 
 namespace {
 
-// Weights of one vertex over the bones in cand: the penalized normal equations.
-Eigen::VectorXd vertex_weights(const Eigen::MatrixXd& pred, const Eigen::VectorXd& y) {
-  const Index c = pred.cols();
-  Eigen::MatrixXd gram = pred.transpose() * pred;
-  Eigen::VectorXd rhs = pred.transpose() * y;
+// Weights from the normal equations of one vertex over its candidates: the sum-to-one
+// penalty, then the non-negative solve.
+Eigen::VectorXd penalized_weights(Eigen::MatrixXd gram, Eigen::VectorXd rhs) {
+  const Index c = rhs.size();
   const double scale = 1e6 * std::max(gram.trace() / static_cast<double>(c), 1e-300);  // (1e3 rms norm)^2
   gram.array() += scale;
   rhs.array() += scale;
   return nnls_normal(gram, rhs);
+}
+
+// Per pair of bones (a, b) that are candidates of one vertex together, the motions'
+// products summed over the frames: G_ab(p) = p.(RR p) + p.(Rt_ab + Rt_ba) + tt.
+struct BonePairSums {
+  Index K = 0;
+  std::vector<int> slot;             // [a * K + b]: index into the sums, -1 if not needed
+  std::vector<Eigen::Matrix3d> rr;   // sum_f R_fa^T R_fb
+  std::vector<Eigen::Vector3d> rt;   // sum_f R_fa^T t_fb
+  std::vector<double> tt;            // sum_f t_fa . t_fb
+
+  double gram(Index a, Index b, const Eigen::Vector3d& p) const {
+    const int ab = slot[static_cast<size_t>(a * K + b)], ba = slot[static_cast<size_t>(b * K + a)];
+    return p.dot(rr[static_cast<size_t>(ab)] * p) + p.dot(rt[static_cast<size_t>(ab)] + rt[static_cast<size_t>(ba)]) +
+           tt[static_cast<size_t>(ab)];
+  }
+};
+
+BonePairSums bone_pair_sums(const Eigen::Ref<const RowMatrixXd>& rotations,
+                            const Eigen::Ref<const RowMatrixX3d>& translations, Index F, Index K,
+                            const Eigen::Ref<const VectorXi>& indptr, const Eigen::Ref<const VectorXi>& candidates) {
+  BonePairSums s;
+  s.K = K;
+  s.slot.assign(static_cast<size_t>(K * K), -1);
+  std::vector<std::pair<Index, Index>> pairs;
+  for (Index v = 0; v + 1 < indptr.size(); ++v)
+    for (Index i = indptr(v); i < indptr(v + 1); ++i)
+      for (Index j = indptr(v); j < indptr(v + 1); ++j) {
+        int& k = s.slot[static_cast<size_t>(candidates(i) * K + candidates(j))];
+        if (k < 0) {
+          k = static_cast<int>(pairs.size());
+          pairs.emplace_back(candidates(i), candidates(j));
+        }
+      }
+  const Index P = static_cast<Index>(pairs.size());
+  s.rr.assign(static_cast<size_t>(P), Eigen::Matrix3d::Zero());
+  s.rt.assign(static_cast<size_t>(P), Eigen::Vector3d::Zero());
+  s.tt.assign(static_cast<size_t>(P), 0.0);
+#pragma omp parallel for schedule(static)
+  for (Index k = 0; k < P; ++k) {
+    const Index a = pairs[static_cast<size_t>(k)].first, b = pairs[static_cast<size_t>(k)].second;
+    for (Index f = 0; f < F; ++f) {
+      const Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> Ra(rotations.row(f * K + a).data());
+      const Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> Rb(rotations.row(f * K + b).data());
+      const Eigen::Vector3d ta = translations.row(f * K + a).transpose(), tb = translations.row(f * K + b).transpose();
+      s.rr[static_cast<size_t>(k)].noalias() += Ra.transpose() * Rb;
+      s.rt[static_cast<size_t>(k)].noalias() += Ra.transpose() * tb;
+      s.tt[static_cast<size_t>(k)] += ta.dot(tb);
+    }
+  }
+  return s;
 }
 
 }  // namespace
@@ -97,29 +148,38 @@ RowMatrixXd blend_weights(const Eigen::Ref<const RowMatrixX3d>& rest, const Eige
     throw std::invalid_argument("blend_weights: candidate bone out of range [0, " + std::to_string(K) + ")");
   if (max_influences < 1) throw std::invalid_argument("blend_weights: max_influences must be at least 1");
 
+  const BonePairSums sums = bone_pair_sums(rotations, translations, F, K, indptr, candidates);
   RowMatrixXd out = RowMatrixXd::Zero(n, K);
 #pragma omp parallel for schedule(dynamic, 256)
   for (Index v = 0; v < n; ++v) {
     const Index begin = indptr(v), c = indptr(v + 1) - begin;
     const Eigen::Vector3d p = rest.row(v).transpose();
-    Eigen::MatrixXd pred(3 * F, c);
-    Eigen::VectorXd y(3 * F);
+    Eigen::MatrixXd gram(c, c);
+    Eigen::VectorXd rhs = Eigen::VectorXd::Zero(c);
+    for (Index a = 0; a < c; ++a) {
+      const Index ja = candidates(begin + a);
+      for (Index b = a; b < c; ++b) gram(a, b) = gram(b, a) = sums.gram(ja, candidates(begin + b), p);
+    }
     for (Index f = 0; f < F; ++f) {
-      y.segment<3>(3 * f) = targets.row(f * n + v).transpose();
+      const Eigen::Vector3d y = targets.row(f * n + v).transpose();
       for (Index a = 0; a < c; ++a) {
         const Index row = f * K + candidates(begin + a);
         const Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> R(rotations.row(row).data());
-        pred.block<3, 1>(3 * f, a) = R * p + translations.row(row).transpose();
+        rhs(a) += y.dot(R * p + translations.row(row).transpose());
       }
     }
-    Eigen::VectorXd w = vertex_weights(pred, y);
+    Eigen::VectorXd w = penalized_weights(gram, rhs);
     if ((w.array() > 0).count() > max_influences) {
       std::vector<Index> order(c);
       std::iota(order.begin(), order.end(), Index(0));
       std::stable_sort(order.begin(), order.end(), [&](Index a, Index b) { return w(a) > w(b); });
-      Eigen::MatrixXd kept(3 * F, max_influences);
-      for (Index a = 0; a < max_influences; ++a) kept.col(a) = pred.col(order[a]);
-      const Eigen::VectorXd wk = vertex_weights(kept, y);
+      Eigen::MatrixXd kept_gram(max_influences, max_influences);
+      Eigen::VectorXd kept_rhs(max_influences);
+      for (Index a = 0; a < max_influences; ++a) {
+        kept_rhs(a) = rhs(order[a]);
+        for (Index b = 0; b < max_influences; ++b) kept_gram(a, b) = gram(order[a], order[b]);
+      }
+      const Eigen::VectorXd wk = penalized_weights(kept_gram, kept_rhs);
       w.setZero();
       for (Index a = 0; a < max_influences; ++a) w(order[a]) = wk(a);
     }
@@ -157,29 +217,34 @@ KabschMoments blend_bone_moments(const Eigen::Ref<const RowMatrixX3d>& rest,
     }
   RowMatrixX3d centroid(K, 3);
   for (Index j = 0; j < K; ++j) centroid.row(j) = m.source_sum.row(j) / (m.mass[j] > 0.0 ? m.mass[j] : 1.0);
-  std::vector<Index> bones;
-  Eigen::Matrix<double, Eigen::Dynamic, 3> pred;
+  // Each vertex's bones (CSR); then frame by frame, each frame's columns summed over
+  // the vertices in order by one thread.
+  std::vector<Index> offsets(static_cast<size_t>(n) + 1, 0), bones;
   for (Index v = 0; v < n; ++v) {
-    bones.clear();
     for (Index j = 0; j < K; ++j)
       if (weights(v, j) > kMin) bones.push_back(j);
-    if (bones.empty()) continue;
-    const Eigen::Vector3d p = rest.row(v).transpose();
-    pred.resize(static_cast<Index>(bones.size()), 3);
-    for (Index f = 0; f < F; ++f) {
+    offsets[static_cast<size_t>(v) + 1] = static_cast<Index>(bones.size());
+  }
+#pragma omp parallel for schedule(static)
+  for (Index f = 0; f < F; ++f) {
+    Eigen::Matrix<double, Eigen::Dynamic, 3> pred(K, 3);
+    for (Index v = 0; v < n; ++v) {
+      const Index begin = offsets[static_cast<size_t>(v)], count = offsets[static_cast<size_t>(v) + 1] - begin;
+      if (count == 0) continue;
+      const Eigen::Vector3d p = rest.row(v).transpose();
       Eigen::Vector3d blended = Eigen::Vector3d::Zero();
-      for (size_t b = 0; b < bones.size(); ++b) {
-        const Index row = f * K + bones[b];
+      for (Index b = 0; b < count; ++b) {
+        const Index row = f * K + bones[static_cast<size_t>(begin + b)];
         const Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> R(rotations.row(row).data());
         const Eigen::Vector3d x = R * p + translations.row(row).transpose();
-        pred.row(static_cast<Index>(b)) = x.transpose();
-        blended += weights(v, bones[b]) * x;
+        pred.row(b) = x.transpose();
+        blended += weights(v, bones[static_cast<size_t>(begin + b)]) * x;
       }
       const Eigen::Vector3d rest_of = targets.row(f * n + v).transpose() - blended;
-      for (size_t b = 0; b < bones.size(); ++b) {
-        const Index j = bones[b];
+      for (Index b = 0; b < count; ++b) {
+        const Index j = bones[static_cast<size_t>(begin + b)];
         const double w = weights(v, j), w2 = w * w;
-        const Eigen::Vector3d q = rest_of / w + pred.row(static_cast<Index>(b)).transpose();
+        const Eigen::Vector3d q = rest_of / w + pred.row(b).transpose();
         for (int c = 0; c < 3; ++c) m.target_sum(j, 3 * f + c) += w2 * q[c];
         for (int a = 0; a < 3; ++a) {  // along rows of the row-major moments
           const double pa = p[a] - centroid(j, a);

@@ -14,6 +14,12 @@
 /// Bro and de Jong's formulation); past @c max_influences the largest weights are kept
 /// and solved again.
 ///
+/// The normal equations of a vertex do not need its predictions frame by frame: with
+/// the per-frame products of two bones' motions summed over the frames once per bone
+/// pair (sum_f R_fa^T R_fb, sum_f R_fa^T t_fb, sum_f t_fa . t_fb), a vertex's Gram
+/// entry is a quadratic form in its rest position, so only the right-hand side reads the
+/// frames.
+///
 /// Thread-safety: pure function; vertices run in parallel (OpenMP), each on its own row,
 /// so results do not depend on the thread count.
 #include <Eigen/Core>
@@ -56,7 +62,8 @@ RowMatrixXd blend_weights(const Eigen::Ref<const RowMatrixX3d>& rest, const Eige
 ///   q = (y_fv - sum_i weights(v, i) (R_fi p_v + t_fi)) / w + (R_fj p_v + t_fj),
 /// i.e. what the other bones leave of the vertex, divided by its weight: the rigid fit
 /// of bone j to these minimizes the blend's squared error over its vertices with the
-/// other bones fixed. Sums in vertex order, on one thread (deterministic).
+/// other bones fixed. Each frame's sums run in vertex order, frames in parallel
+/// (OpenMP): results do not depend on the thread count.
 ///
 /// @param rest          @c size = [n, 3]
 /// @param targets       @c size = [F * n, 3], frame-major
