@@ -182,7 +182,7 @@ def _two_halves(deform, cut=0.5):
         t[:, 2] += deform(v[:, 0], j)
         targets.append(t)
     targets = np.concatenate(targets)
-    window = wm._Window(v, targets, labels)
+    window = wm._Window(v, targets, labels, edges)
     pairs, _, _, _ = cluster_adjacency(labels, edges, None, 2)
     size = np.bincount(labels).astype(np.float64)
     own, union, parts, _ = window.pair_costs(2, pairs, size)
@@ -269,7 +269,7 @@ def test_gate_factor_from_moments_is_the_explicit_union_fit():
     factors = []
     for deform, cut in cases:
         v, targets, labels, edges, mean_edge, c = _two_halves(deform, cut=cut)
-        window = wm._Window(v, targets, labels)
+        window = wm._Window(v, targets, labels, edges)
         size = np.bincount(labels).astype(np.float64)
         own = window.pair_costs(2, np.array([[0, 1]]), size)[0]
         floor = (0.1 * mean_edge) ** 2
@@ -278,6 +278,32 @@ def test_gate_factor_from_moments_is_the_explicit_union_fit():
         assert window.side_factor(0, 1, own, size, floor) == pytest.approx(explicit, rel=1e-9, abs=1e-12)
         factors.append(explicit)
     assert factors[0] > 10 and factors[2] == pytest.approx(1.0)
+
+
+def test_merged_clusters_keep_the_adjacency_and_labels_of_a_fresh_pass(figure):
+    """The window's clusters after merges (adjacency, sizes, labels) are what a fresh
+    pass over the merged labels gives, for random merges of the figure's parts."""
+    from rigidseg.dynamic.clustering import cluster_adjacency, dense_labels
+
+    edges = mesh_edges(figure.faces)
+    rng = np.random.default_rng(4)
+    labels = np.asarray(figure.parts, dtype=np.int64) * 3 + 5  # sparse ids
+    labels[rng.choice(labels.size, 3, replace=False)] = -1
+    ids, dense = dense_labels(labels)
+    clusters = wm._Clusters(dense, len(ids), edges, None)
+    merged = labels.copy()
+    for _ in range(len(ids) - 3):
+        slots = clusters.alive()
+        pairs = clusters.pairs(slots)
+        keep, gone = slots[pairs[rng.integers(len(pairs))]]
+        clusters.merge(int(keep), int(gone))
+        merged[merged == ids[gone]] = ids[keep]
+        now_ids, now_dense = dense_labels(merged)
+        np.testing.assert_array_equal(now_ids, ids[clusters.alive()])
+        np.testing.assert_array_equal(clusters.pairs(clusters.alive()),
+                                      cluster_adjacency(now_dense, edges, None, len(now_ids))[0])
+        np.testing.assert_array_equal(clusters.size[clusters.alive()], np.bincount(now_dense[now_dense >= 0]))
+        np.testing.assert_array_equal(clusters.labels(dense, ids), merged)
 
 
 def test_soft_ratio_and_gate_are_checked_parameters(figure, monkeypatch):

@@ -58,7 +58,9 @@ def merge_per_window(state: ClusterState, read, N: int, edges: np.ndarray, param
     soft_ratio = params.window_merge_soft_ratio
     base = state.labels.copy()
     decide = base if decide_on is None else np.asarray(decide_on, dtype=np.int64)
-    global_ids = np.union1d(dense_labels(decide)[0], dense_labels(base)[0])
+    decide_ids, decide_dense = dense_labels(decide)
+    global_ids = np.union1d(decide_ids, dense_labels(base)[0])
+    adjacency = cluster_adjacency(decide_dense, edges, None, len(decide_ids))[0]  # every window starts from decide
     owners: List[Dict[int, int]] = []
     window: deque = deque()
     nxt = 0
@@ -70,7 +72,7 @@ def merge_per_window(state: ClusterState, read, N: int, edges: np.ndarray, param
         _, merges = merge_static(window[0], targets, decide, edges, params.window_merge_ratio,
                                  params.window_merge_tolerance, 1.0,
                                  bridges=params.window_merge_bridges,
-                                 soft_ratio=soft_ratio, gate=params.window_merge_gate)
+                                 soft_ratio=soft_ratio, gate=params.window_merge_gate, adjacency=adjacency)
         owner = {int(c): int(c) for c in global_ids}  # global cluster -> this frame's cluster
         for keep, gone in merges:
             for c, o in owner.items():

@@ -47,8 +47,8 @@ SOFT_COMBINED_GATE = 5.0
 
 def merge_static(reference: np.ndarray, targets: np.ndarray, labels: np.ndarray, edges: np.ndarray,
                  ratio: float, tolerance: float, mean_edge: float, *,
-                 bridges: bool = True, soft_ratio: float = 0.0,
-                 gate: float = 0.0) -> Tuple[np.ndarray, List[Tuple[int, int]]]:
+                 bridges: bool = True, soft_ratio: float = 0.0, gate: float = 0.0,
+                 adjacency: Optional[np.ndarray] = None) -> Tuple[np.ndarray, List[Tuple[int, int]]]:
     """Merge adjacent clusters that do not move against each other over one window.
 
     The time-varying segmentation of ``method = "global-merge"``: the global clusters are
@@ -102,38 +102,84 @@ def merge_static(reference: np.ndarray, targets: np.ndarray, labels: np.ndarray,
     bridges : bool
     soft_ratio : float (0: off; otherwise >= 1, and only above ``ratio`` does it add merges)
     gate : float (0 or > 1)
+    adjacency : numpy.ndarray ``(P, 2)``, optional
+        The pairs of clusters of ``labels`` that share an edge, as dense indices into
+        their ascending ids (``cluster_adjacency``'s pairs), when the caller has them:
+        the windows of one sequence start from the same labels.
 
     Returns
     -------
     labels : numpy.ndarray ``(n,)``; a merge keeps the largest cluster's id.
     merges : list of (kept, gone) id pairs, in order.
     """
-    labels = np.asarray(labels, dtype=np.int64).copy()
-    window = _Window(reference, targets, labels)
-    merger = _Merger(window, edges, ratio, (tolerance * mean_edge) ** 2, mean_edge, bridges, soft_ratio, gate)
+    window = _Window(reference, targets, np.asarray(labels, dtype=np.int64), edges, adjacency)
+    merger = _Merger(window, ratio, (tolerance * mean_edge) ** 2, mean_edge, bridges, soft_ratio, gate)
     merges: List[Tuple[int, int]] = []
     while True:
-        ids, dense = dense_labels(labels)
-        window.use_ids(ids)
-        group, size = merger.next_group(ids, dense)
+        ids, pairs, size = window.current()
+        group, size = merger.next_group(ids, pairs, size)
         if group is None:
-            return labels, merges
+            return window.clusters.labels(window.dense, window.ids), merges
         keep = max(group, key=lambda c: (size[c], -c))
         merger.forget({int(ids[g]) for g in group})
+        slots = window.slots  # the group's dense indices stay those of ``ids`` while it merges
         for g in group:
             if g != keep:
-                labels[labels == ids[g]] = ids[keep]
-                window.merge(keep, g)
+                window.merge(int(slots[keep]), int(slots[g]))
                 merges.append((int(ids[keep]), int(ids[g])))
+
+
+class _Clusters:
+    """The clusters of one window's merges, by slot (the clusters of the window's starting
+    labels, in id order): which are left, their sizes, which touch, and where each
+    slot went. Merges only join clusters, so the adjacency of a union is the union of
+    the adjacencies, and nothing is read from the mesh again."""
+
+    def __init__(self, dense: np.ndarray, k: int, edges: np.ndarray, adjacency: Optional[np.ndarray]):
+        if adjacency is None:
+            adjacency = cluster_adjacency(dense, edges, None, k)[0]
+        self.touch = np.zeros((k, k), dtype=bool)
+        self.touch[adjacency[:, 0], adjacency[:, 1]] = True
+        self.touch |= self.touch.T
+        self.size = np.bincount(dense[dense >= 0], minlength=k).astype(np.float64)
+        self.root = np.arange(k, dtype=np.int64)  # the slot each slot's vertices are in now
+        self._alive = np.ones(k, dtype=bool)
+
+    def alive(self) -> np.ndarray:
+        """The slots left, ascending: dense index i is slot ``alive()[i]``."""
+        return np.flatnonzero(self._alive)
+
+    def pairs(self, slots: np.ndarray) -> np.ndarray:
+        """``(P, 2)`` touching pairs, as dense indices into ``slots`` (a < b, ascending),
+        as ``cluster_adjacency`` lists them for the current labels."""
+        return np.argwhere(np.triu(self.touch[np.ix_(slots, slots)], 1)).astype(np.int64).reshape(-1, 2)
+
+    def merge(self, keep: int, gone: int) -> None:
+        self.touch[keep] |= self.touch[gone]
+        self.touch[:, keep] |= self.touch[:, gone]
+        self.touch[keep, keep] = False
+        self.touch[gone] = False
+        self.touch[:, gone] = False
+        self.size[keep] += self.size[gone]
+        self.size[gone] = 0.0
+        self.root[self.root == gone] = keep
+        self._alive[gone] = False
+
+    def labels(self, dense: np.ndarray, ids: np.ndarray) -> np.ndarray:
+        """The merged labels: each vertex the id of the cluster its slot went to (-1 stays)."""
+        out = np.full(dense.shape, -1, dtype=np.int64)
+        valid = dense >= 0
+        out[valid] = ids[self.root[dense[valid]]]
+        return out
 
 
 class _Merger:
     """merge_static's tests over one window: the next group of clusters to merge. Keeps
     the gate factors of cluster pairs (by ids) until a merge touches them."""
 
-    def __init__(self, window: "_Window", edges: np.ndarray, ratio: float, floor: float, mean_edge: float,
+    def __init__(self, window: "_Window", ratio: float, floor: float, mean_edge: float,
                  bridges: bool, soft_ratio: float, gate: float):
-        self.window, self.edges, self.ratio, self.floor = window, edges, ratio, floor  # floor: per vertex and frame
+        self.window, self.ratio, self.floor = window, ratio, floor  # floor: per vertex and frame
         self.mean_edge, self.bridges, self.soft_ratio, self.gate = mean_edge, bridges, soft_ratio, gate
         self.factors: Dict[Tuple[int, int], float] = {}
 
@@ -141,17 +187,15 @@ class _Merger:
         """Drop the gate factors of the pairs holding a cluster id in ``changed``."""
         self.factors = {key: f for key, f in self.factors.items() if not changed & set(key)}
 
-    def next_group(self, ids: np.ndarray, dense: np.ndarray) -> Tuple[Optional[List[int]], Optional[np.ndarray]]:
+    def next_group(self, ids: np.ndarray, pairs: np.ndarray, size: np.ndarray
+                   ) -> Tuple[Optional[List[int]], Optional[np.ndarray]]:
         """The dense indices of the clusters to merge next (a pair, or a bridged three),
-        or None; and the clusters' sizes."""
+        or None; and the clusters' sizes. ``ids``: the clusters' ids, ``pairs``: the
+        touching pairs (dense indices), ``size``: vertex counts."""
         window = self.window
         k = len(ids)
-        if k < 2:
+        if k < 2 or len(pairs) == 0:
             return None, None
-        pairs, _, _, _ = cluster_adjacency(dense, self.edges, None, k)
-        if len(pairs) == 0:
-            return None, None
-        size = np.bincount(dense[dense >= 0], minlength=k).astype(np.float64)
         own, union, parts, worst = window.pair_costs(k, pairs, size)
         n_union = size[pairs[:, 0]] + size[pairs[:, 1]]
         ok, within, per_vertex = _static(union, parts, worst, n_union, self.ratio, self.floor, window.frames)
@@ -185,32 +229,48 @@ class _Merger:
 class _Window:
     """A window's frames and the per-frame rigid costs of clusters and of their unions."""
 
-    def __init__(self, reference: np.ndarray, targets: np.ndarray, labels: np.ndarray):
+    def __init__(self, reference: np.ndarray, targets: np.ndarray, labels: np.ndarray, edges: np.ndarray,
+                 adjacency: Optional[np.ndarray] = None):
         from .. import _core
 
-        self.reference = reference
-        self.n = reference.shape[0]
-        self.frames = max(1, targets.shape[0] // max(1, self.n))
-        self.targets = [np.ascontiguousarray(targets[f * self.n:(f + 1) * self.n]) for f in range(self.frames)]
+        n = reference.shape[0]
+        self.frames = max(1, targets.shape[0] // max(1, n))
         # The clusters' moments, kept across merges (a merge re-sums only the kept one);
-        # slots are the clusters of ``labels``, ``self.slots`` those of the current ids.
-        ids, dense = dense_labels(labels)
-        self._moments = _core.MergingClusterMoments(reference, np.ascontiguousarray(targets[:self.frames * self.n]),
-                                                    dense, len(ids))
-        self._slot_of = {int(c): s for s, c in enumerate(ids)}
-        self.slots = np.arange(len(ids), dtype=np.int64)
+        # slots are the clusters of ``labels`` (``ids``), ``self.slots`` the current ones.
+        self.ids, self.dense = dense_labels(labels)
+        k = len(self.ids)
+        self._moments = _core.MergingClusterMoments(reference, np.ascontiguousarray(targets[:self.frames * n]),
+                                                    self.dense, k)
+        self.clusters = _Clusters(self.dense, k, edges, adjacency)
+        self.slots = np.arange(k, dtype=np.int64)
+        # per slot pair, the union's per-frame residual until a merge changes one of them
+        self._fitted = np.zeros((k, k), dtype=bool)
+        self._residual = np.zeros((k, k, self.frames))
 
-    def use_ids(self, ids: np.ndarray) -> None:
-        """The clusters present now (dense index -> id), after merges."""
-        self.slots = np.array([self._slot_of[int(c)] for c in ids], dtype=np.int64)
+    def current(self) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The clusters now, as dense indices (``self.slots`` maps them to slots): their
+        ids, their touching pairs and their vertex counts."""
+        self.slots = self.clusters.alive()
+        return self.ids[self.slots], self.clusters.pairs(self.slots), self.clusters.size[self.slots]
 
     def merge(self, keep: int, gone: int) -> None:
-        """Cluster ``gone`` joins ``keep`` (dense indices of the current ids)."""
-        self._moments.merge(int(self.slots[keep]), int(self.slots[gone]))
+        """Slot ``gone`` joins slot ``keep``."""
+        self._moments.merge(keep, gone)
+        self.clusters.merge(keep, gone)
+        for s in (keep, gone):
+            self._fitted[s] = False
+            self._fitted[:, s] = False
 
     def _residuals(self, pairs):
         """Per frame, each pair's union residual (mean squared, rms per vertex): ``(frames, P)``."""
-        return self._moments.pair_residuals(self.slots[pairs].reshape(-1, 2))
+        slot_pairs = self.slots[pairs].reshape(-1, 2)
+        a, b = slot_pairs[:, 0], slot_pairs[:, 1]
+        todo = np.flatnonzero(~self._fitted[a, b])
+        if len(todo):
+            fits = np.asarray(self._moments.pair_residuals(slot_pairs[todo]))  # (frames, T)
+            self._residual[a[todo], b[todo]] = fits.T
+            self._fitted[a[todo], b[todo]] = True
+        return self._residual[a, b].T
 
     def pair_costs(self, k, pairs, size, own=None):
         """Per pair: the union's cost over the window, the sum of the two clusters' own,
