@@ -51,6 +51,9 @@ def check_mesh(vertices: np.ndarray, faces: np.ndarray, where: str) -> Mesh:
         raise InputError(f"{where}: the mesh has no vertices")
     check_real(v, f"{where}: vertices")
     v = np.ascontiguousarray(v, dtype=np.float64)
+    largest = float(np.abs(v).max())  # NaN if any coordinate is NaN: one pass for the usual case
+    if largest <= MAX_COORDINATE:
+        return v, check_faces(faces, v.shape[0], where)
     if not np.isfinite(v).all():
         bad = int(np.flatnonzero(~np.isfinite(v).all(axis=1))[0])
         raise InputError(f"{where}: vertex {bad} has a NaN or infinite coordinate")
