@@ -44,6 +44,19 @@ void bind_mesh(py::module_& m) {
   m.def("connected_pieces", &connected_pieces, py::arg("labels"), py::arg("edges"),
         py::call_guard<py::gil_scoped_release>(),
         "Split a labelling into connected pieces; returns the piece index per vertex.");
+  m.def(
+      "join_stray_pieces",
+      [](VectorXi labels, const Eigen::Ref<const RowMatrixX2i>& edges, Index next_id) {
+        Index next = 0;
+        {
+          py::gil_scoped_release release;
+          next = join_stray_pieces(labels, edges, next_id);
+        }
+        return py::make_tuple(labels, next);
+      },
+      py::arg("labels"), py::arg("edges"), py::arg("next_id"),
+      "Each label kept on its largest connected piece, the others joined to the neighbouring label sharing most "
+      "edges (or given new labels from next_id); returns (labels, next unused label).");
   // MeshReadError reaches Python as _core.MeshReadError(ValueError) holding "location:
   // reason" only (ASCII): the caller names the file with its own, decoded, path.
   static PyObject* mesh_read_error =

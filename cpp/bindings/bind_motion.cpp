@@ -118,6 +118,11 @@ void bind_motion(py::module_& m) {
       py::arg("reference"), py::arg("targets"), py::arg("labels"), py::arg("num_clusters"), py::arg("pairs"),
       "Mean squared residual of each pair's union rigid fit, frame by frame: (m, P); a pair (c, c) gives "
       "cluster c's own.");
+  m.def("boundary_moves", &boundary_moves, py::arg("reference"), py::arg("targets"), py::arg("labels"),
+        py::arg("num_clusters"), py::arg("edges"), py::arg("factor"), py::arg("min_gain"),
+        py::call_guard<py::gil_scoped_release>(),
+        "One sweep of boundary reassignment: (M, 2) rows (vertex, cluster) of the vertices a neighbouring "
+        "cluster's window motion explains clearly better than their own.");
   m.def("vertex_cluster_costs", &vertex_cluster_costs, py::arg("reference"), py::arg("targets"), py::arg("labels"),
         py::arg("num_clusters"), py::arg("vertices"), py::arg("clusters"), py::call_guard<py::gil_scoped_release>(),
         "Per (vertex, cluster) pair, the squared error of the cluster's window motion at the vertex, summed over "

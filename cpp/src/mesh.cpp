@@ -1,9 +1,11 @@
 #include "rigidseg/mesh.hpp"
 
 #include <algorithm>
+#include <map>
 #include <numeric>
 #include <stdexcept>
 #include <string>
+#include <unordered_map>
 #include <utility>
 
 namespace rigidseg {
@@ -144,6 +146,56 @@ VectorXi connected_pieces(const Eigen::Ref<const VectorXi>& labels,
     pieces[v] = root_piece[r];
   }
   return pieces;
+}
+
+Index join_stray_pieces(Eigen::Ref<VectorXi> labels, const Eigen::Ref<const RowMatrixX2i>& edges, Index next_id) {
+  const Index n = labels.size();
+  while (true) {
+    const VectorXi pieces = connected_pieces(labels, edges);
+    const Index num = n ? pieces.maxCoeff() + 1 : 0;
+    std::vector<Index> size(static_cast<size_t>(num), 0), piece_label(static_cast<size_t>(num), -1);
+    for (Index v = 0; v < n; ++v) {
+      if (pieces[v] < 0) continue;
+      ++size[static_cast<size_t>(pieces[v])];
+      piece_label[static_cast<size_t>(pieces[v])] = labels[v];
+    }
+    // each label's largest piece keeps it (equal sizes: the lowest piece)
+    std::unordered_map<Index, Index> keeper;
+    for (Index p = 0; p < num; ++p) {
+      auto it = keeper.find(piece_label[static_cast<size_t>(p)]);
+      if (it == keeper.end()) {
+        keeper.emplace(piece_label[static_cast<size_t>(p)], p);
+      } else if (size[static_cast<size_t>(p)] > size[static_cast<size_t>(it->second)]) {
+        it->second = p;
+      }
+    }
+    Index stray = -1;  // the smallest piece that does not keep its label (equal sizes: the lowest)
+    for (Index p = 0; p < num; ++p) {
+      if (keeper[piece_label[static_cast<size_t>(p)]] == p) continue;
+      if (stray < 0 || size[static_cast<size_t>(p)] < size[static_cast<size_t>(stray)]) stray = p;
+    }
+    if (stray < 0) return next_id;
+    // the neighbouring label sharing most edges with it (equal counts: the lowest label)
+    std::map<Index, Index> shared;
+    for (Index e = 0; e < edges.rows(); ++e) {
+      const Index a = pieces[edges(e, 0)], b = pieces[edges(e, 1)];
+      if (a == stray && b != stray && b >= 0) ++shared[piece_label[static_cast<size_t>(b)]];
+      if (b == stray && a != stray && a >= 0) ++shared[piece_label[static_cast<size_t>(a)]];
+    }
+    Index target = next_id;
+    if (shared.empty()) {
+      ++next_id;
+    } else {
+      Index most = -1;
+      for (const auto& [label, count] : shared)
+        if (count > most) {
+          most = count;
+          target = label;
+        }
+    }
+    for (Index v = 0; v < n; ++v)
+      if (pieces[v] == stray) labels[v] = target;
+  }
 }
 
 }  // namespace rigidseg

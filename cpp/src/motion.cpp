@@ -309,14 +309,44 @@ RowMatrixXd cluster_pair_residuals(const Eigen::Ref<const RowMatrixX3d>& referen
                              check_window(reference, targets), num_clusters, pairs);
 }
 
+namespace {
+// Each cluster's window motions (fit_cluster_motions' fits), and a vertex's squared error
+// under one of them summed over the frames.
+struct WindowClusterFits {
+  const Eigen::Ref<const RowMatrixX3d>& reference;
+  const Eigen::Ref<const RowMatrixX3d>& targets;
+  Index n, m;
+  std::vector<Eigen::Matrix4d> transforms;  // [c * m + f]
+
+  WindowClusterFits(const Eigen::Ref<const RowMatrixX3d>& ref, const Eigen::Ref<const RowMatrixX3d>& tgt,
+                    const Eigen::Ref<const VectorXi>& labels, Index num_clusters)
+      : reference(ref), targets(tgt), n(ref.rows()), m(check_window(ref, tgt)) {
+    const std::vector<PairMoments> moments = cluster_moments(ref, tgt, labels, num_clusters);
+    const Eigen::Vector3d origin = ref.colwise().mean().transpose();  // cluster_moments' origin
+    transforms.resize(moments.size());
+    for (size_t i = 0; i < moments.size(); ++i) transforms[i] = fit_rigid(moments[i], origin).transform;
+  }
+
+  double cost(Index v, Index c) const {
+    const Eigen::Vector3d x = reference.row(v).transpose();
+    double sum = 0.0;
+    for (Index f = 0; f < m; ++f) {
+      const Eigen::Matrix4d& T = transforms[static_cast<size_t>(c * m + f)];
+      sum += (T.topLeftCorner<3, 3>() * x + T.topRightCorner<3, 1>() - targets.row(f * n + v).transpose())
+                 .squaredNorm();
+    }
+    return sum;
+  }
+};
+}  // namespace
+
 Eigen::VectorXd vertex_cluster_costs(const Eigen::Ref<const RowMatrixX3d>& reference,
                                      const Eigen::Ref<const RowMatrixX3d>& targets,
                                      const Eigen::Ref<const VectorXi>& labels, Index num_clusters,
                                      const Eigen::Ref<const VectorXi>& vertices,
                                      const Eigen::Ref<const VectorXi>& clusters) {
   const Index n = reference.rows();
-  const std::vector<PairMoments> moments = cluster_moments(reference, targets, labels, num_clusters);
-  const Index m = check_window(reference, targets);
+  const WindowClusterFits fits(reference, targets, labels, num_clusters);
   if (vertices.size() != clusters.size()) {
     throw std::invalid_argument("vertices and clusters must have one entry per pair");
   }
@@ -326,21 +356,54 @@ Eigen::VectorXd vertex_cluster_costs(const Eigen::Ref<const RowMatrixX3d>& refer
                                   ", cluster " + std::to_string(clusters[p]) + ") is out of range");
     }
   }
-  const Eigen::Vector3d origin = reference.colwise().mean().transpose();  // cluster_moments' origin
-  std::vector<Eigen::Matrix4d> transforms(moments.size());
-  for (size_t i = 0; i < moments.size(); ++i) transforms[i] = fit_rigid(moments[i], origin).transform;
   Eigen::VectorXd out(vertices.size());
-  for (Index p = 0; p < vertices.size(); ++p) {
-    const Index v = vertices[p], c = clusters[p];
-    const Eigen::Vector3d x = reference.row(v).transpose();
-    double sum = 0.0;
-    for (Index f = 0; f < m; ++f) {
-      const Eigen::Matrix4d& T = transforms[static_cast<size_t>(c * m + f)];
-      sum += (T.topLeftCorner<3, 3>() * x + T.topRightCorner<3, 1>() - targets.row(f * n + v).transpose())
-                 .squaredNorm();
+  for (Index p = 0; p < vertices.size(); ++p) out[p] = fits.cost(vertices[p], clusters[p]);
+  return out;
+}
+
+RowMatrixX2i boundary_moves(const Eigen::Ref<const RowMatrixX3d>& reference,
+                            const Eigen::Ref<const RowMatrixX3d>& targets, const Eigen::Ref<const VectorXi>& labels,
+                            Index num_clusters, const Eigen::Ref<const RowMatrixX2i>& edges, double factor,
+                            double min_gain) {
+  const Index n = reference.rows();
+  const WindowClusterFits fits(reference, targets, labels, num_clusters);
+  // candidates: each vertex of an edge between two clusters, with the cluster across it
+  std::vector<std::vector<Index>> across(static_cast<size_t>(n));
+  for (Index e = 0; e < edges.rows(); ++e) {
+    const Index a = edges(e, 0), b = edges(e, 1);
+    if (a < 0 || a >= n || b < 0 || b >= n) {
+      throw std::invalid_argument("edge " + std::to_string(e) + " has a vertex index out of range [0, " +
+                                  std::to_string(n) + ")");
     }
-    out[p] = sum;
+    const Index la = labels[a], lb = labels[b];
+    if (la < 0 || lb < 0 || la == lb) continue;
+    across[static_cast<size_t>(a)].push_back(lb);
+    across[static_cast<size_t>(b)].push_back(la);
   }
+  std::vector<Index> moved_vertex, moved_to;
+  for (Index v = 0; v < n; ++v) {
+    std::vector<Index>& cand = across[static_cast<size_t>(v)];
+    if (cand.empty()) continue;
+    std::sort(cand.begin(), cand.end());
+    cand.erase(std::unique(cand.begin(), cand.end()), cand.end());
+    const double own = fits.cost(v, labels[v]);
+    Index best = -1;
+    double best_cost = 0.0;
+    for (const Index c : cand) {  // ascending: an equal cost keeps the lower cluster
+      const double other = fits.cost(v, c);
+      if (!(other < factor * own) || !((own - other) > min_gain)) continue;
+      if (best < 0 || other < best_cost) {
+        best = c;
+        best_cost = other;
+      }
+    }
+    if (best >= 0) {
+      moved_vertex.push_back(v);
+      moved_to.push_back(best);
+    }
+  }
+  RowMatrixX2i out(static_cast<Index>(moved_vertex.size()), 2);
+  for (size_t i = 0; i < moved_vertex.size(); ++i) out.row(static_cast<Index>(i)) << moved_vertex[i], moved_to[i];
   return out;
 }
 

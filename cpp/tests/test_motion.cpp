@@ -232,6 +232,48 @@ TEST_CASE("merged cluster moments give the residuals of a fresh pass over the me
   CHECK_THROWS_AS(table.side_costs(1, 9), std::invalid_argument);
 }
 
+TEST_CASE("boundary moves give mislabelled vertices back to the cluster whose motion moves them", "[motion]") {
+  // Two rigid halves of a strip (x < 30 still, x >= 30 turning about the joint); the
+  // labels put the column at x = 30 in the still half, or one vertex at x = 27 in the
+  // turning half.
+  const Strip s = make_strip(60);
+  const Index n = s.points.rows();
+  RowMatrixX3d targets(3 * n, 3);
+  for (int f = 0; f < 3; ++f)
+    for (Index v = 0; v < n; ++v) {
+      const Eigen::Vector3d p = s.points.row(v).transpose();
+      const Eigen::Matrix4d T = rotation_about(0.2 * (f + 1), {0, 1, 0}, {29.5, 0, 0});
+      targets.row(f * n + v) =
+          (p[0] >= 30 ? Eigen::Vector3d(T.topLeftCorner<3, 3>() * p + T.topRightCorner<3, 1>()) : p).transpose();
+    }
+  const RowMatrixX2i edges = mesh_edges(s.faces, n);
+  auto moved_by = [&](const VectorXi& labels) {
+    const RowMatrixX2i moves = boundary_moves(s.points, targets, labels, 2, edges, 0.5, 1e-12);
+    std::vector<Index> moved;
+    for (Index i = 0; i < moves.rows(); ++i) {
+      moved.push_back(moves(i, 0));
+      CHECK(moves(i, 1) == (s.points(moves(i, 0), 0) >= 30 ? 1 : 0));  // to the cluster that moves it
+      if (i > 0) CHECK(moves(i, 0) > moves(i - 1, 0));
+    }
+    return moved;
+  };
+  VectorXi labels(n);
+  for (Index v = 0; v < n; ++v) labels[v] = s.points(v, 0) > 30.5 ? 1 : 0;
+  CHECK(moved_by(labels) == std::vector<Index>{60, 61});  // the column at x = 30 and nothing else
+  VectorXi stray(n);
+  for (Index v = 0; v < n; ++v) stray[v] = s.points(v, 0) >= 30 ? 1 : 0;
+  CHECK(moved_by(stray).empty());  // the right labels stay
+  stray[54] = 1;  // vertex (27, 0)
+  CHECK(moved_by(stray) == std::vector<Index>{54});
+  // a factor of 0 asks for a strictly negative cost: nobody moves
+  CHECK(boundary_moves(s.points, targets, labels, 2, edges, 0.0, 1e-12).rows() == 0);
+  // a gain larger than any error change: nobody moves
+  CHECK(boundary_moves(s.points, targets, labels, 2, edges, 0.5, 1e12).rows() == 0);
+  RowMatrixX2i bad = edges;
+  bad(0, 1) = n;
+  CHECK_THROWS_AS(boundary_moves(s.points, targets, labels, 2, bad, 0.5, 1e-12), std::invalid_argument);
+}
+
 TEST_CASE("vertex-cluster costs: zero under a vertex's own rigid motion, the displacement otherwise", "[motion]") {
   const Strip s = make_strip(20);
   const Index n = s.points.rows();

@@ -41,4 +41,14 @@ Adjacency ring_neighbourhoods(const Adjacency& one_ring, int rings);
 VectorXi connected_pieces(const Eigen::Ref<const VectorXi>& labels,
                           const Eigen::Ref<const RowMatrixX2i>& edges);
 
+/// Keep each label on its largest connected piece: one at a time, the smallest other
+/// piece joins the neighbouring label it shares the most edges with (equal counts: the
+/// lowest label), or takes the new label @p next_id when it has no neighbour; pieces are
+/// found again after each move. Equal sizes: the piece with the lowest index (of
+/// connected_pieces) keeps its label, and goes first among strays.
+/// @param labels @c size = [#V], changed in place; negative labels are ignored
+/// @return the next unused label after the new ones taken
+/// @throws std::invalid_argument if an edge index is out of range
+Index join_stray_pieces(Eigen::Ref<VectorXi> labels, const Eigen::Ref<const RowMatrixX2i>& edges, Index next_id);
+
 }  // namespace rigidseg

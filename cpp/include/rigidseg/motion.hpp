@@ -155,6 +155,21 @@ Eigen::VectorXd vertex_cluster_costs(const Eigen::Ref<const RowMatrixX3d>& refer
                                      const Eigen::Ref<const VectorXi>& vertices,
                                      const Eigen::Ref<const VectorXi>& clusters);
 
+/// One sweep of boundary reassignment: the vertices that a neighbouring cluster's window
+/// motion explains clearly better than their own cluster's, and where each goes.
+///
+/// A vertex's candidates are the clusters across its edges. With the errors of
+/// vertex_cluster_costs, a candidate c is better when cost(v, c) < @p factor * own and
+/// own - cost(v, c) > @p min_gain (gains under round-off do not count); a vertex moves to
+/// its better candidate of lowest cost (equal costs: the lower cluster).
+/// @param labels @c size = [#V], values in [0, num_clusters) or negative (ignored)
+/// @return @c size = [#M, 2] rows (vertex, cluster), by ascending vertex
+/// @throws std::invalid_argument on inconsistent sizes or indices out of range
+RowMatrixX2i boundary_moves(const Eigen::Ref<const RowMatrixX3d>& reference,
+                            const Eigen::Ref<const RowMatrixX3d>& targets, const Eigen::Ref<const VectorXi>& labels,
+                            Index num_clusters, const Eigen::Ref<const RowMatrixX2i>& edges, double factor,
+                            double min_gain);
+
 /// Rigid-fit moments of clusters that only merge, as in the per-window merges of the
 /// time-varying segmentation. A merge re-sums the kept cluster's moments over its
 /// vertices in vertex order, so every residual equals, to the last bit, what

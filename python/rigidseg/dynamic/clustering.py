@@ -295,66 +295,25 @@ def reassign_boundary(ctx: FrameContext, state: ClusterState, params: Params, sw
     """
     moved_total = 0
     edges = ctx.edges
-    n = ctx.reference.shape[0]
-    m = ctx.targets.shape[0] // n
+    m = ctx.targets.shape[0] // ctx.reference.shape[0]
+    min_gain = (1.4e-5 * ctx.mean_edge) ** 2 * m  # gains under round-off do not count
     for _ in range(sweeps):
         ids, dense = dense_labels(state.labels)
         if len(ids) < 2:
             break
-        a, b = dense[edges[:, 0]], dense[edges[:, 1]]
-        cross = (a != b) & (a >= 0) & (b >= 0)
-        if not cross.any():
+        moves = _core.boundary_moves(ctx.reference, ctx.targets, dense, len(ids), edges,
+                                     params.boundary_factor, min_gain)
+        if len(moves) == 0:
             break
-        # Candidate (vertex, other cluster) pairs from edges that cross clusters.
-        v = np.concatenate([edges[cross, 0], edges[cross, 1]])
-        c = np.concatenate([b[cross], a[cross]])
-        key = np.unique(v * len(ids) + c)
-        v, c = key // len(ids), key % len(ids)
-        own = dense[v]
-        # each candidate's squared error under the other cluster's and its own motion
-        costs = _core.vertex_cluster_costs(ctx.reference, ctx.targets, dense, len(ids), np.concatenate([v, v]),
-                                           np.concatenate([c, own]))
-        other_cost, own_cost = costs[:v.size], costs[v.size:]
-        better = other_cost < params.boundary_factor * own_cost
-        better &= (own_cost - other_cost) > (1.4e-5 * ctx.mean_edge) ** 2 * m  # gains under round-off do not count
-        if not better.any():
-            break
-        # Each vertex goes to its best candidate.
-        order = np.lexsort((other_cost[better], v[better]))
-        bv, bc = v[better][order], c[better][order]
-        first = np.r_[True, bv[1:] != bv[:-1]]
-        state.labels[bv[first]] = ids[bc[first]]
-        moved_total += int(first.sum())
+        state.labels[moves[:, 0]] = ids[moves[:, 1]]
+        moved_total += len(moves)
         enforce_connectivity(state, edges)
     return moved_total
 
 
 def enforce_connectivity(state: ClusterState, edges: np.ndarray) -> None:
     """Keep each cluster id on its largest connected piece; other pieces join the
-    neighbouring cluster they share the most edges with (pieces that are large enough
-    and have no neighbour keep a new id)."""
-    while True:
-        pieces = _core.connected_pieces(state.labels.astype(np.int64), edges)
-        valid = state.labels >= 0
-        num = int(pieces.max()) + 1 if valid.any() else 0
-        sizes = np.bincount(pieces[valid], minlength=num)
-        piece_label = np.full(num, -1, dtype=np.int64)
-        piece_label[pieces[valid]] = state.labels[valid]
-        # The largest piece of each label keeps it.
-        order = np.lexsort((-sizes, piece_label))
-        keeper = np.zeros(num, dtype=bool)
-        keeper[order[np.r_[True, piece_label[order][1:] != piece_label[order][:-1]]]] = True
-        strays = np.flatnonzero(~keeper)
-        if len(strays) == 0:
-            return
-        s = strays[np.argmin(sizes[strays])]
-        a, b = pieces[edges[:, 0]], pieces[edges[:, 1]]
-        touching = np.concatenate([b[(a == s) & (b != s)], a[(b == s) & (a != s)]])
-        touching = touching[touching >= 0]
-        if len(touching) == 0:
-            state.labels[pieces == s] = state.next_id
-            state.next_id += 1
-            continue
-        neighbour_labels = piece_label[touching]
-        values, counts = np.unique(neighbour_labels, return_counts=True)
-        state.labels[pieces == s] = values[np.argmax(counts)]
+    neighbouring cluster they share the most edges with, smallest first (a piece with no
+    neighbour takes a new id); ``_core.join_stray_pieces``."""
+    labels, state.next_id = _core.join_stray_pieces(state.labels.astype(np.int64), edges, state.next_id)
+    state.labels[:] = labels
