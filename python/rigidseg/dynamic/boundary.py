@@ -72,13 +72,21 @@ class _BoundaryRounds:
     valid: np.ndarray
     min_moves: int = 0
     weighting: Optional[Tuple[np.ndarray, np.ndarray]] = None
+    _costs: Optional[VertexCosts] = None
+
+    @property
+    def costs(self) -> VertexCosts:
+        """The data costs of the frames ``v`` (made once: every round has the same frames)."""
+        if self._costs is None:
+            self._costs = VertexCosts(self.v, self.reference)
+        return self._costs
 
     def refine(self, lab: np.ndarray, iterations: int) -> np.ndarray:
         """At most ``iterations`` rounds from the labels ``lab`` (0..K-1); the new labels."""
         v, edges, reference, valid = self.v, self.edges, self.reference, self.valid
         n = lab.shape[0]
         mass, edge_weights = self.weighting if self.weighting is not None else (None, None)
-        costs = VertexCosts(v, reference)  # the same frames every round
+        costs = self.costs
         for _ in range(iterations):
             r, t = cluster_motions(v, lab, reference)
             cost = costs(r, t)
@@ -242,7 +250,8 @@ def _swap_moves(rounds: _BoundaryRounds, lab: np.ndarray, k: int, swaps: int, it
     for _ in range(swaps):
         if k < 3:
             break
-        merges, splits, total = swap_candidates(rounds.v, lab, k, rounds.edges, rounds.reference)
+        merges, splits, total = swap_candidates(rounds.v, lab, k, rounds.edges, rounds.reference,
+                                                costs=rounds.costs)
         trial = _first_better_swap(rounds, lab, k, merges, splits, total, iterations)
         if trial is None:
             break
@@ -263,7 +272,7 @@ def _first_better_swap(rounds: _BoundaryRounds, lab: np.ndarray, k: int, merges,
             trial[part] = pb
             trial = rounds.refine(trial, iterations)
             if np.bincount(trial, minlength=k).min() > 0 and \
-                    labelling_cost(rounds.v, trial, rounds.reference) < total * (1 - 1e-4):
+                    labelling_cost(rounds.v, trial, rounds.reference, rounds.costs) < total * (1 - 1e-4):
                 return trial
     return None
 

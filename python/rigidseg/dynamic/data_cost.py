@@ -8,7 +8,7 @@ under its clusters' own motions.
 
 from __future__ import annotations
 
-from typing import Tuple
+from typing import Optional, Tuple
 
 import numpy as np
 
@@ -79,8 +79,10 @@ def cluster_cost(v: np.ndarray, mask: np.ndarray, reference: int) -> float:
     return float(motion_costs(sub, r, t, reference).sum())
 
 
-def labelling_cost(v: np.ndarray, lab: np.ndarray, reference: int) -> float:
+def labelling_cost(v: np.ndarray, lab: np.ndarray, reference: int, costs: Optional[VertexCosts] = None) -> float:
     """Summed data cost of every vertex in its own cluster (labels ``lab`` 0..K-1), each
-    cluster moved by its best rigid motion."""
+    cluster moved by its best rigid motion; ``costs``: a :class:`VertexCosts` of ``v``
+    and ``reference`` already made."""
     r, t = cluster_motions(v, lab, reference)
-    return float(motion_costs(v, r, t, reference)[np.arange(lab.size), lab].sum())
+    costs = VertexCosts(v, reference) if costs is None else costs
+    return float(costs(r, t)[np.arange(lab.size), lab].sum())

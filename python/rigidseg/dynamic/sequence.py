@@ -35,6 +35,7 @@ from typing import Callable, Dict, Optional, Tuple
 import numpy as np
 
 from .boundary import cluster_cost, split_two, cluster_motions, motion_costs
+from .data_cost import VertexCosts
 from .clustering import cluster_adjacency, dense_labels
 from .motions import vertex_frames
 
@@ -46,9 +47,10 @@ __all__ = ["absorb_small", "split_by_gain", "merge_by_fit", "union_fit_factor", 
 ISLAND_FRACTION = 0.1
 
 
-def _own_costs(frames: np.ndarray, dense: np.ndarray, k: int) -> Tuple[np.ndarray, np.ndarray]:
+def _own_costs(frames: np.ndarray, dense: np.ndarray, k: int,
+               costs: Optional[VertexCosts] = None) -> Tuple[np.ndarray, np.ndarray]:
     r, t = cluster_motions(frames, dense)
-    cost = motion_costs(frames, r, t)
+    cost = (VertexCosts(frames) if costs is None else costs)(r, t)
     own = np.bincount(dense, weights=cost[np.arange(dense.size), dense], minlength=k)
     return cost, own
 
@@ -132,9 +134,10 @@ def split_by_gain(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, min
     """
     labels = np.asarray(labels, dtype=np.int64).copy()
     rejected: Dict[int, int] = {}  # cluster id -> membership hash at which no cut passed
+    costs = VertexCosts(frames)
     while True:
         ids, dense = dense_labels(labels)
-        _, own = _own_costs(frames, dense, ids.size)
+        _, own = _own_costs(frames, dense, ids.size, costs)
         accepted = False
         for c in np.argsort(-own, kind="stable"):
             cid = int(ids[c])

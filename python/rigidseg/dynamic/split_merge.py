@@ -14,7 +14,7 @@ from typing import Optional
 
 import numpy as np
 
-from .data_cost import cluster_cost, cluster_motions, motion_costs
+from .data_cost import VertexCosts, cluster_cost, cluster_motions
 from .label_graph import compact_labels, enforce_connected
 from .motions import best_rigid_motions, vertex_frames
 
@@ -44,11 +44,12 @@ def split_two(v: np.ndarray, members: np.ndarray, edges: np.ndarray, reference: 
     local[members] = np.arange(m)
     inner = edges[(local[edges[:, 0]] >= 0) & (local[edges[:, 1]] >= 0)]
     inner = local[inner]
+    costs = VertexCosts(sub, reference)  # the same frames every round
     for _ in range(rounds):
         if part.min() == part.max():
             return None
         rr, tt = best_rigid_motions(sub[reference], sub, part)
-        cost = motion_costs(sub, rr, tt, reference)
+        cost = costs(rr, tt)
         new = np.argmin(cost, axis=1)
         if new.min() == new.max():
             return None
@@ -63,15 +64,16 @@ def split_two(v: np.ndarray, members: np.ndarray, edges: np.ndarray, reference: 
     return part.astype(bool) if part[0] == 0 else part == 0
 
 
-def swap_candidates(v, lab, k, edges, reference, max_splits=4):
+def swap_candidates(v, lab, k, edges, reference, max_splits=4, costs=None):
     """The merges of adjacent pairs, least added cost first, and the splits of the
-    ``max_splits`` costliest clusters, most saved cost first.
+    ``max_splits`` costliest clusters, most saved cost first; ``costs``: a
+    :class:`rigidseg.dynamic.data_cost.VertexCosts` of ``v`` and ``reference`` already made.
 
     Returns ``(merges, splits, total)``: ``(added cost, a, b)`` rows, ``(saved cost,
     cluster, vertices of its second part)`` rows and the labelling's summed data cost.
     """
     r, t = cluster_motions(v, lab, reference)
-    cost = motion_costs(v, r, t, reference)
+    cost = (VertexCosts(v, reference) if costs is None else costs)(r, t)
     own = np.bincount(lab, weights=cost[np.arange(lab.size), lab], minlength=k)
     a, b = lab[edges[:, 0]], lab[edges[:, 1]]
     cross = a != b
