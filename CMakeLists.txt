@@ -48,6 +48,7 @@ add_library(rigidseg_core STATIC
   cpp/src/min_cut.cpp
   cpp/src/graph_cut.cpp
   cpp/src/blend_weights.cpp
+  cpp/src/window_merge.cpp
 )
 add_library(rigidseg::core ALIAS rigidseg_core)
 set_target_properties(rigidseg_core PROPERTIES

@@ -164,6 +164,29 @@ def test_window_merge_bridges_is_a_checked_parameter(figure):
     np.testing.assert_array_equal(np.stack(on.labels), np.stack(off.labels))
 
 
+def _pair_costs(v, targets, labels):
+    """Two clusters' own costs per frame ``(frames, 2)``, their union's cost and the sum
+    of their own over the window, from the clusters' rigid-fit moments."""
+    from rigidseg import _core
+
+    moments = _core.MergingClusterMoments(v, targets, labels, 2)
+    msq = np.asarray(moments.pair_residuals(np.array([[0, 0], [1, 1], [0, 1]])))  # (frames, 3)
+    size = np.bincount(labels).astype(np.float64)
+    own = msq[:, :2] * size
+    return own, float((msq[:, 2] * size.sum()).sum()), float(own.sum())
+
+
+def _gate_factor(v, targets, labels, own, floor):
+    """The gate's factor of the two clusters: each side's cost under the union's motion
+    over its own, both raised by ``floor`` per vertex."""
+    from rigidseg import _core
+    from rigidseg.dynamic.sequence import side_fit_factor
+
+    under = _core.MergingClusterMoments(v, targets, labels, 2).side_costs(0, 1)
+    size = np.bincount(labels)
+    return side_fit_factor((under[0], under[1]), tuple(own.sum(axis=0)), (int(size[0]), int(size[1])), floor)
+
+
 def _two_halves(deform, cut=0.5):
     """A strip in two clusters (x < cut, x >= cut) over a 4-frame window whose vertices
     move by ``deform(x, j)`` in z in frame j; also the pair's costs (ratio of the union's
@@ -182,18 +205,17 @@ def _two_halves(deform, cut=0.5):
         t[:, 2] += deform(v[:, 0], j)
         targets.append(t)
     targets = np.concatenate(targets)
-    window = wm._Window(v, targets, labels, edges)
-    pairs, _, _, _ = cluster_adjacency(labels, edges, None, 2)
     size = np.bincount(labels).astype(np.float64)
-    own, union, parts, _ = window.pair_costs(2, pairs, size)
+    own, union, parts = _pair_costs(v, targets, labels)
+    frames = targets.shape[0] // v.shape[0]
     # the soft test's constants are lengths in square roots of the surface area
     unit = float(np.sqrt(vertex_masses(v, f).sum()))
-    costs = {"ratio": union[0] / parts[0],
-             "extra": np.sqrt(max(union[0] - parts[0], 0.0) / (size.sum() * window.frames)) / mean_edge,
-             "extra_area": np.sqrt(max(union[0] - parts[0], 0.0) / (size.sum() * window.frames)) / unit,
-             "level_area": np.sqrt(own.sum(axis=0) / (size * window.frames)) / unit,
-             "factor": window.side_factor(0, 1, own, size, (0.1 * mean_edge) ** 2),
-             "factor_area": window.side_factor(0, 1, own, size, (SOFT_TOLERANCE * unit) ** 2),
+    costs = {"ratio": union / parts,
+             "extra": np.sqrt(max(union - parts, 0.0) / (size.sum() * frames)) / mean_edge,
+             "extra_area": np.sqrt(max(union - parts, 0.0) / (size.sum() * frames)) / unit,
+             "level_area": np.sqrt(own.sum(axis=0) / (size * frames)) / unit,
+             "factor": _gate_factor(v, targets, labels, own, (0.1 * mean_edge) ** 2),
+             "factor_area": _gate_factor(v, targets, labels, own, (SOFT_TOLERANCE * unit) ** 2),
              "unit": unit, "tolerance": SOFT_TOLERANCE}
     return v, targets, labels, edges, mean_edge, costs
 
@@ -269,41 +291,45 @@ def test_gate_factor_from_moments_is_the_explicit_union_fit():
     factors = []
     for deform, cut in cases:
         v, targets, labels, edges, mean_edge, c = _two_halves(deform, cut=cut)
-        window = wm._Window(v, targets, labels, edges)
-        size = np.bincount(labels).astype(np.float64)
-        own = window.pair_costs(2, np.array([[0, 1]]), size)[0]
+        own = _pair_costs(v, targets, labels)[0]
         floor = (0.1 * mean_edge) ** 2
         stacked = np.concatenate([v[None], targets.reshape(-1, v.shape[0], 3)])
         explicit = union_fit_factor(stacked, labels, 0, 1, float(own[:, 0].sum()), float(own[:, 1].sum()), floor)
-        assert window.side_factor(0, 1, own, size, floor) == pytest.approx(explicit, rel=1e-9, abs=1e-12)
+        assert c["factor"] == pytest.approx(explicit, rel=1e-9, abs=1e-12)
         factors.append(explicit)
     assert factors[0] > 10 and factors[2] == pytest.approx(1.0)
 
 
-def test_merged_clusters_keep_the_adjacency_and_labels_of_a_fresh_pass(figure):
-    """The window's clusters after merges (adjacency, sizes, labels) are what a fresh
-    pass over the merged labels gives, for random merges of the figure's parts."""
-    from rigidseg.dynamic.clustering import cluster_adjacency, dense_labels
+def test_merges_are_unions_of_touching_clusters_applied_in_order(figure):
+    """The returned labels are the input labels with the returned merges applied in
+    order; each merge keeps the larger cluster's id, every merged cluster is connected
+    (only touching clusters, or a bridged three, merge), unlabelled vertices stay -1."""
+    from scipy.spatial.transform import Rotation
+    from rigidseg._core import connected_pieces
 
     edges = mesh_edges(figure.faces)
-    rng = np.random.default_rng(4)
+    ref = figure.vertices[0]
+    mean_edge = float(np.linalg.norm(ref[edges[:, 0]] - ref[edges[:, 1]], axis=1).mean())
     labels = np.asarray(figure.parts, dtype=np.int64) * 3 + 5  # sparse ids
-    labels[rng.choice(labels.size, 3, replace=False)] = -1
-    ids, dense = dense_labels(labels)
-    clusters = wm._Clusters(dense, len(ids), edges, None)
-    merged = labels.copy()
-    for _ in range(len(ids) - 3):
-        slots = clusters.alive()
-        pairs = clusters.pairs(slots)
-        keep, gone = slots[pairs[rng.integers(len(pairs))]]
-        clusters.merge(int(keep), int(gone))
-        merged[merged == ids[gone]] = ids[keep]
-        now_ids, now_dense = dense_labels(merged)
-        np.testing.assert_array_equal(now_ids, ids[clusters.alive()])
-        np.testing.assert_array_equal(clusters.pairs(clusters.alive()),
-                                      cluster_adjacency(now_dense, edges, None, len(now_ids))[0])
-        np.testing.assert_array_equal(clusters.size[clusters.alive()], np.bincount(now_dense[now_dense >= 0]))
-        np.testing.assert_array_equal(clusters.labels(dense, ids), merged)
+    labels[:3] = -1
+    # half the figure moves rigidly, the other half keeps its articulated motion
+    moving = ref[:, 0] > np.median(ref[:, 0])
+    targets = []
+    for j in range(1, 5):
+        t = np.array(figure.vertices[j])
+        t[moving] = ref[moving] @ Rotation.from_rotvec([0, 0.1 * j, 0]).as_matrix().T + [0.1 * j, 0, 0]
+        targets.append(t)
+    out, merges = wm.merge_static(ref, np.concatenate(targets), labels, edges, 1.25, 0.1, mean_edge)
+    assert merges, "parts moving together were not merged"
+    replay = labels.copy()
+    for keep, gone in merges:
+        assert np.count_nonzero(replay == keep) >= np.count_nonzero(replay == gone) > 0
+        replay[replay == gone] = keep
+    np.testing.assert_array_equal(out, replay)
+    assert (out[:3] == -1).all()
+    for c in np.unique(out[out >= 0]):
+        member = np.where(out == c, 0, -1).astype(np.int64)
+        assert int(np.asarray(connected_pieces(member, edges)).max()) == 0
 
 
 def test_soft_ratio_and_gate_are_checked_parameters(figure, monkeypatch):

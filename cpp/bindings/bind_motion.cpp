@@ -6,6 +6,7 @@
 
 #include "bindings.hpp"
 #include "rigidseg/motion.hpp"
+#include "rigidseg/window_merge.hpp"
 
 namespace py = pybind11;
 using namespace rigidseg;
@@ -146,5 +147,41 @@ void bind_motion(py::module_& m) {
            py::call_guard<py::gil_scoped_release>(),
            "(2,) each side's squared residual under the union's rigid fits, summed over the frames.")
       .def_property_readonly("num_frames", &MergingClusterMoments::num_frames);
+  m.def(
+      "merge_static",
+      [](const Eigen::Ref<const RowMatrixX3d>& reference, const Eigen::Ref<const RowMatrixX3d>& targets,
+         const Eigen::Ref<const VectorXi>& labels, Index num_clusters, const Eigen::Ref<const RowMatrixX2i>& adjacency,
+         double ratio, double floor, double worst_frame_sq, bool bridges, double bridge_ratio, double soft_ratio,
+         double mean_edge, double soft_level, double soft_combined, double soft_extra_sq, double soft_combined_gate,
+         double gate) {
+        StaticMergeOptions o;
+        o.ratio = ratio;
+        o.floor = floor;
+        o.worst_frame_sq = worst_frame_sq;
+        o.bridges = bridges;
+        o.bridge_ratio = bridge_ratio;
+        o.soft_ratio = soft_ratio;
+        o.mean_edge = mean_edge;
+        o.soft_level = soft_level;
+        o.soft_combined = soft_combined;
+        o.soft_extra_sq = soft_extra_sq;
+        o.soft_combined_gate = soft_combined_gate;
+        o.gate = gate;
+        StaticMerges result;
+        {
+          py::gil_scoped_release release;
+          result = merge_static(reference, targets, labels, num_clusters, adjacency, o);
+        }
+        RowMatrixX2i merges(static_cast<Index>(result.merges.size()), 2);
+        for (size_t i = 0; i < result.merges.size(); ++i)
+          merges.row(static_cast<Index>(i)) << result.merges[i].first, result.merges[i].second;
+        return py::make_tuple(result.root, merges);
+      },
+      py::arg("reference"), py::arg("targets"), py::arg("labels"), py::arg("num_clusters"), py::arg("adjacency"),
+      py::arg("ratio"), py::arg("floor"), py::arg("worst_frame_sq"), py::arg("bridges"), py::arg("bridge_ratio"),
+      py::arg("soft_ratio"), py::arg("mean_edge"), py::arg("soft_level"), py::arg("soft_combined"),
+      py::arg("soft_extra_sq"), py::arg("soft_combined_gate"), py::arg("gate"),
+      "Merges of adjacent clusters that do not move against each other over one window: (root (K,), merges "
+      "(M, 2) kept and gone clusters in order).");
 }
 }  // namespace rigidseg::bindings
