@@ -120,12 +120,17 @@ def merge_static(reference: np.ndarray, targets: np.ndarray, labels: np.ndarray,
         adjacency = cluster_adjacency(dense, edges, None, len(ids))[0]
     n = reference.shape[0]
     frames = max(1, targets.shape[0] // max(1, n))
-    root, merged = _core.merge_static(
-        reference, np.ascontiguousarray(targets[:frames * n]), dense, len(ids), adjacency,
-        ratio=ratio, floor=(tolerance * mean_edge) ** 2, worst_frame_sq=WORST_FRAME_FACTOR ** 2, bridges=bridges,
-        bridge_ratio=BRIDGE_RATIO, soft_ratio=soft_ratio, mean_edge=mean_edge, soft_level=SOFT_LEVEL,
-        soft_combined=SOFT_COMBINED, soft_extra_sq=(SOFT_EXTRA * mean_edge) ** 2,
-        soft_combined_gate=SOFT_COMBINED_GATE, gate=gate)
+    root, merged = _core.merge_static(reference, np.ascontiguousarray(targets[:frames * n]), dense, len(ids),
+                                      adjacency, **_tests(ratio, tolerance, mean_edge, bridges, soft_ratio, gate))
     out = np.full(dense.shape, -1, dtype=np.int64)
     out[dense >= 0] = ids[np.asarray(root)[dense[dense >= 0]]]
     return out, [(int(ids[keep]), int(ids[gone])) for keep, gone in np.asarray(merged)]
+
+
+def _tests(ratio: float, tolerance: float, mean_edge: float, bridges: bool, soft_ratio: float,
+           gate: float) -> dict:
+    """merge_static's tests and this module's constants, as ``_core.merge_static`` takes them."""
+    return dict(ratio=ratio, floor=(tolerance * mean_edge) ** 2, worst_frame_sq=WORST_FRAME_FACTOR ** 2,
+                bridges=bridges, bridge_ratio=BRIDGE_RATIO, soft_ratio=soft_ratio, mean_edge=mean_edge,
+                soft_level=SOFT_LEVEL, soft_combined=SOFT_COMBINED, soft_extra_sq=(SOFT_EXTRA * mean_edge) ** 2,
+                soft_combined_gate=SOFT_COMBINED_GATE, gate=gate)
