@@ -41,19 +41,19 @@ def smooth_pair_states(raw: np.ndarray, switch_cost: float) -> np.ndarray:
     T = raw.size
     if T == 0 or switch_cost <= 0:
         return raw.copy()
-    cost = np.array([float(raw[0]), float(not raw[0])])  # state 0 (apart), state 1 (together)
-    back = np.zeros((T, 2), dtype=np.int8)
+    values = raw.tolist()
+    cost0, cost1 = float(values[0]), float(not values[0])  # state 0 (apart), state 1 (together)
+    back = [(0, 1)] * T  # the previous state of each state at t
     for t in range(1, T):
-        stay0, move0 = cost[0], cost[1] + switch_cost
-        stay1, move1 = cost[1], cost[0] + switch_cost
-        back[t, 0] = 0 if stay0 <= move0 else 1
-        back[t, 1] = 1 if stay1 <= move1 else 0
-        cost = np.array([min(stay0, move0) + float(raw[t]), min(stay1, move1) + float(not raw[t])])
+        stay0, move0 = cost0, cost1 + switch_cost
+        stay1, move1 = cost1, cost0 + switch_cost
+        back[t] = (0 if stay0 <= move0 else 1, 1 if stay1 <= move1 else 0)
+        cost0, cost1 = min(stay0, move0) + float(values[t]), min(stay1, move1) + float(not values[t])
     out = np.empty(T, dtype=bool)
-    state = 0 if cost[0] <= cost[1] else 1
+    state = 0 if cost0 <= cost1 else 1
     for t in range(T - 1, -1, -1):
         out[t] = bool(state)
-        state = back[t, state] if t > 0 else state
+        state = back[t][state] if t > 0 else state
     return out
 
 
