@@ -4,6 +4,7 @@ time-varying ``global-merge`` and the clusters' motions over the sequence."""
 from __future__ import annotations
 
 from collections import deque
+from concurrent.futures import ThreadPoolExecutor
 from typing import Dict, List, Optional, Tuple
 
 import numpy as np
@@ -61,15 +62,8 @@ def merge_per_window(state: ClusterState, read, N: int, edges: np.ndarray, param
     decide_ids, decide_dense = dense_labels(decide)
     global_ids = np.union1d(decide_ids, dense_labels(base)[0])
     adjacency = cluster_adjacency(decide_dense, edges, None, len(decide_ids))[0]  # every window starts from decide
-    owners: List[Dict[int, int]] = []
-    window: deque = deque()
-    nxt = 0
-    for k in range(N - 1):  # the last frame has no later frame in its window
-        while nxt < min(k + w, N):
-            window.append(np.array(read(nxt)))
-            nxt += 1
-        targets = np.concatenate(list(window)[1:], axis=0)
-        _, merges = merge_static(window[0], targets, decide, edges, params.window_merge_ratio,
+    def window_merges(reference: np.ndarray, targets: np.ndarray) -> Dict[int, int]:
+        _, merges = merge_static(reference, targets, decide, edges, params.window_merge_ratio,
                                  params.window_merge_tolerance, 1.0,
                                  bridges=params.window_merge_bridges,
                                  soft_ratio=soft_ratio, gate=params.window_merge_gate, adjacency=adjacency)
@@ -78,8 +72,24 @@ def merge_per_window(state: ClusterState, read, N: int, edges: np.ndarray, param
             for c, o in owner.items():
                 if o == gone:
                     owner[c] = keep
-        owners.append(owner)
-        window.popleft()
+        return owner
+
+    # Windows are independent: two merge at once (their C++ part releases the GIL) while
+    # the next frames are read; a few windows in flight bound the memory.
+    owners: List[Dict[int, int]] = []
+    pending: deque = deque()
+    window: deque = deque()
+    nxt = 0
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        for k in range(N - 1):  # the last frame has no later frame in its window
+            while nxt < min(k + w, N):
+                window.append(np.array(read(nxt)))
+                nxt += 1
+            pending.append(pool.submit(window_merges, window[0], np.concatenate(list(window)[1:], axis=0)))
+            if len(pending) > 3:
+                owners.append(pending.popleft().result())
+            window.popleft()
+        owners.extend(f.result() for f in pending)
     sizes = {int(c): float((base == c).sum()) for c in global_ids}
     owners = smooth_groupings(owners, sizes, params.switch_cost)
     labels_out = LabelStore()
