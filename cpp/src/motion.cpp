@@ -189,14 +189,19 @@ std::vector<PairMoments> cluster_moments(const Eigen::Ref<const RowMatrixX3d>& r
   const Eigen::Vector3d origin = reference.colwise().mean().transpose();
   // Serial on purpose: one pass is about a millisecond at 15k vertices, less than what
   // waking an OpenMP team costs on a busy 2-core machine (measured: 10x slower).
-  for (Index f = 0; f < m; ++f) {
-    for (Index v = 0; v < n; ++v) {
-      const Index c = labels[v];
-      if (c < 0) continue;
-      moments[c * m + f].add(reference.row(v).transpose() - origin,
-                             targets.row(f * n + v).transpose() - origin);
-    }
+  // Vertex by vertex, each cluster's frames in turn: every sum still runs over the
+  // vertices in order. The source sums are the same in every frame: once per cluster.
+  std::vector<PairMoments> source(static_cast<size_t>(num_clusters));
+  for (Index v = 0; v < n; ++v) {
+    const Index c = labels[v];
+    if (c < 0) continue;
+    const Eigen::Vector3d p = reference.row(v).transpose() - origin;
+    source[static_cast<size_t>(c)].add_source(p);
+    PairMoments* frames = &moments[static_cast<size_t>(c * m)];
+    for (Index f = 0; f < m; ++f) frames[f].add_target(p, targets.row(f * n + v).transpose() - origin);
   }
+  for (Index c = 0; c < num_clusters; ++c)
+    for (Index f = 0; f < m; ++f) moments[c * m + f].take_source(source[static_cast<size_t>(c)]);
   return moments;
 }
 
@@ -428,12 +433,15 @@ void MergingClusterMoments::check_slot(Index c) const {
   }
 }
 
-PairMoments MergingClusterMoments::sum_over(const std::vector<Index>& vertices, Index f) const {
-  PairMoments mom;
+void MergingClusterMoments::sum_into(const std::vector<Index>& vertices, PairMoments* frames) const {
+  PairMoments source;
+  for (Index f = 0; f < m_; ++f) frames[f] = PairMoments{};
   for (const Index v : vertices) {
-    mom.add(reference_.row(v).transpose() - origin_, targets_.row(f * n_ + v).transpose() - origin_);
+    const Eigen::Vector3d p = reference_.row(v).transpose() - origin_;
+    source.add_source(p);
+    for (Index f = 0; f < m_; ++f) frames[f].add_target(p, targets_.row(f * n_ + v).transpose() - origin_);
   }
-  return mom;
+  for (Index f = 0; f < m_; ++f) frames[f].take_source(source);
 }
 
 void MergingClusterMoments::merge(Index keep, Index gone) {
@@ -446,10 +454,8 @@ void MergingClusterMoments::merge(Index keep, Index gone) {
   std::merge(a.begin(), a.end(), b.begin(), b.end(), both.begin());
   a.swap(both);
   b.clear();
-  for (Index f = 0; f < m_; ++f) {
-    moments_[keep * m_ + f] = sum_over(a, f);  // in vertex order, as a fresh pass sums them
-    moments_[gone * m_ + f] = PairMoments{};
-  }
+  sum_into(a, &moments_[static_cast<size_t>(keep * m_)]);  // in vertex order, as a fresh pass sums them
+  for (Index f = 0; f < m_; ++f) moments_[gone * m_ + f] = PairMoments{};
 }
 
 RowMatrixXd MergingClusterMoments::pair_residuals(const Eigen::Ref<const RowMatrixX2i>& pairs) const {
@@ -482,8 +488,10 @@ Eigen::VectorXd MergingClusterMoments::group_residual(const std::vector<Index>& 
     all.swap(next);
   }
   Eigen::VectorXd out(m_);
+  std::vector<PairMoments> frames(static_cast<size_t>(m_));
+  sum_into(all, frames.data());
   for (Index f = 0; f < m_; ++f) {
-    const PairMoments mom = sum_over(all, f);
+    const PairMoments& mom = frames[static_cast<size_t>(f)];
     const double rms = union_rms(mom, mom);
     out[f] = rms * rms;
   }

@@ -2,6 +2,7 @@
 
 #include <Eigen/Geometry>
 
+#include <cmath>
 #include <vector>
 
 #include "rigidseg/graph.hpp"
@@ -155,6 +156,33 @@ TEST_CASE("per-frame pair residuals are each frame's union fit, own residuals va
   labels[0] = 0;
   pairs(2, 1) = 2;
   CHECK_THROWS_AS(cluster_pair_residuals(s.points, targets, labels, 2, pairs), std::invalid_argument);
+}
+
+TEST_CASE("cluster moments are the sums of PairMoments::add over each cluster's vertices in order, to the bit",
+          "[motion]") {
+  const Strip s = make_strip(25);
+  const Index n = s.points.rows(), m = 4, K = 3;
+  RowMatrixX3d targets(m * n, 3);
+  for (Index r = 0; r < m * n; ++r)
+    targets.row(r) = s.points.row(r % n) + Eigen::RowVector3d(0.1 * std::sin(r), 0.05 * r / n, 0.3 * std::cos(0.7 * r));
+  VectorXi labels(n);
+  for (Index v = 0; v < n; ++v) labels[v] = v % 7 == 3 ? -1 : (v * 5 / n) % K;
+  const std::vector<PairMoments> moments = cluster_moments(s.points, targets, labels, K);
+  const Eigen::Vector3d origin = s.points.colwise().mean().transpose();
+  for (Index c = 0; c < K; ++c)
+    for (Index f = 0; f < m; ++f) {
+      PairMoments naive;
+      for (Index v = 0; v < n; ++v)
+        if (labels[v] == c)
+          naive.add(s.points.row(v).transpose() - origin, targets.row(f * n + v).transpose() - origin);
+      const PairMoments& got = moments[static_cast<size_t>(c * m + f)];
+      CHECK(got.count == naive.count);
+      CHECK(got.sum_p == naive.sum_p);
+      CHECK(got.sum_q == naive.sum_q);
+      CHECK(got.sum_pq == naive.sum_pq);
+      CHECK(got.sum_pp == naive.sum_pp);
+      CHECK(got.sum_qq == naive.sum_qq);
+    }
 }
 
 TEST_CASE("merged cluster moments give the residuals of a fresh pass over the merged labels, to the bit",

@@ -203,7 +203,8 @@ class MergingClusterMoments {
 
  private:
   void check_slot(Index c) const;
-  PairMoments sum_over(const std::vector<Index>& vertices, Index frame) const;
+  /// The moments of @p vertices in every frame, summed in their order into frames[0 .. m).
+  void sum_into(const std::vector<Index>& vertices, PairMoments* frames) const;
 
   RowMatrixX3d reference_;
   RowMatrixX3d targets_;

@@ -27,12 +27,27 @@ struct PairMoments {
   Eigen::Matrix3d sum_pp = Eigen::Matrix3d::Zero();  ///< sum p p^T
   double sum_qq = 0.0;                                ///< sum |q|^2
   void add(const Eigen::Vector3d& p, const Eigen::Vector3d& q) {
+    add_source(p);
+    add_target(p, q);
+  }
+  /// The sums of add that read the source point only (count, sum_p, sum_pp): the same for
+  /// every target frame, so callers fitting one source to many frames sum them once.
+  void add_source(const Eigen::Vector3d& p) {
     count += 1.0;
     sum_p += p;
+    sum_pp.noalias() += p * p.transpose();
+  }
+  /// The sums of add that read the target point (sum_q, sum_pq, sum_qq).
+  void add_target(const Eigen::Vector3d& p, const Eigen::Vector3d& q) {
     sum_q += q;
     sum_pq.noalias() += p * q.transpose();
-    sum_pp.noalias() += p * p.transpose();
     sum_qq += q.squaredNorm();
+  }
+  /// This set's target sums with @p source's count, sum_p and sum_pp.
+  void take_source(const PairMoments& source) {
+    count = source.count;
+    sum_p = source.sum_p;
+    sum_pp = source.sum_pp;
   }
   /// The moments of the union of two pair sets.
   PairMoments& operator+=(const PairMoments& other) {
