@@ -124,10 +124,6 @@ void bind_motion(py::module_& m) {
         py::call_guard<py::gil_scoped_release>(),
         "One sweep of boundary reassignment: (M, 2) rows (vertex, cluster) of the vertices a neighbouring "
         "cluster's window motion explains clearly better than their own.");
-  m.def("vertex_cluster_costs", &vertex_cluster_costs, py::arg("reference"), py::arg("targets"), py::arg("labels"),
-        py::arg("num_clusters"), py::arg("vertices"), py::arg("clusters"), py::call_guard<py::gil_scoped_release>(),
-        "Per (vertex, cluster) pair, the squared error of the cluster's window motion at the vertex, summed over "
-        "the frames: (P,).");
   py::class_<MergingClusterMoments>(m, "MergingClusterMoments",
                                     "Rigid-fit moments of clusters that only merge: residuals as "
                                     "cluster_pair_residuals on the merged labels gives them.")

@@ -191,7 +191,7 @@ class WindowMerger {
     Pairs pairs;
     for (Index i = 0; i < k; ++i)
       for (Index j = i + 1; j < k; ++j)
-        if (touch_[static_cast<size_t>(slots_[i] * K_ + slots_[j])]) pairs.emplace_back(i, j);
+        if (touches(i, j)) pairs.emplace_back(i, j);
     if (k < 2 || pairs.empty()) return {};
     own_costs();
     const PairCosts c = pair_costs(pairs);
@@ -256,11 +256,9 @@ class WindowMerger {
   std::vector<Index> bridge(const Pairs& pairs) {
     const Index k = static_cast<Index>(slots_.size());
     std::vector<std::vector<Index>> around(static_cast<size_t>(k));
-    std::vector<char> adjacent(static_cast<size_t>(k * k), 0);
     for (const auto& [a, b] : pairs) {
       around[static_cast<size_t>(a)].push_back(b);
       around[static_cast<size_t>(b)].push_back(a);
-      adjacent[static_cast<size_t>(a * k + b)] = 1;
     }
     std::map<std::pair<Index, Index>, Index> via;  // (a, c) -> the lowest common neighbour b
     for (Index b = 0; b < k; ++b) {
@@ -268,7 +266,7 @@ class WindowMerger {
       std::sort(nb.begin(), nb.end());
       for (size_t i = 0; i < nb.size(); ++i)
         for (size_t j = i + 1; j < nb.size(); ++j)
-          if (!adjacent[static_cast<size_t>(nb[i] * k + nb[j])]) via.emplace(std::make_pair(nb[i], nb[j]), b);
+          if (!touches(nb[i], nb[j])) via.emplace(std::make_pair(nb[i], nb[j]), b);
     }
     Pairs bridged;
     std::vector<Index> middle;
@@ -331,6 +329,7 @@ class WindowMerger {
   }
 
   double sz(Index dense) const { return size_[static_cast<size_t>(slots_[dense])]; }
+  bool touches(Index a, Index b) const { return touch_[static_cast<size_t>(slots_[a] * K_ + slots_[b])] != 0; }
 
   MergingClusterMoments moments_;
   Index K_, m_;

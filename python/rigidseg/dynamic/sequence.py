@@ -47,10 +47,9 @@ __all__ = ["absorb_small", "split_by_gain", "merge_by_fit", "union_fit_factor", 
 ISLAND_FRACTION = 0.1
 
 
-def _own_costs(frames: np.ndarray, dense: np.ndarray, k: int,
-               costs: Optional[VertexCosts] = None) -> Tuple[np.ndarray, np.ndarray]:
+def _own_costs(frames: np.ndarray, dense: np.ndarray, k: int, costs: VertexCosts) -> Tuple[np.ndarray, np.ndarray]:
     r, t = cluster_motions(frames, dense)
-    cost = (VertexCosts(frames) if costs is None else costs)(r, t)
+    cost = costs(r, t)
     own = np.bincount(dense, weights=cost[np.arange(dense.size), dense], minlength=k)
     return cost, own
 
@@ -205,6 +204,7 @@ def merge_by_fit(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, gain
     # round-off, per vertex over the frames, is the floor under which costs mean nothing
     floor = 1e-12 * float(np.max(np.sum(frames * frames, axis=2))) * frames.shape[0]
     factors: Dict[Tuple[int, int], float] = {}  # by cluster ids: a merge only changes the kept one's pairs
+    costs = VertexCosts(frames)
     while True:
         ids, dense = dense_labels(labels)
         k = ids.size
@@ -217,7 +217,7 @@ def merge_by_fit(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, gain
             key = (int(ids[p]), int(ids[q]))
             if key not in factors:
                 if own is None:
-                    own = _own_costs(frames, dense, k)[1]
+                    own = _own_costs(frames, dense, k, costs)[1]
                 factors[key] = union_fit_factor(frames, dense, int(p), int(q), own[p], own[q], floor)
             factor = factors[key]
             if factor < gain and (best is None or factor < best[0]):
