@@ -151,6 +151,32 @@ def test_a_rigidly_moving_mesh_is_not_retried():
     assert not [e for e in seg.events if e["type"] == "retry"]
 
 
+def _with_islands(V, F, count, seed=0):
+    """``count`` tiny triangles apart from the mesh (a mesher's sliver islands), each near
+    one vertex and moving with its triangle."""
+    rng = np.random.default_rng(seed)
+    n = V.shape[1]
+    extra, tris = [], []
+    for i, v in enumerate(rng.choice(n, size=count, replace=False)):
+        corners = F[(F == v).any(axis=1)][0]
+        extra.append(0.98 * V[:, v, None, :] + 0.02 * V[:, corners, :])
+        tris.append(n + 3 * i + np.arange(3))
+    return np.concatenate([V] + extra, axis=1), np.concatenate([F, np.array(tris)])
+
+
+def test_sliver_islands_do_not_make_a_split_mesh_count_as_unsplit():
+    """A soft figure split into parts, with more sliver islands than parts: the islands
+    are absorbed (under the minimum cluster size), and the result must not be taken for
+    one that split nothing (no retry at the lower eigengap threshold, the same parts)."""
+    fig = articulated_figure(num_vertices=1200, num_frames=12, blend=0.3, seed=1)
+    V, F = fig.vertices, fig.faces
+    plain = rigidseg.segment(V, faces=F, mode="global")
+    Vi, Fi = _with_islands(V, F, 16)
+    seg = rigidseg.segment(Vi, faces=Fi, mode="global")
+    assert not [e for e in seg.events if e["type"] == "retry"]
+    assert np.unique(seg.labels[0][: V.shape[1]]).size == np.unique(plain.labels[0]).size > 1
+
+
 def test_recheck_frames_expires_a_confirmation(figure, monkeypatch):
     """A cluster left whole is tried again ``recheck_frames`` frames later even when its
     residual did not grow; without it, only when it grows."""

@@ -25,6 +25,7 @@ from ..spill import TempSpill
 from .clustering import merge, reassign_boundary, refine
 from .frame_state import ClusterState, FrameContext, dense_labels
 from .motions import frame_motion
+from .sequence import ISLAND_FRACTION
 from .stages import force_cluster_count, global_motions, merge_per_window, refine_over_sequence
 
 ProgressCallback = Callable[[int, int], None]
@@ -66,7 +67,7 @@ def segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[Progre
     sequence-wide labels after the whole-sequence stage, before the per-window merges.
 
     ``retry`` (dynamic meshes): a result of one cluster per connected component (nothing
-    split) that a window found moving non-rigidly (a spectral split was tried on it at a
+    split; components that are slivers, absorbed into parts, not counted) that a window found moving non-rigidly (a spectral split was tried on it at a
     residual over ``rigid_tolerance`` and left it whole: ``ClusterState.confirmed``) is
     segmented again at ``retry_eigengap_threshold``, and that result is kept if it has
     more clusters: a mesh whose windows never reach the eigengap threshold is split
@@ -77,7 +78,7 @@ def segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[Progre
         V0, F0 = next(frames)
     mesh = _first_frame(seq, V0, F0, params, timer)
     state = ClusterState.from_components(mesh.edges, mesh.n)
-    components = int(np.unique(state.labels[state.labels >= 0]).size)
+    components = _part_components(state.labels, mesh.mass, params.min_cluster_size)
     # time-varying by merging the global clusters per window: the frame loop runs as in
     # global mode, then each frame's labels are its window's merges (merge_per_window)
     merge_tv = params.mode == "time-varying" and params.time_varying_method == "global-merge"
@@ -275,6 +276,16 @@ def _apply_surface_refine(state: ClusterState, surface_refine: Callable[[np.ndar
         state.events.append({"frame": N - 1, "key": "", "type": "refine", "moved": moved,
                              "reason": "surface"})
     state.labels = refined
+
+
+def _part_components(labels: np.ndarray, mass: np.ndarray, min_cluster_size: float) -> int:
+    """Connected components of the mesh that are not slivers (at least 1): a component
+    under ``ISLAND_FRACTION`` of the minimum cluster size is absorbed into a part
+    (:func:`rigidseg.dynamic.sequence.absorb_small`), so a result that splits the mesh and
+    absorbs such islands must not count as one that split nothing."""
+    on = labels >= 0
+    size = np.bincount(labels[on], weights=mass[on])
+    return max(1, int((size >= ISLAND_FRACTION * min_cluster_size * float(mass.sum())).sum()))
 
 
 def _retried(seq: MeshSequence, params: Params, result: Segmentation, state: ClusterState,
