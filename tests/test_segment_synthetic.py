@@ -153,28 +153,41 @@ def test_a_rigidly_moving_mesh_is_not_retried():
 
 def _with_islands(V, F, count, seed=0):
     """``count`` tiny triangles apart from the mesh (a mesher's sliver islands), each near
-    one vertex and moving with its triangle."""
+    one vertex and moving with its triangle; also returns those vertices."""
     rng = np.random.default_rng(seed)
     n = V.shape[1]
+    sources = rng.choice(n, size=count, replace=False)
     extra, tris = [], []
-    for i, v in enumerate(rng.choice(n, size=count, replace=False)):
+    for i, v in enumerate(sources):
         corners = F[(F == v).any(axis=1)][0]
         extra.append(0.98 * V[:, v, None, :] + 0.02 * V[:, corners, :])
         tris.append(n + 3 * i + np.arange(3))
-    return np.concatenate([V] + extra, axis=1), np.concatenate([F, np.array(tris)])
+    return np.concatenate([V] + extra, axis=1), np.concatenate([F, np.array(tris)]), sources
 
 
-def test_sliver_islands_do_not_make_a_split_mesh_count_as_unsplit():
-    """A soft figure split into parts, with more sliver islands than parts: the islands
-    are absorbed (under the minimum cluster size), and the result must not be taken for
-    one that split nothing (no retry at the lower eigengap threshold, the same parts)."""
+def _same_partition(a, b):
+    pairs = np.unique(np.stack([a, b]), axis=1)
+    return pairs.shape[1] == np.unique(a).size == np.unique(b).size
+
+
+@pytest.mark.parametrize("mode", ["global", "time-varying"])
+def test_sliver_islands_change_nothing_and_join_their_part(mode):
+    """A soft figure with more sliver islands than parts: the islands are under the
+    minimum cluster size and apart from the mesh, so the figure's parts are the same
+    as without them (no retry at the lower eigengap threshold, no fit disturbed), and
+    each island joins the part of the vertex it lies at."""
     fig = articulated_figure(num_vertices=1200, num_frames=12, blend=0.3, seed=1)
     V, F = fig.vertices, fig.faces
-    plain = rigidseg.segment(V, faces=F, mode="global")
-    Vi, Fi = _with_islands(V, F, 16)
-    seg = rigidseg.segment(Vi, faces=Fi, mode="global")
+    n = V.shape[1]
+    plain = rigidseg.segment(V, faces=F, mode=mode)
+    Vi, Fi, sources = _with_islands(V, F, 16)
+    seg = rigidseg.segment(Vi, faces=Fi, mode=mode)
     assert not [e for e in seg.events if e["type"] == "retry"]
-    assert np.unique(seg.labels[0][: V.shape[1]]).size == np.unique(plain.labels[0]).size > 1
+    assert np.unique(plain.labels[0]).size > 1
+    for with_islands, without in zip(seg.labels, plain.labels):
+        assert _same_partition(with_islands[:n], without)
+    islands = seg.labels[0][n:].reshape(-1, 3)
+    assert (islands == seg.labels[0][sources][:, None]).mean() >= 0.9
 
 
 def test_recheck_frames_expires_a_confirmation(figure, monkeypatch):

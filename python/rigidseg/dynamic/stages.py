@@ -12,10 +12,10 @@ import numpy as np
 from .. import _core
 from ..params import Params
 from ..segmentation import FrameMotion, LabelStore
-from .boundary import refine_labels
+from .boundary import cluster_motions, motion_costs, refine_labels
 from .clustering import ClusterState, FrameContext, apply_split, cluster_adjacency, dense_labels, spectral_split
 from .motions import frame_motion, vertex_frames
-from .sequence import absorb_small, merge_by_fit, split_by_gain
+from .sequence import ISLAND_FRACTION, absorb_small, merge_by_fit, split_by_gain
 from .skin_assignment import skinning_labels
 from .temporal import smooth_groupings
 from .window_merge import merge_static
@@ -132,13 +132,16 @@ def refine_over_sequence(state: ClusterState, read, N: int, faces: np.ndarray, e
     count = min(N, params.sequence_refine_frames)
     picks = np.unique(np.round(np.linspace(0, N - 1, count)).astype(int))
     frames = np.stack([np.array(read(int(i))) for i in picks])
-    valid = state.labels >= 0
-    # the stage works on the labelled vertices (those on a face) only
+    # the stage works on the labelled vertices (those on a face) apart from sliver
+    # islands: no fit or assignment sees those, and each joins a part at the end
+    islands = sliver_islands(state.labels, edges, mass, min_mass)
+    valid = (state.labels >= 0) & ~islands
     sub = vertex_frames(frames, valid)
     remap = np.full(valid.size, -1, dtype=np.int64)
     remap[valid] = np.arange(int(valid.sum()))
     inner = edges[valid[edges[:, 0]] & valid[edges[:, 1]]]
     sub_edges = remap[inner]
+    faces = remap[faces[valid[faces].all(axis=1)]]
     labels = state.labels[valid].copy()
     sub_mass = mass[valid]
 
@@ -176,6 +179,7 @@ def refine_over_sequence(state: ClusterState, read, N: int, faces: np.ndarray, e
     if params.sequence_assign == "skinning":
         rigid_labels = state.labels.copy()
         rigid_labels[valid] = labels
+        place_islands(frames, rigid_labels, valid, islands, edges)
 
         ids, dense = dense_labels(labels)
         assigned = ids[skinning_labels(sub, dense, sub_edges)]
@@ -185,7 +189,37 @@ def refine_over_sequence(state: ClusterState, read, N: int, faces: np.ndarray, e
         labels = absorb_small(sub, assigned, sub_edges, min_mass, log, sub_mass)
     state.labels = state.labels.copy()
     state.labels[valid] = labels
+    place_islands(frames, state.labels, valid, islands, edges, log)
     return rigid_labels
+
+
+def sliver_islands(labels: np.ndarray, edges: np.ndarray, mass: np.ndarray, min_mass: float) -> np.ndarray:
+    """``(n,)`` bool: the labelled vertices on mesh components under ``ISLAND_FRACTION``
+    of the minimum cluster mass (a mesher's stray triangles, not parts)."""
+    on = labels >= 0
+    pieces = np.asarray(_core.connected_pieces(np.where(on, 0, -1).astype(np.int64), edges), dtype=np.int64)
+    size = np.bincount(pieces[on], weights=mass[on])
+    return on & (size[np.maximum(pieces, 0)] < ISLAND_FRACTION * min_mass)
+
+
+def place_islands(frames: np.ndarray, labels: np.ndarray, valid: np.ndarray, islands: np.ndarray,
+                  edges: np.ndarray, log=None) -> None:
+    """Give each sliver island of ``islands`` (in place, in ``labels``) the cluster of the
+    ``valid`` vertices whose rigid motion over ``frames`` explains it best."""
+    if not islands.any() or not valid.any():
+        return
+    ids, dense = dense_labels(labels[valid])
+    r, t = cluster_motions(vertex_frames(frames, valid), dense)
+    members = np.flatnonzero(islands)
+    pieces = np.asarray(_core.connected_pieces(np.where(islands, 0, -1).astype(np.int64), edges),
+                        dtype=np.int64)[members]
+    cost = motion_costs(vertex_frames(frames, members), r, t)  # (island vertices, clusters)
+    for p in np.unique(pieces):
+        on = pieces == p
+        best = int(ids[int(np.argmin(cost[on].sum(axis=0)))])
+        if log:
+            log({"type": "merge", "cluster": best, "with": int(labels[members[on][0]]), "reason": "small"})
+        labels[members[on]] = best
 
 
 def force_cluster_count(state: ClusterState, edges: np.ndarray, V0: np.ndarray, mean_distance: np.ndarray,
