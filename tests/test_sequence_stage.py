@@ -47,6 +47,28 @@ def test_split_recovers_two_rigid_parts_merged(figure):
     assert fresh >= 100 and (out == fresh).sum() == min((figure.parts == pa).sum(), (figure.parts == pb).sum())
 
 
+def test_blended_boundary_rings_do_not_lower_the_gain_of_two_rigid_parts(figure):
+    # Two rigid parts in one cluster whose outer ring (the vertices next to other parts)
+    # moves halfway to the neighbours, as a re-triangulation's seam vertices do: the
+    # cut between the two parts is still a cut between rigid motions (gain of round-off),
+    # not one compressed by the ring's blend cost, which is the same on both sides.
+    edges = mesh_edges(figure.faces)
+    parts = figure.parts
+    a, b = parts[edges[:, 0]], parts[edges[:, 1]]
+    for pa, pb in sorted({tuple(sorted((int(x), int(y)))) for x, y in zip(a[a != b], b[a != b])})[:4]:
+        cluster = (parts == pa) | (parts == pb)
+        frames = figure.vertices.copy()
+        for i, j in edges[cluster[edges[:, 0]] != cluster[edges[:, 1]]]:
+            inside, other = (i, j) if cluster[i] else (j, i)
+            frames[:, inside] = 0.5 * (figure.vertices[:, inside] + figure.vertices[:, other])
+        events = []
+        out = sq.split_by_gain(frames, np.where(parts == pb, pa, parts), edges, _min_size(figure), 5.0, _ids(),
+                               events.append)
+        assert frame_assignment_error(out, parts) == 0.0
+        gains = [e["gain"] for e in events if e["cluster"] == pa]
+        assert len(gains) == 1 and gains[0] >= 1e9, (pa, pb, gains)
+
+
 def test_split_leaves_true_parts_alone(figure):
     edges, _ = _adjacent_parts(figure)
     soft = articulated_figure(num_vertices=2500, num_frames=16, seed=5, blend=0.05)

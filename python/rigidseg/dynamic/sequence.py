@@ -22,6 +22,9 @@ trajectory and its cluster's best rigid motion from frame 0.
    rigid halves, and the ratio is large: over 10^9 on rigid skinning and 14-15 on smooth
    skin. Cutting a part that is merely soft leaves two soft halves, and the ratio stays
    near 1.5-2.7 on every shared character. The default gain of 5 sits between the two.
+   Both costs leave out the cluster's outer ring (:func:`interior_gain`): its vertices
+   move partly with the neighbours on any mesh with seams between parts, and would add
+   the same cost to both sides.
 3. **Merge** (off by default, ``sequence_merge_gain``): adjacent clusters join while one
    rigid motion explains each of them within ``gain`` times its own cost, the split's
    mirror for the soft parts that the frame loop cut without a joint.
@@ -39,8 +42,8 @@ from .data_cost import VertexCosts
 from .clustering import cluster_adjacency, dense_labels
 from .motions import vertex_frames
 
-__all__ = ["absorb_small", "split_by_gain", "merge_by_fit", "union_fit_factor", "side_fit_factor",
-           "ISLAND_FRACTION"]
+__all__ = ["absorb_small", "split_by_gain", "interior_gain", "merge_by_fit", "union_fit_factor",
+           "side_fit_factor", "ISLAND_FRACTION"]
 
 #: absorb_small: a mesh component smaller than this share of the minimum cluster size is
 #: a sliver, not a part
@@ -132,6 +135,7 @@ def split_by_gain(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, min
     :func:`rigidseg.dynamic.boundary.split_two`, which keeps them connected).
     """
     labels = np.asarray(labels, dtype=np.int64).copy()
+    vertex_mass = np.ones(labels.size) if mass is None else np.asarray(mass, dtype=np.float64)
     rejected: Dict[int, int] = {}  # cluster id -> membership hash at which no cut passed
     costs = VertexCosts(frames)
     while True:
@@ -151,8 +155,7 @@ def split_by_gain(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, min
                 first[members[part]] = True
                 second = np.zeros(dense.size, dtype=bool)
                 second[members[~part]] = True
-                after = cluster_cost(frames, first, 0) + cluster_cost(frames, second, 0)
-                ratio = own[c] / after if after > 0 else np.inf
+                ratio = interior_gain(frames, first, second, edges, vertex_mass, min_size)
                 if ratio >= gain:
                     smaller = first if weight[part].sum() <= weight[~part].sum() else second
                     fresh = int(new_id())
@@ -165,6 +168,30 @@ def split_by_gain(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, min
             rejected[cid] = key
         if not accepted:
             return labels
+
+
+def interior_gain(frames: np.ndarray, first: np.ndarray, second: np.ndarray, edges: np.ndarray,
+                  mass: np.ndarray, min_size: float) -> float:
+    """The split test's ratio for a cut of a cluster into ``first`` and ``second``
+    (vertex masks): the union's rigid cost divided by the two pieces' summed cost, both
+    without the cluster's outer ring (its vertices with a neighbour in another cluster).
+
+    Why: a vertex whose triangles span two parts moves as a blend of their motions on
+    any mesh (a re-triangulation's seam vertices, a capture's), and the ring of them
+    along the cluster's other boundaries adds the same cost to both sides of the ratio,
+    pulling two rigid parts' 1e9 down to the 2-5 of a soft part. The cut's own ring
+    stays: it is what the test judges. When either piece's rest is under ``min_size``
+    (a strip along the boundary), both are tested whole."""
+    union = first | second
+    outside = ~union[edges[:, 0]] | ~union[edges[:, 1]]
+    ring = np.zeros(union.size, dtype=bool)
+    ring[edges[outside].ravel()] = True
+    inner = [first & ~ring, second & ~ring]
+    if min(mass[inner[0]].sum(), mass[inner[1]].sum()) < min_size:
+        inner = [first, second]
+    after = cluster_cost(frames, inner[0], 0) + cluster_cost(frames, inner[1], 0)
+    own = cluster_cost(frames, inner[0] | inner[1], 0)
+    return own / after if after > 0 else np.inf
 
 
 def merge_by_fit(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, gain: float,
