@@ -65,6 +65,7 @@ def datasets(data, only, unconstrained: bool):
             cands.append((f"{character} smooth", list(anim.vertices), anim.faces, np.asarray(gt.global_labels)))
         seq = load_sequence(str(data / "horse-gallop"), frames="0:48:2")
         cands.append(("horse-gallop", [seq.read(i)[0] for i in range(len(seq))], seq.read(0)[1], None))
+        cands.append(rigid_wolf_copy(data))
     if unconstrained:
         from rigidseg.datasets import remesh
 
@@ -76,6 +77,22 @@ def datasets(data, only, unconstrained: bool):
     for c in cands:
         if not only or any(o in c[0] for o in only):
             yield c
+
+
+def rigid_wolf_copy(data):
+    """The rigid wolf re-triangulated at twice its vertex count (``bench_triangulation``'s
+    x2#1 copy): a split of two rigid parts there sat on the split gain's threshold, where
+    a transform's round-off decides it."""
+    from rigidseg.datasets import remesh
+    from rigidseg.datasets.skinning import make_animation, read_character
+    from rigidseg.evaluation.truth import ground_truth
+
+    anim = make_animation(read_character(data / "skinned" / "wolf"), "poses-1", rigid=True)
+    gt = ground_truth(anim.vertices, anim.transforms, anim.faces, anim.smooth_weights, anim.bones, oracle=False)
+    V = np.asarray(anim.vertices)
+    copy = remesh.retriangulate(V[0], anim.faces, 2 * V.shape[1], seed=113, lloyd_steps=2, oversample=2)
+    return ("wolf rigid, x2 copy", [remesh.true_positions(copy, v) for v in V], copy.faces,
+            remesh.carry_labels(copy, np.asarray(gt.global_labels)))
 
 
 def partition(labels):
