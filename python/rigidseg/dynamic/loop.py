@@ -25,7 +25,7 @@ from ..spill import TempSpill
 from .clustering import merge, reassign_boundary, refine
 from .frame_state import ClusterState, FrameContext, dense_labels
 from .motions import frame_motion
-from .sequence import ISLAND_FRACTION
+from .sequence import sliver_islands
 from .stages import force_cluster_count, global_motions, merge_per_window, refine_over_sequence
 
 ProgressCallback = Callable[[int, int], None]
@@ -67,10 +67,11 @@ def segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[Progre
     sequence-wide labels after the whole-sequence stage, before the per-window merges.
 
     ``retry`` (dynamic meshes): a result of one cluster per connected component (nothing
-    split; components that are slivers, absorbed into parts, not counted) that a window found moving non-rigidly (a spectral split was tried on it at a
-    residual over ``rigid_tolerance`` and left it whole: ``ClusterState.confirmed``) is
-    segmented again at ``retry_eigengap_threshold``, and that result is kept if it has
-    more clusters: a mesh whose windows never reach the eigengap threshold is split
+    split; sliver islands, which are absorbed into parts, not counted) that a window
+    found moving non-rigidly (a spectral split was tried on it at a residual over
+    ``rigid_tolerance`` and left it whole: ``ClusterState.confirmed``) is segmented
+    again at ``retry_eigengap_threshold``, and that result is kept if it has more
+    clusters: a mesh whose windows never reach the eigengap threshold is split
     then; a rigid mesh is not retried."""
     timer = Timer()
     frames = seq.iter_frames(prefetch=params.window + 1)
@@ -78,7 +79,10 @@ def segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[Progre
         V0, F0 = next(frames)
     mesh = _first_frame(seq, V0, F0, params, timer)
     state = ClusterState.from_components(mesh.edges, mesh.n)
-    components = _part_components(state.labels, mesh.mass, params.min_cluster_size)
+    # a sliver island is absorbed into a part, so it is not a piece of mesh that a result
+    # which split nothing keeps as a cluster of its own
+    islands = sliver_islands(state.labels, mesh.edges, mesh.mass, params.min_cluster_size * float(mesh.mass.sum()))
+    components = max(1, int(np.unique(state.labels[(state.labels >= 0) & ~islands]).size))
     # time-varying by merging the global clusters per window: the frame loop runs as in
     # global mode, then each frame's labels are its window's merges (merge_per_window)
     merge_tv = params.mode == "time-varying" and params.time_varying_method == "global-merge"
@@ -276,16 +280,6 @@ def _apply_surface_refine(state: ClusterState, surface_refine: Callable[[np.ndar
         state.events.append({"frame": N - 1, "key": "", "type": "refine", "moved": moved,
                              "reason": "surface"})
     state.labels = refined
-
-
-def _part_components(labels: np.ndarray, mass: np.ndarray, min_cluster_size: float) -> int:
-    """Connected components of the mesh that are not slivers (at least 1): a component
-    under ``ISLAND_FRACTION`` of the minimum cluster size is absorbed into a part
-    (:func:`rigidseg.dynamic.sequence.absorb_small`), so a result that splits the mesh and
-    absorbs such islands must not count as one that split nothing."""
-    on = labels >= 0
-    size = np.bincount(labels[on], weights=mass[on])
-    return max(1, int((size >= ISLAND_FRACTION * min_cluster_size * float(mass.sum())).sum()))
 
 
 def _retried(seq: MeshSequence, params: Params, result: Segmentation, state: ClusterState,

@@ -37,13 +37,14 @@ from typing import Callable, Dict, Optional, Tuple
 
 import numpy as np
 
+from .. import _core
 from .boundary import cluster_cost, split_two, cluster_motions, motion_costs
 from .data_cost import VertexCosts
 from .clustering import cluster_adjacency, dense_labels
 from .motions import vertex_frames
 
-__all__ = ["absorb_small", "split_by_gain", "interior_gain", "merge_by_fit", "union_fit_factor",
-           "side_fit_factor", "ISLAND_FRACTION"]
+__all__ = ["absorb_small", "sliver_islands", "split_by_gain", "interior_gain", "merge_by_fit",
+           "union_fit_factor", "side_fit_factor", "ISLAND_FRACTION"]
 
 #: absorb_small: a mesh component smaller than this share of the minimum cluster size is
 #: a sliver, not a part
@@ -106,6 +107,15 @@ def absorb_small(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, min_
         labels[members] = ids[best]
         if log:
             log({"type": "merge", "cluster": int(ids[best]), "with": int(ids[c]), "reason": "small"})
+
+
+def sliver_islands(labels: np.ndarray, edges: np.ndarray, mass: np.ndarray, min_mass: float) -> np.ndarray:
+    """``(n,)`` bool: the labelled vertices on mesh components under ``ISLAND_FRACTION``
+    of the minimum cluster mass (a mesher's stray triangles, not parts)."""
+    on = labels >= 0
+    pieces = np.asarray(_core.connected_pieces(np.where(on, 0, -1).astype(np.int64), edges), dtype=np.int64)
+    size = np.bincount(pieces[on], weights=mass[on])
+    return on & (size[np.maximum(pieces, 0)] < ISLAND_FRACTION * min_mass)
 
 
 def split_by_gain(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, min_size: float,

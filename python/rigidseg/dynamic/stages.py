@@ -15,7 +15,7 @@ from ..segmentation import FrameMotion, LabelStore
 from .boundary import cluster_motions, motion_costs, refine_labels
 from .clustering import ClusterState, FrameContext, apply_split, cluster_adjacency, dense_labels, spectral_split
 from .motions import frame_motion, vertex_frames
-from .sequence import ISLAND_FRACTION, absorb_small, merge_by_fit, split_by_gain
+from .sequence import absorb_small, merge_by_fit, sliver_islands, split_by_gain
 from .skin_assignment import skinning_labels
 from .temporal import smooth_groupings
 from .window_merge import merge_static
@@ -191,15 +191,6 @@ def refine_over_sequence(state: ClusterState, read, N: int, faces: np.ndarray, e
     state.labels[valid] = labels
     place_islands(frames, state.labels, valid, islands, edges, log)
     return rigid_labels
-
-
-def sliver_islands(labels: np.ndarray, edges: np.ndarray, mass: np.ndarray, min_mass: float) -> np.ndarray:
-    """``(n,)`` bool: the labelled vertices on mesh components under ``ISLAND_FRACTION``
-    of the minimum cluster mass (a mesher's stray triangles, not parts)."""
-    on = labels >= 0
-    pieces = np.asarray(_core.connected_pieces(np.where(on, 0, -1).astype(np.int64), edges), dtype=np.int64)
-    size = np.bincount(pieces[on], weights=mass[on])
-    return on & (size[np.maximum(pieces, 0)] < ISLAND_FRACTION * min_mass)
 
 
 def place_islands(frames: np.ndarray, labels: np.ndarray, valid: np.ndarray, islands: np.ndarray,
