@@ -143,6 +143,27 @@ def test_swaps_fix_a_wrong_split():
     assert ev.frame_assignment_error(swapped, part) == 0
 
 
+def test_swaps_do_not_trade_a_part_for_a_sliver():
+    """A split-merge move that merges a part away and splits off a piece under
+    ``min_share`` has not kept the count (the sliver is absorbed afterwards): it is
+    refused, and without ``min_share`` it is made."""
+    rest, faces = grid_strip(61, 5, height=0.15)
+    part = np.digitize(rest[:, 0], [0.4, 0.55, 0.95])  # A, B moving nearly with A, C, D a 6.6% end of C
+    t = []
+    for a in np.linspace(0, 0.8, 10):
+        bend_c = _bend(a, 0.55)
+        t.append(np.stack([np.eye(4), _bend(0.02 * a, 0.4), bend_c, bend_c @ _bend(-2.0 * a, 0.95)]))
+    verts = sk.linear_blend_skinning(rest, np.eye(4)[part], np.stack(t))
+    start = np.minimum(part, 2)                      # C and D in one cluster
+    traded = bd.refine_labels(verts, faces, start, iterations=3, swaps=2)
+    assert np.unique(traded[part == 1]).tolist() == np.unique(traded[part == 0]).tolist()  # B merged into A
+    assert np.unique(traded[part == 3]).size == 1 and traded[part == 3][0] != traded[part == 2][0]
+    kept = bd.refine_labels(verts, faces, start, iterations=3, swaps=2, min_share=0.08)
+    b = np.bincount(kept[part == 1]).argmax()
+    assert (kept[part == 1] == b).all() and (kept[part == 0] != b).mean() > 0.95
+    assert (kept[part == 3] == np.bincount(kept[part == 2]).argmax()).all()  # D stays with C
+
+
 def test_merge_tolerance_merges_same_motion():
     verts, faces, part = _three_part_animation()
     rest = verts[0]

@@ -148,7 +148,7 @@ def refine_labels(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray, *
                   method: str = "graphcut", smoothness: float = SMOOTHNESS, iterations: int = 30,
                   band: int = 2, swaps: int = 0, merge_tolerance: float = 0.0,
                   reference: int = 0, edges: Optional[np.ndarray] = None,
-                  converged: float = 0.0) -> np.ndarray:
+                  converged: float = 0.0, min_share: float = 0.0) -> np.ndarray:
     """Reassign vertices near cluster boundaries to the cluster whose motion fits them.
 
     Parameters
@@ -173,20 +173,21 @@ def refine_labels(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray, *
         Rounds of motion fitting + reassignment (stops early when nothing changes).
     converged : float
         Also stop when a round moves at most this fraction of the vertices (0: only when
-        none moves). On noisy motion (unconstrained sequences) the last rounds move a
-        few boundary vertices back and forth.
+        none moves): on noisy motion the last rounds move a few vertices to and fro.
     band : int
         Rings around a cluster that one expansion may take (``"graphcut"``).
     swaps : int
         At most this many split-merge moves at a fixed cluster count: merge the adjacent
         pair whose union costs least, split the cluster that saves most (2-motion
         k-means), refine the boundaries again, and keep the move only when the total
-        data cost decreases. 0 disables them.
+        data cost decreases and as many clusters keep ``min_share``. 0 disables them.
+    min_share : float
+        Minimum cluster size, a share of the area: a move leaving fewer clusters of it
+        traded a part for a sliver (that the caller absorbs).
     merge_tolerance : float
-        After refining, adjacent clusters whose union moves rigidly (root mean squared
-        residual per vertex and frame at most this many edge lengths -- the root mean
-        square edge length of the reference frame) are merged, and the boundaries
-        refined again. 0 disables merging.
+        After refining, adjacent clusters whose union moves rigidly (rms residual per
+        vertex and frame at most this many edge lengths -- the rms edge length of the
+        reference frame) are merged, and the boundaries refined again. 0: no merging.
     reference : int
         Frame the motions start from.
     edges : numpy.ndarray, optional
@@ -199,7 +200,6 @@ def refine_labels(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray, *
 
     Examples
     --------
-    >>> import numpy as np
     >>> from rigidseg.dynamic.boundary import refine_labels
     >>> from rigidseg.datasets.synthetic import two_boxes              # doctest: +SKIP
     >>> V, F, parts = two_boxes()                              # doctest: +SKIP
@@ -220,7 +220,7 @@ def refine_labels(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray, *
     lab = rounds.refine(lab, iterations)
     if merge_tolerance > 0:
         lab, values = _merge_rigid_clusters(rounds, lab, values, merge_tolerance ** 2 * edge_len_sq, iterations)
-    lab = _swap_moves(rounds, lab, values.size, swaps, min(iterations, 10))
+    lab = _swap_moves(rounds, lab, values.size, swaps, min(iterations, 10), min_share)
     out = values[lab].astype(np.int64)
     out[~valid] = labels[~valid]
     return out
@@ -244,7 +244,8 @@ def _merge_rigid_clusters(rounds: _BoundaryRounds, lab: np.ndarray, values: np.n
     return lab, values
 
 
-def _swap_moves(rounds: _BoundaryRounds, lab: np.ndarray, k: int, swaps: int, iterations: int) -> np.ndarray:
+def _swap_moves(rounds: _BoundaryRounds, lab: np.ndarray, k: int, swaps: int, iterations: int,
+                min_share: float = 0.0) -> np.ndarray:
     """refine_labels' split-merge moves at ``k`` clusters: at most ``swaps``, each refined
     by ``iterations`` rounds and kept only when the total data cost drops."""
     for _ in range(swaps):
@@ -252,7 +253,7 @@ def _swap_moves(rounds: _BoundaryRounds, lab: np.ndarray, k: int, swaps: int, it
             break
         merges, splits, total = swap_candidates(rounds.v, lab, k, rounds.edges, rounds.reference,
                                                 costs=rounds.costs)
-        trial = _first_better_swap(rounds, lab, k, merges, splits, total, iterations)
+        trial = _first_better_swap(rounds, lab, k, merges, splits, total, iterations, min_share)
         if trial is None:
             break
         lab = trial
@@ -260,9 +261,13 @@ def _swap_moves(rounds: _BoundaryRounds, lab: np.ndarray, k: int, swaps: int, it
 
 
 def _first_better_swap(rounds: _BoundaryRounds, lab: np.ndarray, k: int, merges, splits, total: float,
-                       iterations: int) -> Optional[np.ndarray]:
+                       iterations: int, min_share: float = 0.0) -> Optional[np.ndarray]:
     """The first of the best 3 splits with the best 4 merges (of other clusters) whose
-    refined labels keep ``k`` clusters at a lower total cost, or None."""
+    refined labels keep ``k`` clusters, and as many of at least ``min_share`` of the area,
+    at a lower total cost, or None."""
+    mass = rounds.weighting[0] if rounds.weighting is not None else np.ones(lab.size)
+    smallest = min_share * float(mass.sum())
+    sized = int((np.bincount(lab, weights=mass, minlength=k) >= smallest).sum())
     for gain, c, part in splits[:3]:
         for loss, pa, pb in merges[:4]:
             if c in (pa, pb) or gain - loss <= 0:
@@ -271,7 +276,8 @@ def _first_better_swap(rounds: _BoundaryRounds, lab: np.ndarray, k: int, merges,
             trial[lab == pb] = pa
             trial[part] = pb
             trial = rounds.refine(trial, iterations)
-            if np.bincount(trial, minlength=k).min() > 0 and \
+            kept = int((np.bincount(trial, weights=mass, minlength=k) >= smallest).sum())
+            if np.bincount(trial, minlength=k).min() > 0 and kept >= sized and \
                     labelling_cost(rounds.v, trial, rounds.reference, rounds.costs) < total * (1 - 1e-4):
                 return trial
     return None

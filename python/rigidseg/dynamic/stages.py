@@ -157,7 +157,8 @@ def refine_over_sequence(state: ClusterState, read, N: int, faces: np.ndarray, e
             return labels
         refined = refine_labels(sub, faces, labels, method=params.sequence_refine, reference=0,
                                 edges=sub_edges, swaps=swaps if params.sequence_refine == "graphcut" else 0,
-                                converged=params.sequence_refine_converged)
+                                converged=params.sequence_refine_converged,
+                                min_share=min_mass / float(sub_mass.sum()))
         moved = int((refined != labels).sum())
         if moved:
             log({"type": "refine", "moved": moved})
