@@ -153,9 +153,9 @@ def test_one_cluster_left_is_retried_when_the_mesh_is_not_rigid(shared_data):
     assert fae < 0.25 * ev.frame_assignment_error(off.labels[0].astype(np.int64), gt.global_labels)
 
 
-@pytest.mark.xfail(strict=True, reason="6.2% with the area-weighted core: 9 of the 12 parts (two hands "
-                                       "join their arms)")
 def test_retried_cheburashka_meets_the_rigid_target(shared_data):
+    # 6.2% (9 clusters for 12 parts) while the whole-sequence split-merge moves could
+    # trade a small part for a sliver that absorption removes
     anim, gt = _skinned(shared_data, "cheburashka", "poses-3", rigid=True)
     seg = rigidseg.segment(anim.vertices, faces=anim.faces, mode="global")
     assert ev.frame_assignment_error(seg.labels[0].astype(np.int64), gt.global_labels) <= 0.02
