@@ -151,6 +151,34 @@ def test_a_rigidly_moving_mesh_is_not_retried():
     assert not [e for e in seg.events if e["type"] == "retry"]
 
 
+def test_retry_follows_the_frame_loop_not_the_whole_sequence_stage(monkeypatch):
+    """An eigengap threshold no window reaches: the frame loop splits nothing, and the
+    whole-sequence stage's splits (a partial answer: here with 2-motion k-means' cuts
+    alone) do not stop the retry."""
+    from rigidseg.dynamic import stages
+
+    monkeypatch.setattr(stages, "SpectralCuts", lambda *args, **kwargs: None)
+    fig = articulated_figure(num_vertices=1500, num_frames=12)
+    kw = dict(faces=fig.faces, mode="global", eigengap_threshold=1e6)
+    stage_only = rigidseg.segment(fig.vertices, retry_eigengap_threshold=0.0, **kw)
+    assert 1 < stage_only.num_clusters[0] < np.unique(fig.parts).size
+    assert not [e for e in stage_only.events if e["type"] == "split" and e.get("reason") != "sequence"]
+    seg = rigidseg.segment(fig.vertices, retry_eigengap_threshold=3.0, **kw)
+    assert seg.events[0]["type"] == "retry"
+    assert seg.num_clusters[0] == np.unique(fig.parts).size
+    assert frame_assignment_error(seg.labels[0].astype(np.int64), fig.parts) == 0.0
+
+
+def test_whole_sequence_stage_takes_one_cluster_apart():
+    """A smooth figure left whole by the frame loop (an eigengap threshold no window
+    reaches, no retry): the split test alone finds its ten parts."""
+    fig = articulated_figure(num_vertices=1500, num_frames=12, blend=0.05)
+    seg = rigidseg.segment(fig.vertices, faces=fig.faces, mode="global", eigengap_threshold=1e6,
+                           retry_eigengap_threshold=0.0)
+    assert seg.num_clusters[0] == np.unique(fig.parts).size
+    assert frame_assignment_error(seg.labels[0].astype(np.int64), fig.parts) <= 0.01
+
+
 def _with_islands(V, F, count, seed=0):
     """``count`` tiny triangles apart from the mesh (a mesher's sliver islands), each near
     one vertex and moving with its triangle; also returns those vertices."""

@@ -159,3 +159,87 @@ def test_merge_gain_is_validated_and_reaches_the_stage(figure):
         seg = rigidseg.segment(figure.vertices, faces=figure.faces, mode="global", sequence_merge_gain=3.0,
                                recheck_frames=4, sequence_split_gain=split_gain)
         assert frame_assignment_error(np.asarray(seg.labels[0]), figure.parts) == 0.0
+
+
+def test_gain_at_the_smaller_piece_scale_sees_a_joint_among_several_parts():
+    # The whole soft figure as one cluster: cutting off one end part leaves the other
+    # joints' soft cost in the larger piece, on both sides of the whole ratio (under 5),
+    # but next to the cut the larger piece is one part and the joint shows.
+    soft = articulated_figure(num_vertices=2500, num_frames=16, seed=5, blend=0.05)
+    edges = mesh_edges(soft.faces)
+    parts = soft.parts
+    from rigidseg.dynamic.data_cost import cluster_cost
+
+    a, b = parts[edges[:, 0]], parts[edges[:, 1]]
+    pairs = np.unique(np.sort(np.stack([a[a != b], b[a != b]], axis=1), axis=1), axis=0)
+    ends = np.flatnonzero(np.bincount(pairs.ravel(), minlength=parts.max() + 1) == 1)
+    assert ends.size >= 4
+    mass = np.ones(parts.size)
+    for p in ends:
+        first, second = parts == p, parts != p
+        whole = cluster_cost(soft.vertices, first | second, 0) / (
+            cluster_cost(soft.vertices, first, 0) + cluster_cost(soft.vertices, second, 0))
+        assert whole < 5.0, (p, whole)
+        assert sq.interior_gain(soft.vertices, first, second, edges, mass, _min_size(soft)) >= 5.0, p
+
+
+def test_near_cut_weighs_as_much_as_the_smaller_piece():
+    soft = articulated_figure(num_vertices=2500, num_frames=4, seed=5)
+    edges = mesh_edges(soft.faces)
+    small = soft.parts == 3
+    large = ~small
+    mass = np.random.default_rng(1).uniform(0.5, 1.5, small.size)
+    near = sq.near_cut(small, large, edges, mass)
+    assert not (near & small).any() and near.any()
+    # ring by ring: the last ring crosses the target, the rings before it do not reach it
+    assert mass[near].sum() >= mass[small].sum()
+    a, b = edges[:, 0], edges[:, 1]
+    touching = np.zeros_like(small)
+    touching[b[small[a]]] = True
+    touching[a[small[b]]] = True
+    assert (touching & large & ~near).sum() == 0      # the first ring is all in
+    everything = sq.near_cut(small, large & (soft.parts == 2), edges, np.ones(small.size))
+    np.testing.assert_array_equal(everything, large & (soft.parts == 2))  # runs out: all of it
+
+
+def test_spectral_cuts_fall_on_joints():
+    # A cluster of seven soft parts: the two-way cut of the inverse-strain graph leaves
+    # every part on one side, where 2-motion k-means' cut runs through one.
+    from rigidseg.dynamic.sequence_cuts import SpectralCuts
+    from rigidseg.dynamic.split_merge import split_two
+
+    soft = articulated_figure(num_vertices=2500, num_frames=16, seed=5, blend=0.05)
+    edges = mesh_edges(soft.faces)
+    parts = soft.parts
+    a, b = parts[edges[:, 0]], parts[edges[:, 1]]
+    torso = int(np.argmax(np.bincount(parts)))
+    limbs = sorted(set(b[(a == torso) & (b != torso)].tolist()))[:3]
+    group = [torso] + limbs + [int(q) for q in set(b[np.isin(a, limbs)].tolist()) - {torso, *limbs}]
+    members = np.flatnonzero(np.isin(parts, group))
+    cuts = SpectralCuts(soft.vertices, edges, np.ones(parts.size), _min_size(soft))
+    part = cuts(members)
+    shares = np.array([part[parts[members] == g].mean() for g in group])
+    assert ((shares <= 0.01) | (shares >= 0.99)).all(), shares
+    assert 0 < (shares >= 0.99).sum() < len(group)
+    kmeans = split_two(soft.vertices, members, edges, 0)
+    assert any(0.05 < kmeans[parts[members] == g].mean() < 0.95 for g in group)
+
+
+def test_edge_strain_is_zero_on_rigid_motion_and_invariant_to_similarity():
+    from scipy.spatial.transform import Rotation
+
+    from rigidseg.dynamic.sequence_cuts import edge_strain
+
+    soft = articulated_figure(num_vertices=1500, num_frames=8, seed=2, blend=0.05)
+    edges = mesh_edges(soft.faces)
+    strain = edge_strain(soft.vertices, edges)
+    inside = soft.parts[edges[:, 0]] == soft.parts[edges[:, 1]]
+    rigid = articulated_figure(num_vertices=1500, num_frames=8, seed=2)
+    rigid_edges = mesh_edges(rigid.faces)
+    rigid_strain = edge_strain(rigid.vertices, rigid_edges)
+    in_part = rigid.parts[rigid_edges[:, 0]] == rigid.parts[rigid_edges[:, 1]]
+    assert rigid_strain[in_part].max() < 1e-20 < rigid_strain[~in_part].min()   # only seams stretch
+    assert strain[~inside].mean() > 10 * np.median(strain[inside])       # joints stretch
+    moved = 1e3 * Rotation.from_rotvec([0.3, -1.1, 0.4]).apply(soft.vertices.reshape(-1, 3)).reshape(
+        soft.vertices.shape) + 1e6
+    np.testing.assert_allclose(edge_strain(moved, edges), strain, rtol=1e-6, atol=1e-12)

@@ -66,8 +66,9 @@ def segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[Progre
     """The dynamic pipeline. ``surface_refine`` (unconstrained ``track`` only) refines the
     sequence-wide labels after the whole-sequence stage, before the per-window merges.
 
-    ``retry`` (dynamic meshes): a result of one cluster per connected component (nothing
-    split; sliver islands, which are absorbed into parts, not counted) that a window
+    ``retry`` (dynamic meshes): a result of one cluster per connected component, or a
+    frame loop that left it so (nothing split by the eigengap; sliver islands, which are
+    absorbed into parts, not counted), that a window
     found moving non-rigidly (a spectral split was tried on it at a residual over
     ``rigid_tolerance`` and left it whole: ``ClusterState.confirmed``) is segmented
     again at ``retry_eigengap_threshold``, and that result is kept if it has more
@@ -92,6 +93,9 @@ def segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[Progre
     try:
         labels_out, motions_out, distance_sum = _frame_loop(seq, source, mesh, state, params, loop, is_global,
                                                             progress, timer)
+        # the retry asks whether the eigengap split anything, not the whole-sequence stage
+        loop_clusters = (max(1, int(np.unique(state.labels[(state.labels >= 0) & ~islands]).size))
+                         if is_global else None)
         global_ids = global_T = None
         if is_global:
             labels_out, motions_out, global_ids, global_T = _whole_sequence(
@@ -105,7 +109,7 @@ def segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[Progre
         source=seq.source, global_cluster_ids=global_ids, global_transforms=global_T,
         timings=timer.seconds, version=__version__,
     )
-    return _retried(seq, params, result, state, components) if retry else result
+    return _retried(seq, params, result, state, components, loop_clusters) if retry else result
 
 
 @dataclass
@@ -283,13 +287,16 @@ def _apply_surface_refine(state: ClusterState, surface_refine: Callable[[np.ndar
 
 
 def _retried(seq: MeshSequence, params: Params, result: Segmentation, state: ClusterState,
-             components: int) -> Segmentation:
+             components: int, loop_clusters: Optional[int]) -> Segmentation:
     """segment_dynamic's ``retry``: the result segmented again at the retry threshold when
-    nothing was split though a window moved non-rigidly, if that finds more clusters."""
+    nothing was split though a window moved non-rigidly, if that finds more clusters.
+    ``loop_clusters``: the frame loop's cluster count before the whole-sequence stage
+    (None without one), which may split what the eigengap left whole."""
     moved_non_rigidly = any(r > params.rigid_tolerance for r in state.confirmed.values())
     # nothing was split: one cluster per connected component at most (a stray island of
     # the mesh must not count as a part found)
-    unsplit = max(result.num_clusters) <= components
+    found = max(result.num_clusters) if loop_clusters is None else min(max(result.num_clusters), loop_clusters)
+    unsplit = found <= components
     if params.retry_eigengap_threshold > 0 and unsplit and moved_non_rigidly:
         again = segment_dynamic(seq, params.replace(eigengap_threshold=params.retry_eigengap_threshold), None)
         if max(again.num_clusters) > max(result.num_clusters):

@@ -24,7 +24,11 @@ trajectory and its cluster's best rigid motion from frame 0.
    near 1.5-2.7 on every shared character. The default gain of 5 sits between the two.
    Both costs leave out the cluster's outer ring (:func:`interior_gain`): its vertices
    move partly with the neighbours on any mesh with seams between parts, and would add
-   the same cost to both sides.
+   the same cost to both sides. The ratio is also taken at the smaller piece's scale
+   (against as much of the larger piece, next to the cut), so that the other parts of
+   a cluster that holds several do not hide a joint; and when k-means' cut does not
+   pass, the spectral cut of the cluster's graph of inverse edge strain is tried
+   (:class:`rigidseg.dynamic.sequence_cuts.SpectralCuts`).
 3. **Merge** (off by default, ``sequence_merge_gain``): adjacent clusters join while one
    rigid motion explains each of them within ``gain`` times its own cost, the split's
    mirror for the soft parts that the frame loop cut without a joint.
@@ -43,7 +47,7 @@ from .data_cost import VertexCosts
 from .clustering import cluster_adjacency, dense_labels
 from .motions import vertex_frames
 
-__all__ = ["absorb_small", "sliver_islands", "split_by_gain", "interior_gain", "merge_by_fit",
+__all__ = ["absorb_small", "sliver_islands", "split_by_gain", "interior_gain", "near_cut", "merge_by_fit",
            "union_fit_factor", "side_fit_factor", "ISLAND_FRACTION"]
 
 #: absorb_small: a mesh component smaller than this share of the minimum cluster size is
@@ -120,7 +124,8 @@ def sliver_islands(labels: np.ndarray, edges: np.ndarray, mass: np.ndarray, min_
 
 def split_by_gain(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, min_size: float,
                   gain: float, new_id: Callable[[], int],
-                  log: Optional[Callable[[dict], None]] = None, mass: Optional[np.ndarray] = None) -> np.ndarray:
+                  log: Optional[Callable[[dict], None]] = None, mass: Optional[np.ndarray] = None,
+                  propose: Optional[Callable[[np.ndarray], Optional[np.ndarray]]] = None) -> np.ndarray:
     """Split clusters in two while a cut divides a cluster's rigid cost by ``gain``.
 
     Parameters
@@ -138,11 +143,16 @@ def split_by_gain(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, min
         Called with ``{"type": "split", "cluster": id, "into": [id, new], "gain": ratio}``.
     mass : numpy.ndarray ``(n,)``, optional
         Every vertex's mass; 1 each by default.
+    propose : callable, optional
+        A second cut of a cluster (its vertex indices -> a boolean mask over them, both
+        pieces connected, or None), tried when 2-motion k-means' cut does not pass:
+        :class:`rigidseg.dynamic.sequence_cuts.SpectralCuts` in the pipeline.
 
     Returns
     -------
     numpy.ndarray ``(n,)`` labels; every piece connected (pieces come from
-    :func:`rigidseg.dynamic.boundary.split_two`, which keeps them connected).
+    :func:`rigidseg.dynamic.boundary.split_two`, which keeps them connected, or from
+    ``propose``).
     """
     labels = np.asarray(labels, dtype=np.int64).copy()
     vertex_mass = np.ones(labels.size) if mass is None else np.asarray(mass, dtype=np.float64)
@@ -156,52 +166,102 @@ def split_by_gain(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, min
             cid = int(ids[c])
             members = np.nonzero(dense == c)[0]
             key = hash(members.tobytes())
-            weight = np.ones(members.size) if mass is None else mass[members]
-            if weight.sum() < 2 * min_size or own[c] <= 0 or rejected.get(cid) == key:
+            if vertex_mass[members].sum() < 2 * min_size or own[c] <= 0 or rejected.get(cid) == key:
                 continue
-            part = split_two(frames, members, edges, 0)
-            if part is not None and min(weight[part].sum(), weight[~part].sum()) >= min_size:
-                first = np.zeros(dense.size, dtype=bool)
-                first[members[part]] = True
-                second = np.zeros(dense.size, dtype=bool)
-                second[members[~part]] = True
-                ratio = interior_gain(frames, first, second, edges, vertex_mass, min_size)
-                if ratio >= gain:
-                    smaller = first if weight[part].sum() <= weight[~part].sum() else second
-                    fresh = int(new_id())
-                    labels[smaller] = fresh
-                    if log:
-                        log({"type": "split", "cluster": cid, "into": [cid, fresh],
-                             "gain": float(min(ratio, 1e12)), "reason": "sequence"})
-                    accepted = True
-                    break
+            passed = _passing_cut(frames, members, edges, vertex_mass, min_size, gain, propose)
+            if passed is not None:
+                first, second, ratio = passed
+                smaller = first if vertex_mass[first].sum() <= vertex_mass[second].sum() else second
+                fresh = int(new_id())
+                labels[smaller] = fresh
+                if log:
+                    log({"type": "split", "cluster": cid, "into": [cid, fresh],
+                         "gain": float(min(ratio, 1e12)), "reason": "sequence"})
+                accepted = True
+                break
             rejected[cid] = key
         if not accepted:
             return labels
+
+
+def _passing_cut(frames: np.ndarray, members: np.ndarray, edges: np.ndarray, mass: np.ndarray,
+                 min_size: float, gain: float, propose) -> Optional[Tuple[np.ndarray, np.ndarray, float]]:
+    """The first cut of cluster ``members`` (2-motion k-means', then ``propose``'s) with
+    both pieces of ``min_size`` whose :func:`interior_gain` reaches ``gain``: the two
+    pieces' vertex masks and the ratio; None when neither passes."""
+    for attempt in range(2 if propose is not None else 1):
+        part = split_two(frames, members, edges, 0) if attempt == 0 else propose(members)
+        if part is None or min(mass[members[part]].sum(), mass[members[~part]].sum()) < min_size:
+            continue
+        first = np.zeros(mass.size, dtype=bool)
+        first[members[part]] = True
+        second = np.zeros(mass.size, dtype=bool)
+        second[members[~part]] = True
+        ratio = interior_gain(frames, first, second, edges, mass, min_size)
+        if ratio >= gain:
+            return first, second, ratio
+    return None
 
 
 def interior_gain(frames: np.ndarray, first: np.ndarray, second: np.ndarray, edges: np.ndarray,
                   mass: np.ndarray, min_size: float) -> float:
     """The split test's ratio for a cut of a cluster into ``first`` and ``second``
     (vertex masks): the union's rigid cost divided by the two pieces' summed cost, both
-    without the cluster's outer ring (its vertices with a neighbour in another cluster).
+    without the cluster's outer ring (its vertices with a neighbour in another cluster);
+    and the same ratio at the smaller piece's scale, against as much of the larger
+    piece as the smaller one weighs, grown from the cut (:func:`near_cut`). The larger
+    of the two is returned.
 
-    Why: a vertex whose triangles span two parts moves as a blend of their motions on
-    any mesh (a re-triangulation's seam vertices, a capture's), and the ring of them
-    along the cluster's other boundaries adds the same cost to both sides of the ratio,
-    pulling two rigid parts' 1e9 down to the 2-5 of a soft part. The cut's own ring
-    stays: it is what the test judges. When either piece's rest is under ``min_size``
-    (a strip along the boundary), both are tested whole."""
+    Why without the ring: a vertex whose triangles span two parts moves as a blend of
+    their motions on any mesh (a re-triangulation's seam vertices, a capture's), and the
+    ring of them along the cluster's other boundaries adds the same cost to both sides
+    of the ratio, pulling two rigid parts' 1e9 down to the 2-5 of a soft part. The
+    cut's own ring stays: it is what the test judges. When either piece's rest is under
+    ``min_size`` (a strip along the boundary), both are tested whole, by the whole
+    ratio alone: a strip of blended seam vertices is as small as its neighbourhood,
+    where rigid vertices beside it would pass it.
+
+    Why at the smaller piece's scale: in a cluster of several parts, a cut between two
+    of them leaves the others' non-rigidity in the larger piece, and that cost, the
+    same on both sides of the whole ratio, pulls a joint's 15-25 under the gain (2-5
+    in the smooth wolf's coarse clusters on a finer mesh). Next to the cut, the larger
+    piece is one part, and the joint shows."""
     union = first | second
     outside = ~union[edges[:, 0]] | ~union[edges[:, 1]]
     ring = np.zeros(union.size, dtype=bool)
     ring[edges[outside].ravel()] = True
     inner = [first & ~ring, second & ~ring]
     if min(mass[inner[0]].sum(), mass[inner[1]].sum()) < min_size:
-        inner = [first, second]
-    after = cluster_cost(frames, inner[0], 0) + cluster_cost(frames, inner[1], 0)
-    own = cluster_cost(frames, inner[0] | inner[1], 0)
-    return own / after if after > 0 else np.inf
+        return _union_ratio(frames, first, second)  # a strip: no interior to judge apart
+    whole = _union_ratio(frames, inner[0], inner[1])
+    small, large = sorted(inner, key=lambda m: mass[m].sum())
+    near = near_cut(small, large, edges, mass)
+    if not near.any() or near.sum() == large.sum():
+        return whole
+    return max(whole, _union_ratio(frames, small, near))
+
+
+def _union_ratio(frames: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    after = cluster_cost(frames, a, 0) + cluster_cost(frames, b, 0)
+    return cluster_cost(frames, a | b, 0) / after if after > 0 else np.inf
+
+
+def near_cut(small: np.ndarray, large: np.ndarray, edges: np.ndarray, mass: np.ndarray) -> np.ndarray:
+    """The vertices of ``large`` (mask) nearest ``small`` (mask), ring by ring over
+    ``edges`` from the cut, until they weigh as much as ``small`` (or ``large`` runs out)."""
+    target = float(mass[small].sum())
+    near = np.zeros_like(large)
+    front = small.copy()
+    while mass[near].sum() < target:
+        step = np.zeros_like(large)
+        step[edges[front[edges[:, 0]], 1]] = True
+        step[edges[front[edges[:, 1]], 0]] = True
+        step &= large & ~near
+        if not step.any():
+            break
+        near |= step
+        front = step
+    return near
 
 
 def merge_by_fit(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, gain: float,

@@ -16,6 +16,7 @@ from .boundary import cluster_motions, motion_costs, refine_labels
 from .clustering import ClusterState, FrameContext, apply_split, cluster_adjacency, dense_labels, spectral_split
 from .motions import frame_motion, vertex_frames
 from .sequence import absorb_small, merge_by_fit, sliver_islands, split_by_gain
+from .sequence_cuts import SpectralCuts
 from .skin_assignment import skinning_labels
 from .temporal import smooth_groupings
 from .window_merge import merge_static
@@ -169,8 +170,9 @@ def refine_over_sequence(state: ClusterState, read, N: int, faces: np.ndarray, e
     labels = absorb_small(sub, refine(labels, swaps=10), sub_edges, min_mass, log, sub_mass)
     changed = labels
     if params.sequence_split_gain > 0:
+        cuts = SpectralCuts(sub, sub_edges, sub_mass, min_mass, params.seed)
         changed = split_by_gain(sub, changed, sub_edges, min_mass, params.sequence_split_gain,
-                                new_id, log, sub_mass)
+                                new_id, log, sub_mass, propose=cuts)
     merge_gain = params.sequence_merge_gain
     if merge_gain > 0:
         changed = merge_by_fit(sub, changed, sub_edges, merge_gain, log)
