@@ -501,7 +501,8 @@ def test_unconstrained_eigengap_threshold_governs_the_unconstrained_splits(figur
     s = figure_sequence
     p = rigidseg.Params(mode="global")
     assert p.unconstrained_eigengap_threshold == 2.0 and p.eigengap_threshold == 3.0
-    never = rigidseg.segment(s["seq"], params=p.replace(unconstrained_eigengap_threshold=1e9),
+    # the whole-sequence split test off: it takes a whole figure apart on its own
+    never = rigidseg.segment(s["seq"], params=p.replace(unconstrained_eigengap_threshold=1e9, sequence_split_gain=0.0),
                              displacements=s["disp"])
     assert max(never.num_clusters) == 1                       # no split passes an impossible gap
     assert never.params.unconstrained_eigengap_threshold == 1e9 and never.params.eigengap_threshold == 3.0
