@@ -233,16 +233,19 @@ def interior_gain(frames: np.ndarray, first: np.ndarray, second: np.ndarray, edg
     inner = [first & ~ring, second & ~ring]
     if min(mass[inner[0]].sum(), mass[inner[1]].sum()) < min_size:
         return _union_ratio(frames, first, second)  # a strip: no interior to judge apart
-    whole = _union_ratio(frames, inner[0], inner[1])
     small, large = sorted(inner, key=lambda m: mass[m].sum())
+    own_small = cluster_cost(frames, small, 0)  # shared by both ratios
+    whole = _union_ratio(frames, small, large, own_small)
     near = near_cut(small, large, edges, mass)
     if not near.any() or near.sum() == large.sum():
         return whole
-    return max(whole, _union_ratio(frames, small, near))
+    return max(whole, _union_ratio(frames, small, near, own_small))
 
 
-def _union_ratio(frames: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
-    after = cluster_cost(frames, a, 0) + cluster_cost(frames, b, 0)
+def _union_ratio(frames: np.ndarray, a: np.ndarray, b: np.ndarray, own_a: Optional[float] = None) -> float:
+    """The union's rigid cost over the two pieces' summed cost (``own_a``: ``a``'s, if known)."""
+    own_a = cluster_cost(frames, a, 0) if own_a is None else own_a
+    after = own_a + cluster_cost(frames, b, 0)
     return cluster_cost(frames, a | b, 0) / after if after > 0 else np.inf
 
 
