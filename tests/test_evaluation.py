@@ -158,7 +158,7 @@ def _reference_best_rigid_motions(p, q, labels, w):
     return r, cq - np.einsum("fkij,kj->fki", r, cp)
 
 
-def test_best_rigid_motions_equal_the_sparse_reference_to_the_bit():
+def test_best_rigid_motions_equal_the_sparse_reference():
     rng = np.random.default_rng(4)
     for trial in range(5):
         n, f, k = int(rng.integers(20, 400)), int(rng.integers(1, 9)), int(rng.integers(1, 7))
@@ -172,9 +172,9 @@ def test_best_rigid_motions_equal_the_sparse_reference_to_the_bit():
         if trial % 2:  # weighted (no caller uses it): scipy sums the weights in another order
             np.testing.assert_allclose(r, r0, rtol=0, atol=1e-10)
             np.testing.assert_allclose(t, t0, rtol=0, atol=1e-8)
-        else:
-            np.testing.assert_array_equal(r, r0)
-            np.testing.assert_array_equal(t, t0)
+        else:  # the same sums; the 3x3 SVDs are Eigen's, not LAPACK's
+            np.testing.assert_allclose(r, r0, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(t, t0, rtol=0, atol=1e-10)
 
 
 def test_evaluate_report():

@@ -47,6 +47,29 @@ def test_split_recovers_two_rigid_parts_merged(figure):
     assert fresh >= 100 and (out == fresh).sum() == min((figure.parts == pa).sum(), (figure.parts == pb).sum())
 
 
+def test_rigid_clusters_are_not_split_on_round_off(figure):
+    # Each part is rigid, its positions rounded to float32 as a file stores them: its
+    # cost and its pieces' costs are round-off, whose ratio is noise over any gain.
+    # Under the pipeline's rigid cost (rigid_tolerance mean edges) no cut passes, even
+    # at a gain just over 1; a joint between two parts still does.
+    edges = mesh_edges(figure.faces)
+    frames = figure.vertices.astype(np.float32).astype(np.float64)
+    v0 = frames[0]
+    mean_edge = np.linalg.norm(v0[edges[:, 0]] - v0[edges[:, 1]], axis=1).mean()
+    rigid_cost = (rigidseg.Params().rigid_tolerance * mean_edge) ** 2 * len(frames)
+    noisy = sq.split_by_gain(frames, figure.parts, edges, _min_size(figure), 1.01, _ids())
+    assert np.unique(noisy).size > np.unique(figure.parts).size  # round-off ratios pass
+    events = []
+    kept = sq.split_by_gain(frames, figure.parts, edges, _min_size(figure), 1.01, _ids(), events.append,
+                            rigid_cost=rigid_cost)
+    np.testing.assert_array_equal(kept, figure.parts)
+    assert events == []
+    _, (pa, pb) = _adjacent_parts(figure)
+    merged = np.where(figure.parts == pb, pa, figure.parts)
+    out = sq.split_by_gain(frames, merged, edges, _min_size(figure), 5.0, _ids(), rigid_cost=rigid_cost)
+    assert frame_assignment_error(out, figure.parts) == 0.0
+
+
 def test_blended_boundary_rings_do_not_lower_the_gain_of_two_rigid_parts(figure):
     # Two rigid parts in one cluster whose outer ring (the vertices next to other parts)
     # moves halfway to the neighbours, as a re-triangulation's seam vertices do: the

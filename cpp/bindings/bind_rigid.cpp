@@ -36,6 +36,20 @@ void bind_rigid(py::module_& m) {
       py::arg("source"), py::arg("targets"), py::arg("labels"), py::arg("num_clusters"), py::arg("weights"),
       "Per-cluster Kabsch moments -> (mass (K,), sum w p (K,3), sum w q (K,3F), cross (3K,3F)).");
   m.def(
+      "kabsch_motions",
+      [](const Eigen::VectorXd& mass, const RowMatrixX3d& source_sum, const RowMatrixXd& target_sum,
+         const RowMatrixXd& cross, Index num_frames) {
+        KabschMoments moments{mass, source_sum, target_sum, cross};
+        KabschMotions motions;
+        {
+          py::gil_scoped_release release;
+          motions = kabsch_motions(moments, num_frames);
+        }
+        return py::make_tuple(motions.rotations, motions.translations);
+      },
+      py::arg("mass"), py::arg("source_sum"), py::arg("target_sum"), py::arg("cross"), py::arg("num_frames"),
+      "Rigid motions from Kabsch moments -> (rotations (F*K, 9), translations (F*K, 3)).");
+  m.def(
       "blend_weights",
       [](const Eigen::Ref<const RowMatrixX3d>& rest, const Eigen::Ref<const RowMatrixX3d>& targets,
          const Eigen::Ref<const RowMatrixXd>& rotations, const Eigen::Ref<const RowMatrixX3d>& translations,

@@ -256,4 +256,32 @@ KabschMoments kabsch_moments(const Eigen::Ref<const RowMatrixX3d>& source, const
   return m;
 }
 
+KabschMotions kabsch_motions(const KabschMoments& m, Index F) {
+  const Index K = m.mass.size();
+  if (F < 1 || m.source_sum.rows() != K || m.target_sum.rows() != K || m.target_sum.cols() != 3 * F ||
+      m.cross.rows() != 3 * K || m.cross.cols() != 3 * F)
+    throw std::invalid_argument("kabsch_motions: moments must be mass (K), source_sum (K, 3), target_sum (K, 3F) "
+                                "and cross (3K, 3F) for F = " + std::to_string(F));
+  KabschMotions out;
+  out.rotations.resize(F * K, 9);
+  out.translations.resize(F * K, 3);
+  const Index M = F * K;
+  // a team only pays for itself on many fits (waking one costs more than a few hundred)
+#pragma omp parallel for schedule(static) if (M > 4096)
+  for (Index i = 0; i < M; ++i) {
+    const Index f = i / K, c = i % K;
+    const double mass = m.mass[c] > 0.0 ? m.mass[c] : 1.0;
+    const Eigen::Matrix3d H = m.cross.block<3, 3>(3 * c, 3 * f);
+    const Eigen::JacobiSVD<Eigen::Matrix3d> svd(H, Eigen::ComputeFullU | Eigen::ComputeFullV);
+    Eigen::Matrix3d V = svd.matrixV();
+    if ((V * svd.matrixU().transpose()).determinant() < 0.0) V.col(2) *= -1.0;
+    const Eigen::Matrix3d R = V * svd.matrixU().transpose();
+    const Eigen::Vector3d cp = m.source_sum.row(c).transpose() / mass;
+    const Eigen::Vector3d cq = m.target_sum.block<1, 3>(c, 3 * f).transpose() / mass;
+    Eigen::Map<Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(out.rotations.row(i).data()) = R;
+    out.translations.row(i) = (cq - R * cp).transpose();
+  }
+  return out;
+}
+
 }  // namespace rigidseg

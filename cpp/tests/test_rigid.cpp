@@ -163,6 +163,45 @@ TEST_CASE("kabsch_moments equal the sums they are defined by", "[rigid]") {
   CHECK_THROWS_AS(kabsch_moments(p, q, lab, K, w.head(3)), std::invalid_argument);
 }
 
+TEST_CASE("kabsch_motions recover each cluster's known motion in every frame", "[rigid]") {
+  const Index n = 60, F = 4, K = 3;
+  const RowMatrixX3d p = random_points(static_cast<int>(n), 11);
+  VectorXi lab(n);
+  for (Index i = 0; i < n; ++i) lab[i] = i % 2;  // cluster 2 stays empty
+  RowMatrixX3d q(F * n, 3);
+  std::vector<Eigen::Matrix4d> truth;
+  for (Index f = 0; f < F; ++f)
+    for (Index c = 0; c < 2; ++c) {
+      // turns of up to 4.6 rad about varied axes, one cluster 1e3 away
+      truth.push_back(make_transform(0.9 * static_cast<double>(f + 1) + c, Eigen::Vector3d(1.0, c, 2.0 - f),
+                                     Eigen::Vector3d(1e3 * static_cast<double>(c), -2.0, static_cast<double>(f))));
+      for (Index i = 0; i < n; ++i)
+        if (lab[i] == c) q.row(f * n + i) = apply(truth.back(), p.row(i));
+    }
+  const KabschMotions motions = kabsch_motions(kabsch_moments(p, q, lab, K, Eigen::VectorXd()), F);
+  REQUIRE(motions.rotations.rows() == F * K);
+  for (Index f = 0; f < F; ++f) {
+    for (Index c = 0; c < 2; ++c) {
+      const Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> R(motions.rotations.row(f * K + c).data());
+      const Eigen::Matrix4d& T = truth[static_cast<size_t>(f * 2 + c)];
+      CHECK((R - T.topLeftCorner<3, 3>()).norm() < 1e-9);
+      CHECK((motions.translations.row(f * K + c).transpose() - T.topRightCorner<3, 1>()).norm() < 1e-9);
+    }
+    const Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> R(motions.rotations.row(f * K + 2).data());
+    CHECK((R - Eigen::Matrix3d::Identity()).norm() == 0.0);
+    CHECK(motions.translations.row(f * K + 2).norm() == 0.0);
+  }
+  // a mirrored target: the best proper rotation, never a reflection
+  RowMatrixX3d mirrored = p;
+  mirrored.col(0) *= -1.0;
+  const KabschMotions m = kabsch_motions(kabsch_moments(p, mirrored, VectorXi::Zero(n), 1, Eigen::VectorXd()), 1);
+  const Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> R(m.rotations.row(0).data());
+  CHECK(R.determinant() == Approx(1.0));
+  CHECK((R.transpose() * R - Eigen::Matrix3d::Identity()).norm() < 1e-12);
+  KabschMoments bad = kabsch_moments(p, q, lab, K, Eigen::VectorXd());
+  CHECK_THROWS_AS(kabsch_motions(bad, F + 1), std::invalid_argument);
+}
+
 TEST_CASE("moments_cost is the summed squared residual under a given rigid transform", "[rigid]") {
   const RowMatrixX3d p = random_points(50, 11);
   const Eigen::Matrix4d T = make_transform(0.7, {1, 2, -1}, {0.5, -2.0, 1.0});

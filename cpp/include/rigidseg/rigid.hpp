@@ -92,9 +92,9 @@ RigidFit fit_rigid(const Eigen::Ref<const RowMatrixX3d>& source,
                    const Eigen::Ref<const RowMatrixX3d>& target);
 
 /// Per-cluster moments of a Kabsch fit from one source frame to many target frames, in
-/// one pass over the points and without transposing the frames (rigidseg's
-/// ``best_rigid_motions`` finishes the fit: centroids, then one 3x3 SVD per cluster and
-/// frame). Sums run over the points in index order.
+/// one pass over the points and without transposing the frames (kabsch_motions
+/// finishes the fit: centroids, then one 3x3 SVD per cluster and frame). Sums run over
+/// the points in index order.
 struct KabschMoments {
   Eigen::VectorXd mass;  ///< @c size = [K]: sum of the weights
   RowMatrixX3d source_sum;  ///< @c size = [K, 3]: sum of w p
@@ -115,6 +115,18 @@ struct KabschMoments {
 KabschMoments kabsch_moments(const Eigen::Ref<const RowMatrixX3d>& source, const Eigen::Ref<const RowMatrixX3d>& targets,
                              const Eigen::Ref<const VectorXi>& labels, Index num_clusters,
                              const Eigen::Ref<const Eigen::VectorXd>& weights);
+
+/// Every cluster's rigid motion in every frame from its Kabsch moments: with
+/// H = U S V^T the SVD of the centred cross moments, R = V diag(1, 1, det(V U^T)) U^T
+/// (no reflection) and t = c_q - R c_p. A cluster of zero mass gets R = I and t = 0.
+struct KabschMotions {
+  RowMatrixXd rotations;     ///< @c size = [F K, 9]: row f K + c, row-major R
+  RowMatrixX3d translations;  ///< @c size = [F K, 3]
+};
+
+/// Rigid motions from kabsch_moments (or blend_bone_moments) of @p num_frames frames.
+/// @throws std::invalid_argument if the moments' sizes disagree
+KabschMotions kabsch_motions(const KabschMoments& moments, Index num_frames);
 
 /// SE(3) logarithm: the twist (omega, u) with T = exp([omega]x, u), where omega is the
 /// rotation vector (|omega| in [0, pi]) and u = V(omega)^-1 t [Murray, Li, Sastry 94].

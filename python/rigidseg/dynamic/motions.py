@@ -65,18 +65,8 @@ def motions_from_moments(mass: np.ndarray, source_sum: np.ndarray, target_sum: n
                          n_frames: int) -> Tuple[np.ndarray, np.ndarray]:
     """Kabsch fits from additive moments (``_core.kabsch_moments`` and
     ``_core.blend_bone_moments`` give them): ``(F, K, 3, 3)`` rotations and ``(F, K, 3)``
-    translations."""
+    translations, one 3x3 SVD per cluster and frame in C++ (``_core.kabsch_motions``;
+    a cluster of zero mass keeps the identity)."""
     k = mass.shape[0]
-    mass_safe = np.where(mass > 0, mass, 1.0)
-    cp = source_sum / mass_safe[:, None]                             # (K, 3)
-    cq = target_sum.reshape(k, n_frames, 3).transpose(1, 0, 2) / mass_safe[None, :, None]
-    # H[f, c] = sum_i w_i (p_i - cp_c) q_fi^T (the centred source sums to 0)
-    h = cross.reshape(k, 3, n_frames, 3).transpose(2, 0, 1, 3)       # (F, K, 3, 3)
-    u, _, vt = np.linalg.svd(h)
-    d = np.sign(np.linalg.det(np.swapaxes(vt, -1, -2) @ np.swapaxes(u, -1, -2)))
-    d = np.where(d == 0, 1.0, d)
-    vt = vt.copy()
-    vt[..., 2, :] *= d[..., None]
-    r = np.swapaxes(vt, -1, -2) @ np.swapaxes(u, -1, -2)             # (F, K, 3, 3)
-    t = cq - np.einsum("fkij,kj->fki", r, cp)
-    return r, t
+    r, t = _core.kabsch_motions(np.asarray(mass, dtype=np.float64), source_sum, target_sum, cross, int(n_frames))
+    return r.reshape(n_frames, k, 3, 3), t.reshape(n_frames, k, 3)

@@ -125,7 +125,8 @@ def sliver_islands(labels: np.ndarray, edges: np.ndarray, mass: np.ndarray, min_
 def split_by_gain(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, min_size: float,
                   gain: float, new_id: Callable[[], int],
                   log: Optional[Callable[[dict], None]] = None, mass: Optional[np.ndarray] = None,
-                  propose: Optional[Callable[[np.ndarray], Optional[np.ndarray]]] = None) -> np.ndarray:
+                  propose: Optional[Callable[[np.ndarray], Optional[np.ndarray]]] = None,
+                  rigid_cost: float = 0.0) -> np.ndarray:
     """Split clusters in two while a cut divides a cluster's rigid cost by ``gain``.
 
     Parameters
@@ -147,6 +148,9 @@ def split_by_gain(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, min
         A second cut of a cluster (its vertex indices -> a boolean mask over them, both
         pieces connected, or None), tried when 2-motion k-means' cut does not pass:
         :class:`rigidseg.dynamic.sequence_cuts.SpectralCuts` in the pipeline.
+    rigid_cost : float
+        Rigid cost per vertex at or under which a union moves rigidly: no cut of it
+        gains (:func:`interior_gain`).
 
     Returns
     -------
@@ -168,7 +172,7 @@ def split_by_gain(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, min
             key = hash(members.tobytes())
             if vertex_mass[members].sum() < 2 * min_size or own[c] <= 0 or rejected.get(cid) == key:
                 continue
-            passed = _passing_cut(frames, members, edges, vertex_mass, min_size, gain, propose)
+            passed = _passing_cut(frames, members, edges, vertex_mass, min_size, gain, propose, rigid_cost)
             if passed is not None:
                 first, second, ratio = passed
                 smaller = first if vertex_mass[first].sum() <= vertex_mass[second].sum() else second
@@ -185,7 +189,8 @@ def split_by_gain(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, min
 
 
 def _passing_cut(frames: np.ndarray, members: np.ndarray, edges: np.ndarray, mass: np.ndarray,
-                 min_size: float, gain: float, propose) -> Optional[Tuple[np.ndarray, np.ndarray, float]]:
+                 min_size: float, gain: float, propose,
+                 rigid_cost: float = 0.0) -> Optional[Tuple[np.ndarray, np.ndarray, float]]:
     """The first cut of cluster ``members`` (2-motion k-means', then ``propose``'s) with
     both pieces of ``min_size`` whose :func:`interior_gain` reaches ``gain``: the two
     pieces' vertex masks and the ratio; None when neither passes."""
@@ -197,14 +202,14 @@ def _passing_cut(frames: np.ndarray, members: np.ndarray, edges: np.ndarray, mas
         first[members[part]] = True
         second = np.zeros(mass.size, dtype=bool)
         second[members[~part]] = True
-        ratio = interior_gain(frames, first, second, edges, mass, min_size)
+        ratio = interior_gain(frames, first, second, edges, mass, min_size, rigid_cost)
         if ratio >= gain:
             return first, second, ratio
     return None
 
 
 def interior_gain(frames: np.ndarray, first: np.ndarray, second: np.ndarray, edges: np.ndarray,
-                  mass: np.ndarray, min_size: float) -> float:
+                  mass: np.ndarray, min_size: float, rigid_cost: float = 0.0) -> float:
     """The split test's ratio for a cut of a cluster into ``first`` and ``second``
     (vertex masks): the union's rigid cost divided by the two pieces' summed cost, both
     without the cluster's outer ring (its vertices with a neighbour in another cluster);
@@ -225,28 +230,37 @@ def interior_gain(frames: np.ndarray, first: np.ndarray, second: np.ndarray, edg
     of them leaves the others' non-rigidity in the larger piece, and that cost, the
     same on both sides of the whole ratio, pulls a joint's 15-25 under the gain (2-5
     in the smooth wolf's coarse clusters on a finer mesh). Next to the cut, the larger
-    piece is one part, and the joint shows."""
+    piece is one part, and the joint shows.
+
+    A union whose rigid cost is at most ``rigid_cost`` per vertex moves rigidly, and
+    its ratio is 1: the costs of a rigid part and of its pieces are round-off, and
+    their ratio is noise that can reach any gain."""
     union = first | second
     outside = ~union[edges[:, 0]] | ~union[edges[:, 1]]
     ring = np.zeros(union.size, dtype=bool)
     ring[edges[outside].ravel()] = True
     inner = [first & ~ring, second & ~ring]
     if min(mass[inner[0]].sum(), mass[inner[1]].sum()) < min_size:
-        return _union_ratio(frames, first, second)  # a strip: no interior to judge apart
+        return _union_ratio(frames, first, second, rigid_cost=rigid_cost)  # a strip: no interior to judge apart
     small, large = sorted(inner, key=lambda m: mass[m].sum())
     own_small = cluster_cost(frames, small, 0)  # shared by both ratios
-    whole = _union_ratio(frames, small, large, own_small)
+    whole = _union_ratio(frames, small, large, own_small, rigid_cost)
     near = near_cut(small, large, edges, mass)
     if not near.any() or near.sum() == large.sum():
         return whole
-    return max(whole, _union_ratio(frames, small, near, own_small))
+    return max(whole, _union_ratio(frames, small, near, own_small, rigid_cost))
 
 
-def _union_ratio(frames: np.ndarray, a: np.ndarray, b: np.ndarray, own_a: Optional[float] = None) -> float:
-    """The union's rigid cost over the two pieces' summed cost (``own_a``: ``a``'s, if known)."""
+def _union_ratio(frames: np.ndarray, a: np.ndarray, b: np.ndarray, own_a: Optional[float] = None,
+                 rigid_cost: float = 0.0) -> float:
+    """The union's rigid cost over the two pieces' summed cost (``own_a``: ``a``'s, if
+    known); 1 if the union's cost is at most ``rigid_cost`` per vertex."""
+    union = cluster_cost(frames, a | b, 0)
+    if union <= rigid_cost * float((a | b).sum()):
+        return 1.0
     own_a = cluster_cost(frames, a, 0) if own_a is None else own_a
     after = own_a + cluster_cost(frames, b, 0)
-    return cluster_cost(frames, a | b, 0) / after if after > 0 else np.inf
+    return union / after if after > 0 else np.inf
 
 
 def near_cut(small: np.ndarray, large: np.ndarray, edges: np.ndarray, mass: np.ndarray) -> np.ndarray:

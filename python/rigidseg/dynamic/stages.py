@@ -171,8 +171,12 @@ def refine_over_sequence(state: ClusterState, read, N: int, faces: np.ndarray, e
     changed = labels
     if params.sequence_split_gain > 0:
         cuts = SpectralCuts(sub, sub_edges, sub_mass, min_mass, params.seed)
+        # a residual of rigid_tolerance mean edges in every frame: what the frame loop
+        # counts as rigid
+        mean_edge = float(np.linalg.norm(sub[0][sub_edges[:, 0]] - sub[0][sub_edges[:, 1]], axis=1).mean())
+        rigid_cost = (params.rigid_tolerance * mean_edge) ** 2 * len(sub)
         changed = split_by_gain(sub, changed, sub_edges, min_mass, params.sequence_split_gain,
-                                new_id, log, sub_mass, propose=cuts)
+                                new_id, log, sub_mass, propose=cuts, rigid_cost=rigid_cost)
     merge_gain = params.sequence_merge_gain
     if merge_gain > 0:
         changed = merge_by_fit(sub, changed, sub_edges, merge_gain, log)
