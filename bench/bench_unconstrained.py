@@ -11,6 +11,12 @@ Datasets (every frame re-triangulated on its own by ``rigidseg.datasets.remesh.r
   with their optimal segmentation (``rigidseg.evaluation.truth``): FAE of the dynamic run and of the
   unconstrained run, both against the truth carried through the re-meshing.
 
+The unconstrained FAE is given over every vertex and, as ``bench_triangulation.py``
+scores its copies, over the vertices whose source triangle carries one label of the
+reference (the truth, or horse-gallop's dynamic result), with the share left out: a
+vertex on a triangle that spans two parts moves as a blend of them, and no label is
+right for it.
+
 Both modes, default parameters, each unconstrained method of ``--methods`` (``track``, the
 default, with its surface-refined boundaries and the velocity-predicted registration;
 ``track-independent``, the same with the pairs registered independently, the paper's
@@ -59,15 +65,35 @@ def remeshed(frames, faces, seed=0, size=None):
     return out
 
 
-def fae_frames(labels, truth):
-    from rigidseg.evaluation import frame_assignment_error
+def fae_frames(labels, truth, masks=None):
+    """FAE per frame; with ``masks``, the share of wrong vertices among the masked ones
+    (clusters matched over every vertex, as ``bench_triangulation.py`` scores its copies)."""
+    from rigidseg.evaluation import correct_vertices, frame_assignment_error
 
-    return [frame_assignment_error(np.asarray(l, dtype=np.int64), np.asarray(t, dtype=np.int64))
-            for l, t in zip(labels, truth)]
+    if masks is None:
+        return [frame_assignment_error(np.asarray(l, dtype=np.int64), np.asarray(t, dtype=np.int64))
+                for l, t in zip(labels, truth)]
+    return [1.0 - correct_vertices(np.asarray(l, dtype=np.int64), np.asarray(t, dtype=np.int64))[m].mean()
+            for l, t, m in zip(labels, truth, masks)]
 
 
-def summary(fae):
-    return {"fae_worst": float(np.max(fae)), "fae_mean": float(np.mean(fae))}
+def single_label(frs, labels, faces):
+    """Per re-meshed frame, its vertices whose source triangle carries one label of that
+    frame's ``labels`` (on the original mesh): the others move as a blend of two parts,
+    and no label is right for them."""
+    out = []
+    for fr, lab in zip(frs, labels):
+        corners = np.asarray(lab)[faces[fr.face]]
+        out.append((corners[:, 0] == corners[:, 1]) & (corners[:, 1] == corners[:, 2]))
+    return out
+
+
+def summary(fae, fae_single=None, masks=None):
+    out = {"fae_worst": float(np.max(fae)), "fae_mean": float(np.mean(fae))}
+    if fae_single is not None:
+        out.update(fae_worst_single=float(np.max(fae_single)), fae_mean_single=float(np.mean(fae_single)),
+                   left_out=float(np.mean([1.0 - m.mean() for m in masks])))
+    return out
 
 
 MATCH_OPTIONS = {}  # --match-options: MatchOptions overrides for the unconstrained runs
@@ -197,14 +223,17 @@ def bench_horse(data, frames_sel, log, seed=1):
     for mode in ("global", "time-varying"):
         dyn, t_dyn = run(V, faces=F, mode=mode)
         ref = [remesh.carry_labels(fr, dyn.labels[k], F) for k, fr in enumerate(frs)]
+        masks = single_label(frs, dyn.labels, F)
         for method in METHODS:
             labels, clusters, t_unc = _run_method(method, unc, frs, V, F, mode, registrations)
             fae = fae_frames(labels, ref)
+            fae_single = fae_frames(labels, ref, masks)
             rows.append({"dataset": "horse-gallop", "mode": mode, "method": method, "seed": seed, "frames": len(frs),
                          "vertices": int(np.mean([len(v) for v, _ in unc])),
                          "dynamic": {"clusters": float(np.mean(dyn.num_clusters)), "seconds": t_dyn,
                                      "fae_worst": None, "fae_mean": None},
-                         "unconstrained": {"clusters": clusters, "seconds": t_unc, **summary(fae)},
+                         "unconstrained": {"clusters": clusters, "seconds": t_unc,
+                                           **summary(fae, fae_single, masks)},
                          "note": "unconstrained FAE against the dynamic result (no ground truth); "
                                  "seconds exclude the registration"})
             log(format_rows(rows[-1:], header=False))
@@ -227,6 +256,7 @@ def bench_skinned(data, name, log, seed=2):
         truth = [gt.global_labels] * len(frs) if mode == "global" else list(gt.tv_labels)
         dyn, t_dyn = run(anim.vertices, faces=anim.faces, mode=mode)
         carried = [remesh.carry_labels(fr, truth[k], anim.faces) for k, fr in enumerate(frs)]
+        masks = single_label(frs, truth, anim.faces)
         for method in METHODS:
             labels, clusters, t_unc = _run_method(method, unc, frs, anim.vertices, anim.faces, mode, registrations)
             rows.append({"dataset": name, "mode": mode, "method": method, "seed": seed, "frames": len(frs),
@@ -234,7 +264,8 @@ def bench_skinned(data, name, log, seed=2):
                          "dynamic": {"clusters": float(np.mean(dyn.num_clusters)), "seconds": t_dyn,
                                      **summary(fae_frames(dyn.labels, truth))},
                          "unconstrained": {"clusters": clusters, "seconds": t_unc,
-                                           **summary(fae_frames(labels, carried))},
+                                           **summary(fae_frames(labels, carried),
+                                                     fae_frames(labels, carried, masks), masks)},
                          "note": "both against the optimal segmentation (carried through the re-meshing); "
                                  "seconds exclude the registration"})
             log(format_rows(rows[-1:], header=False))
@@ -335,7 +366,8 @@ def main(argv=None) -> int:
     print()
     print(format_rows(rows))
     if len(seeds) > 1:
-        print(f"\nmean over seeds {seeds} (unconstrained FAE worst/mean, %):")
+        print(f"\nmean over seeds {seeds} (unconstrained FAE worst/mean, %; then on the vertices whose "
+              "source triangle carries one label, and the share left out):")
         groups = {}
         for r in rows:
             groups.setdefault((r["dataset"], r["mode"], r["method"]), []).append(r["unconstrained"])
@@ -343,8 +375,11 @@ def main(argv=None) -> int:
             worst = np.mean([u["fae_worst"] for u in us])
             mean = np.mean([u["fae_mean"] for u in us])
             spread = np.ptp([u["fae_mean"] for u in us])
+            single = (f"; single-label {100 * np.mean([u['fae_worst_single'] for u in us]):5.1f}/"
+                      f"{100 * np.mean([u['fae_mean_single'] for u in us]):5.1f}, left out "
+                      f"{100 * np.mean([u['left_out'] for u in us]):.1f}%")
             print(f"  {dataset:<22} {mode:<12} {method:<17} {100 * worst:5.1f}/{100 * mean:5.1f} "
-                  f"(mean's range over seeds {100 * spread:.1f})")
+                  f"(mean's range over seeds {100 * spread:.1f}){single}")
     for n, runs in (speed or {}).items():
         peer = runs.get("track-independent")
         for method, sp in runs.items():
