@@ -170,7 +170,10 @@ def split_by_gain(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, min
             cid = int(ids[c])
             members = np.nonzero(dense == c)[0]
             key = hash(members.tobytes())
-            if vertex_mass[members].sum() < 2 * min_size or own[c] <= 0 or rejected.get(cid) == key:
+            # a cluster within the rigid cost moves rigidly, and so does every part of it:
+            # no cut of it can pass (interior_gain)
+            if (vertex_mass[members].sum() < 2 * min_size or own[c] <= rigid_cost * members.size
+                    or rejected.get(cid) == key):
                 continue
             passed = _passing_cut(frames, members, edges, vertex_mass, min_size, gain, propose, rigid_cost)
             if passed is not None:
