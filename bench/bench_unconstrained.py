@@ -98,7 +98,7 @@ def summary(fae, fae_single=None, masks=None):
 
 MATCH_OPTIONS = {}  # --match-options: MatchOptions overrides for the unconstrained runs
 PARAMS = {}  # --params: Params overrides for the unconstrained runs
-METHODS = ["track", "track-independent", "track-tracked", "track-rings2", "transfer", "exact-disp",
+METHODS = ["track", "track-independent", "track-tracked", "track-chain", "track-rings2", "transfer", "exact-disp",
            "true-traj", "remeshed-dynamic"]  # --methods
 #: methods that take their motion from the re-meshing's truth instead of a registration:
 #: they split the gap to the dynamic mesh into its causes (see run_ceiling)
@@ -111,6 +111,8 @@ METHOD_PARAMS = {
     "track": {"unconstrained_method": "track", "unconstrained_boundaries": "surface"},
     "track-independent": {"unconstrained_method": "track", "unconstrained_boundaries": "surface"},
     "track-tracked": {"unconstrained_method": "track", "unconstrained_boundaries": "tracked"},
+    "track-chain": {"unconstrained_method": "track", "unconstrained_boundaries": "surface",
+                    "unconstrained_tracking": "chain"},
     "track-rings2": {"unconstrained_method": "track", "unconstrained_boundaries": "surface",
                      "unconstrained_fit_rings": 2},
     "transfer": {"unconstrained_method": "transfer"},

@@ -86,6 +86,7 @@ CHOICES = {"mode": ["global", "time-varying"], "sequence": ["auto", "dynamic", "
            "motion": ["cumulative", "incremental"], "length_unit": ["auto", "bbox", "edge"],
            "sequence_refine": ["graphcut", "naive", "none"], "sequence_assign": ["auto", "skinning", "rigid"],
            "unconstrained_method": ["track", "transfer"], "unconstrained_boundaries": ["surface", "tracked"],
+           "unconstrained_tracking": ["template", "chain"],
            "time_varying_method": ["global-merge", "stream"], "boundary": ["motion", "none"],
            "match_prediction": ["velocity", "none"],
            "frames": ["1:5", "::2", "2:", "0:0", "5:1", "-3:", "1", "::-1", "0:99999999999999999999", "a:b"]}

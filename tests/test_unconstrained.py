@@ -151,7 +151,9 @@ def test_figure_with_true_correspondences_reaches_fae_under_10_percent(figure_se
     scored against the dynamic mesh's time-varying labels carried through the re-meshing
     (as horse-gallop is in bench/bench_unconstrained.py)."""
     s = figure_sequence
-    seg = rigidseg.segment(s["seq"], mode=mode, displacements=s["disp"], unconstrained_method=method)
+    # exact motion adds up no error along the chain: nothing for the template to correct
+    seg = rigidseg.segment(s["seq"], mode=mode, displacements=s["disp"], unconstrained_method=method,
+                           unconstrained_tracking="chain")
     assert seg.sequence == "unconstrained" and len(seg) == len(s["seq"])
     if mode == "global":
         reference = s["truth"]
@@ -185,6 +187,32 @@ def test_figure_with_true_correspondences_reaches_fae_under_10_percent(figure_se
                 continue
             moved = v0[members] @ T[last, :3, :3].T + T[last, :3, 3]
             assert np.median(np.linalg.norm(moved - true_last[members], axis=1)) < 0.5 * edge
+
+
+def test_laying_the_template_removes_most_of_a_drift(figure_sequence):
+    """``unconstrained_tracking = "template"``: frame 0's mesh laid onto frame k from
+    positions drifted by a smooth field of one mean edge (what chaining adds up) lands
+    nearer the true positions, and from the true positions stays within half an edge.
+    Measured: 0.52-0.69 edges from the drift, 0.17-0.35 from the truth."""
+    from rigidseg.unconstrained.matching import MatchOptions
+    from rigidseg.unconstrained.tracked import lay_template, template_options
+
+    s, rng = figure_sequence, np.random.default_rng(0)
+    f0, fig = s["frames"][0], s["fig"]
+    x = f0.vertices
+    edge = np.linalg.norm(x[f0.faces[:, 0]] - x[f0.faces[:, 1]], axis=1).mean()
+    options = template_options(MatchOptions())
+    assert list(options.patch_radii) == [MatchOptions().patch_radii[-1]]
+    for k in (3, 6, 11):
+        true = remesh.true_positions(f0, fig.vertices[k], fig.faces)
+        field = sum(np.exp(-np.sum((x - x[rng.integers(len(x))]) ** 2, axis=1) / 0.5)[:, None] * rng.normal(size=3)
+                    for _ in range(4))
+        field *= edge / np.linalg.norm(field, axis=1).mean()
+        target = s["frames"][k]
+        laid = lay_template(x, f0.faces, target.vertices, target.faces, true + field, options)
+        assert np.linalg.norm(laid - true, axis=1).mean() < 0.8 * edge
+        laid = lay_template(x, f0.faces, target.vertices, target.faces, true, options)
+        assert np.linalg.norm(laid - true, axis=1).mean() < 0.5 * edge
 
 
 @pytest.fixture(scope="module")
@@ -223,7 +251,7 @@ def _tracked_against_dynamic(mode, rings):
     dyn = rigidseg.segment(V, faces=F, params=p.resolve("tracked"))
     disp = list(V[1:] - V[:-1])
     unc = rigidseg.segment(V, faces=F, mode=mode, displacements=disp, unconstrained_boundaries="tracked",
-                           unconstrained_fit_rings=rings)
+                           unconstrained_fit_rings=rings, unconstrained_tracking="chain")
     assert unc.sequence == "unconstrained" and unc.params.unconstrained_method == "track"
     for a, b in zip(dyn.labels, unc.labels):
         assert np.array_equal(a, b)
@@ -238,7 +266,7 @@ def test_tracked_dynamic_mesh_with_exact_displacements_is_the_dynamic_result(mod
     refinement (default) may move a few joint vertices that both motions fit equally (3 of
     1200 here)."""
     V, F, disp, dyn, _, _ = _tracked_against_dynamic(mode, None)
-    surface = rigidseg.segment(V, faces=F, mode=mode, displacements=disp)
+    surface = rigidseg.segment(V, faces=F, mode=mode, displacements=disp, unconstrained_tracking="chain")
     assert surface.params.unconstrained_boundaries == "surface"
     for a, b in zip(dyn.labels, surface.labels):
         assert (a != b).mean() <= 0.01

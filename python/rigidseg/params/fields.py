@@ -139,6 +139,12 @@ class Params:
         (``rigidseg.unconstrained.surface``): the registration's smoothing across joints no longer
         decides where boundaries go. ``tracked`` keeps the boundaries found on the
         tracked trajectories.
+    unconstrained_tracking : {"template", "chain"}
+        ``track`` only: ``template`` lays frame 0's mesh onto every frame from its chained
+        positions (the registration's finest level, rigid with respect to frame 0), so a
+        tracked point's error stays at one registration's instead of adding up along the
+        sequence; ``chain`` only chains the pairs' displacement fields (use it for exact
+        external ``displacements``, which add up no error).
     time_varying_method : {"global-merge", "stream"}
         Time-varying mode: ``global-merge`` segments the whole sequence as in global mode,
         then gives each frame the unions of those clusters that do not move against each
@@ -262,6 +268,7 @@ class Params:
     unconstrained_fit_rings: Optional[int] = None
     unconstrained_method: str = "track"
     unconstrained_boundaries: str = "surface"
+    unconstrained_tracking: str = "template"
     time_varying_method: str = "global-merge"
     window_merge_ratio: float = 1.25
     window_merge_tolerance: float = 1.4e-3

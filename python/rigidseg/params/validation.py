@@ -56,6 +56,7 @@ def validate_params(p) -> None:
     _choice("time_varying_method", p.time_varying_method, ("global-merge", "stream"))
     _choice("unconstrained_method", p.unconstrained_method, ("track", "transfer"))
     _choice("unconstrained_boundaries", p.unconstrained_boundaries, ("surface", "tracked"))
+    _choice("unconstrained_tracking", p.unconstrained_tracking, ("template", "chain"))
     _positive("window_merge_tolerance", p.window_merge_tolerance, allow_zero=True)
     _positive("switch_cost", p.switch_cost, allow_zero=True)
     for name in ("sequence_refine_converged", "unconstrained_refine_converged"):

@@ -29,6 +29,7 @@ cluster where no tracked point lands).
 """
 from __future__ import annotations
 
+import dataclasses
 import os
 from concurrent.futures import Executor
 from typing import Dict, List, Optional, Sequence
@@ -49,7 +50,7 @@ from ..spill import TempSpill
 from .matching import MatchOptions, transport_affine
 from .transfer import FrameStore, PairSource, carry_labels, chain_global_transforms, fetch_pairs, min_vertices
 
-__all__ = ["segment_tracked", "tracked_fit_rings"]
+__all__ = ["segment_tracked", "tracked_fit_rings", "lay_template", "template_options"]
 
 
 class _ArraySpill(TempSpill):
@@ -79,7 +80,7 @@ class _TrackedFrames(ArraySequence):
     inputs (the maps tracked points <-> frame k, its edges, its registered positions)."""
 
     def __init__(self, seq: MeshSequence, store, source, spill: _ArraySpill, timer, progress,
-                 surface_frames: Sequence[int] = ()):
+                 surface_frames: Sequence[int] = (), template: Optional[MatchOptions] = None):
         import threading
 
         import tempfile
@@ -114,6 +115,7 @@ class _TrackedFrames(ArraySequence):
         # for the registrations
         self._surface_frames = set(surface_frames)
         self.surfaces: Dict[int, object] = {}
+        self._template = None if template is None else template_options(template)
 
     def describe(self, index: int) -> str:
         return self._seq.describe(index)
@@ -131,8 +133,14 @@ class _TrackedFrames(ArraySequence):
             m = pairs[k]
             record["registered"] = m.registered
             with timer("chain"):
-                self.tracked[k + 1] = m.registered if k == 0 else transport_affine(
+                chained = m.registered if k == 0 else transport_affine(
                     self.tracked[k], fr.vertices, m.registered - fr.vertices)
+            if self._template is not None:
+                with timer("template"):
+                    nxt = self._store.get(k + 1)
+                    chained = lay_template(self.tracked[0], self.faces, nxt.vertices, nxt.faces, chained,
+                                           self._template)
+            self.tracked[k + 1] = chained
         if k in self._surface_frames:
             from .surface import surface_frame
 
@@ -163,6 +171,40 @@ class _TrackedFrames(ArraySequence):
             os.unlink(self._path)
         except FileNotFoundError:
             pass
+
+
+def template_options(options: MatchOptions):
+    """The core options of :func:`lay_template`: the finest level of ``options`` only."""
+    return dataclasses.replace(options, patch_radii=tuple(options.patch_radii[-1:])).to_core()
+
+
+def lay_template(template_vertices: np.ndarray, template_faces: np.ndarray, target_vertices: np.ndarray,
+                 target_faces: np.ndarray, start: np.ndarray, core_options) -> np.ndarray:
+    """Frame 0's mesh laid onto a frame from its chained positions
+    (``unconstrained_tracking = "template"``).
+
+    The registration's finest level runs from ``start``, its rigidity term on frame 0's
+    rest shape, so a tracked point's position comes from the frame's surface and not
+    from the sum of every pair's error before it.
+
+    Parameters
+    ----------
+    template_vertices, template_faces : ndarray, (V0, 3) float64 and (F0, 3) int
+        Frame 0.
+    target_vertices, target_faces : ndarray
+        The frame the template is laid onto.
+    start : ndarray, (V0, 3)
+        The template's chained positions on that frame.
+    core_options : _core.RegisterOptions
+        From :func:`template_options`.
+
+    Returns
+    -------
+    ndarray, (V0, 3)
+        The template's positions on the frame.
+    """
+    return _core.register_meshes(np.ascontiguousarray(template_vertices), template_faces, target_vertices,
+                                 target_faces, core_options, np.ascontiguousarray(start), None)["registered"]
 
 
 #: Most frames the surface refinement aligns onto (evenly spaced after frame 0); each
@@ -225,7 +267,10 @@ def segment_tracked(seq: MeshSequence, params: Params, progress=None, *, matches
     spill = _ArraySpill()
     tracked = None
     try:
-        tracked = _TrackedFrames(seq, store, source, spill, timer, progress, surface_picks(N, params))
+        template = None
+        if params.unconstrained_tracking == "template":
+            template = match_options or MatchOptions.from_params(params)
+        tracked = _TrackedFrames(seq, store, source, spill, timer, progress, surface_picks(N, params), template)
         inner = params.resolve("tracked")
         surface = None
         if params.unconstrained_boundaries == "surface":
