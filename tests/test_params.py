@@ -132,7 +132,7 @@ def test_resolve_leaves_no_auto_value_and_is_idempotent(kind):
     for name, value in AUTO[kind].items():
         assert getattr(p, name) == value
     assert None not in (p.recheck_frames, p.sequence_merge_gain, p.window_merge_soft_ratio, p.unconstrained_fit_rings)
-    assert p.sequence_assign == ("skinning" if kind == "dynamic" else "rigid")
+    assert p.sequence_assign == ("rigid" if kind == "transfer" else "skinning")
     assert p.resolve(kind) == p
     unconstrained = kind != "dynamic"
     assert p.eigengap_threshold == (Params.unconstrained_eigengap_threshold if unconstrained

@@ -129,13 +129,13 @@ def test_carry_labels_small_split_piece_rejoins_its_neighbour():
 
 
 # --------------------------------------------------------------------------- quality
-def test_tracked_points_keep_the_rigid_assignment_by_default(figure_sequence):
-    """``sequence_assign="auto"`` is the rigid assignment on tracked points (their blends
-    near joints are the registration's smoothing); "skinning" can still be asked for."""
+def test_tracked_points_take_the_skinning_assignment_by_default(figure_sequence):
+    """``sequence_assign="auto"`` is the skinning assignment on tracked points, as on
+    dynamic meshes; "rigid" can still be asked for."""
     s = figure_sequence
     run = {a: rigidseg.segment(s["seq"], mode="global", displacements=s["disp"], sequence_assign=a).labels
            for a in ("auto", "rigid", "skinning")}
-    for a, b in zip(run["auto"], run["rigid"]):
+    for a, b in zip(run["auto"], run["skinning"]):
         np.testing.assert_array_equal(a, b)
     assert any((a != b).any() for a, b in zip(run["skinning"], run["rigid"]))
 

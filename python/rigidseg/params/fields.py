@@ -100,9 +100,8 @@ class Params:
         the adjacent clusters' rigid motions) and gives every vertex to its largest-weight
         cluster (:mod:`rigidseg.dynamic.skin_assignment`), so bands of soft skin go to the part
         that dominates them; ``rigid`` keeps the rigid-fit boundaries; ``auto`` (default)
-        is ``skinning`` for dynamic meshes and ``rigid`` for the tracked points of an
-        unconstrained sequence (whose blends near joints are the registration's
-        smoothing, not skin).
+        is ``skinning`` for dynamic meshes and the tracked points of an unconstrained
+        sequence, ``rigid`` for the frame-by-frame ``transfer`` loop.
     retry_eigengap_threshold : float
         A dynamic mesh in which nothing was split (one cluster per connected piece of
         mesh, sliver islands not counted) although a window found it moving
@@ -353,14 +352,13 @@ class Params:
         Frame 0 of an unconstrained sequence is an arbitrary triangulation, so the
         tracked points recheck clusters left whole (``recheck_frames``) and merge by fit
         (``sequence_merge_gain``); their registration noise makes rigid parts look soft,
-        so the window merges' soft test is off, and the skinning assignment (blends of
-        skin) does not apply to the registration's smoothing.
+        so the window merges' soft test is off.
 
         Examples
         --------
         >>> p = Params().resolve("tracked")
         >>> p.recheck_frames, p.sequence_merge_gain, p.sequence_assign
-        (10, 3.0, 'rigid')
+        (10, 3.0, 'skinning')
         >>> Params().resolve("dynamic").window_merge_soft_ratio
         2.5
         """
@@ -371,7 +369,7 @@ class Params:
         changes["unconstrained_fit_rings"] = (self.fit_rings if self.unconstrained_fit_rings is None
                                               else self.unconstrained_fit_rings)
         if self.sequence_assign == "auto":
-            changes["sequence_assign"] = "skinning" if kind == "dynamic" else "rigid"
+            changes["sequence_assign"] = "rigid" if kind == "transfer" else "skinning"
         if kind != "dynamic":
             changes.update(eigengap_threshold=self.unconstrained_eigengap_threshold,
                            sequence_refine_converged=self.unconstrained_refine_converged)
