@@ -21,9 +21,15 @@ points near its vertices, through the same transfer as the paper's
 frame k first, then each unlabelled vertex of frame k from its nearest tracked point; a
 cluster that lands on two components of frame k is split there).
 
-Trade-offs (``bench/bench_unconstrained.py``): tracking errors add up along the chain,
-so labels near boundaries degrade in late frames of long sequences; the tracked positions take ``frames x V_0 x 24`` bytes (72 MB for 200 frames
-of 15k vertices), in a memory-mapped temporary file. Frame 0 defines the vertices that
+With ``unconstrained_tracking = "template"`` (default), each frame's chained positions
+are only a start: frame 0's mesh is laid onto the frame's surface from them
+(:func:`lay_template`), so the tracking errors do not add up along the chain.
+
+Trade-offs (``bench/bench_unconstrained.py``): chained alone (``"chain"``), tracking
+errors add up, so labels near boundaries degrade in late frames of long sequences; laying
+the template costs one registration level per frame; the tracked positions take
+``frames x V_0 x 24`` bytes (72 MB for 200 frames of 15k vertices), in a memory-mapped
+temporary file. Frame 0 defines the vertices that
 are tracked: a part missing from frame 0 gets labels only from the transfer (a ``new``
 cluster where no tracked point lands).
 """
