@@ -26,12 +26,11 @@ are only a start: frame 0's mesh is laid onto the frame's surface from them
 (:func:`lay_template`), so the tracking errors do not add up along the chain.
 
 Trade-offs (``bench/bench_unconstrained.py``): chained alone (``"chain"``), tracking
-errors add up, so labels near boundaries degrade in late frames of long sequences; laying
-the template costs one registration level per frame; the tracked positions take
+errors add up, so labels near boundaries degrade in late frames of long sequences;
+laying the template costs one registration level per frame; the tracked positions take
 ``frames x V_0 x 24`` bytes (72 MB for 200 frames of 15k vertices), in a memory-mapped
-temporary file. Frame 0 defines the vertices that
-are tracked: a part missing from frame 0 gets labels only from the transfer (a ``new``
-cluster where no tracked point lands).
+temporary file. Frame 0 defines the vertices that are tracked: a part missing from frame
+0 gets labels only from the transfer (a ``new`` cluster where no tracked point lands).
 """
 from __future__ import annotations
 
@@ -83,7 +82,8 @@ class _TrackedFrames(ArraySequence):
     """Frame 0's vertices tracked through the sequence, computed as the dynamic loop reads
     them (in its read-ahead thread), so that the registrations running ahead in the
     executor overlap the segmentation. Each frame computed also spills the transfer's
-    inputs (the maps tracked points <-> frame k, its edges, its registered positions)."""
+    inputs (the maps tracked points <-> frame k, its edges, its registered positions).
+    ``template``: the registration's options, for :func:`lay_template` (None: chained only)."""
 
     def __init__(self, seq: MeshSequence, store, source, spill: _ArraySpill, timer, progress,
                  surface_frames: Sequence[int] = (), template: Optional[MatchOptions] = None):
