@@ -1,5 +1,9 @@
 """libigl readers, SE(3) interpolation and linear blend skinning."""
 
+import os
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -120,3 +124,28 @@ def test_make_animation_shared(shared_data):
     assert np.abs(anim.vertices[-1] - posed).max() <= 2e-4
     rigid = sk.make_animation(shared_data / "skinned" / "cylinder", "poses-1", rigid=True)
     assert set(np.unique(rigid.weights)) == {0.0, 1.0}
+
+
+_SKIN_SCRIPT = """
+import sys, numpy as np
+from rigidseg.datasets import skinning as sk
+for n in (5075, 6669, 7061):  # sizes at which OpenBLAS's threaded dgemm rounds differently
+    rng = np.random.default_rng(n)
+    w = rng.random((n, 23))
+    w /= w.sum(1, keepdims=True)
+    t = np.tile(np.eye(4), (23, 1, 1))
+    t[:, :3, :] += 0.3 * rng.standard_normal((23, 3, 4))
+    sys.stdout.write(sk.linear_blend_skinning(rng.standard_normal((n, 3)), w, t).tobytes().hex())
+"""
+
+
+def test_lbs_is_the_same_for_any_thread_count():
+    # threaded BLAS sums round differently with the thread count; a generated animation
+    # (and every bench number on it) must not depend on the machine's cores
+    out = []
+    for threads in ("1", "2"):
+        env = {**os.environ, "OMP_NUM_THREADS": threads, "OPENBLAS_NUM_THREADS": threads}
+        out.append(subprocess.run([sys.executable, "-c", _SKIN_SCRIPT], env=env, check=True,
+                                  capture_output=True, text=True).stdout)
+    assert len(out[0]) == 2 * 8 * 3 * (5075 + 6669 + 7061)
+    assert out[0] == out[1]

@@ -181,8 +181,9 @@ def linear_blend_skinning(rest: np.ndarray, weights: np.ndarray,
                          f"shape is {weights.shape}")
     out = np.empty((tr.shape[0],) + rest.shape)
     for f in range(tr.shape[0]):
-        # blend the 3x4 matrices per vertex, then apply them: O(n B) memory per frame
-        blended = (weights @ tr[f, :, :3, :].reshape(tr.shape[1], 12)).reshape(-1, 3, 4)
+        # blend the 3x4 matrices per vertex, then apply them: O(n B) memory per frame;
+        # einsum, not BLAS, whose threaded sums round differently with the thread count
+        blended = np.einsum("nb,bk->nk", weights, tr[f, :, :3, :].reshape(tr.shape[1], 12)).reshape(-1, 3, 4)
         out[f] = np.einsum("nij,nj->ni", blended[:, :, :3], rest) + blended[:, :, 3]
     return out[0] if single else out
 
