@@ -163,3 +163,9 @@ def test_png_residual_plot_of_many_clusters_colours_the_largest(tmp_path):
     chosen = highlighted(many)
     peaks = sorted(float(i % 7) for i in range(20))
     assert sorted(many[i][0] for i in chosen) == peaks[-HIGHLIGHTED:]  # the largest peaks; all-NaN never
+
+
+@pytest.mark.parametrize("progress", [True, 1, "bar"])
+def test_a_progress_that_is_not_callable_is_named(figure, progress):
+    with pytest.raises(InputError, match=r"progress must be a callable .* got " + type(progress).__name__):
+        rigidseg.segment(figure.vertices, faces=figure.faces, mode="global", progress=progress)

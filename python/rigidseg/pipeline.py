@@ -105,6 +105,9 @@ def segment(
 def _segment(source, mode, params, progress, faces, matches, displacements, executor, match_options,
              overrides) -> Segmentation:
     params = _checked_params(params, mode, overrides)
+    if progress is not None and not callable(progress):
+        raise InputError(f"progress must be a callable progress(done, total[, stage]) or None, "
+                         f"got {type(progress).__name__} {progress!r}")
     if match_options is None:  # the registration's options are Params' match_* fields
         from .unconstrained.matching import MatchOptions
 
