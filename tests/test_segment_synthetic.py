@@ -242,3 +242,24 @@ def test_recheck_frames_expires_a_confirmation(figure, monkeypatch):
     frames = runs[3]
     assert frames[0] == runs[0][0] and len(frames) > 2
     assert all(b - a == 3 for a, b in zip(frames, frames[1:]))
+
+
+@pytest.mark.parametrize("sigma", [0.05])
+def test_vertex_noise_that_hides_the_parts_from_one_ring_fits_is_retried_with_wider_fits(sigma):
+    """Independent noise of 5% of a mean edge on every vertex compresses every window's
+    eigengap; the retry with wider per-vertex fits finds the figure's parts again."""
+    from rigidseg.datasets.remesh import mean_edge_length
+
+    fig = articulated_figure(num_vertices=1500, num_frames=12)
+    edge = mean_edge_length(fig.vertices[0], fig.faces)
+    V = fig.vertices + sigma * edge * np.random.default_rng(0).standard_normal(fig.vertices.shape)
+    seg = rigidseg.segment(V, faces=fig.faces, mode="global")
+    retries = [e for e in seg.events if e["type"] == "retry"]
+    assert retries and retries[0]["fit_rings"] > 1
+    assert seg.num_clusters[0] == len(np.unique(fig.parts))
+    assert frame_assignment_error(np.asarray(seg.labels[0], dtype=np.int64), fig.parts) < 0.01
+    assert_clusters_connected(np.asarray(seg.labels[0]), fig.faces)
+    assert seg.params.fit_rings == 1  # the result reports the parameters it was asked for
+    # without the retry the one-ring fits find a fraction of the parts
+    off = rigidseg.segment(V, faces=fig.faces, mode="global", retry_eigengap_threshold=0)
+    assert off.num_clusters[0] < len(np.unique(fig.parts)) // 2

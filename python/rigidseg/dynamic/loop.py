@@ -19,6 +19,7 @@ from ..canonical import CanonicalSequence, moment_diagonal, vertex_masses
 from ..errors import InputError
 from ..io import ArraySequence, MeshSequence, Subsequence
 from ..params import Params
+from ..params.validation import MAX_RINGS
 from ..progress import Timer, report
 from ..segmentation import FrameMotion, LabelStore, Segmentation
 from ..spill import TempSpill
@@ -71,9 +72,12 @@ def segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[Progre
     absorbed into parts, not counted), that a window
     found moving non-rigidly (a spectral split was tried on it at a residual over
     ``rigid_tolerance`` and left it whole: ``ClusterState.confirmed``) is segmented
-    again at ``retry_eigengap_threshold``, and that result is kept if it has more
-    clusters: a mesh whose windows never reach the eigengap threshold is split
-    then; a rigid mesh is not retried."""
+    again at ``retry_eigengap_threshold``, then (if that splits nothing either) with
+    one and two more rings in the per-vertex fits (each at the default threshold, then
+    at the retry threshold), and the first result with more
+    clusters is kept: a mesh whose windows never reach the eigengap threshold, or whose
+    vertex noise hides its parts from one-ring fits, is split then; a rigid mesh is not
+    retried."""
     timer = Timer()
     frames = seq.iter_frames(prefetch=params.window + 1)
     with timer("read"):
@@ -288,8 +292,9 @@ def _apply_surface_refine(state: ClusterState, surface_refine: Callable[[np.ndar
 
 def _retried(seq: MeshSequence, params: Params, result: Segmentation, state: ClusterState,
              components: int, loop_clusters: Optional[int]) -> Segmentation:
-    """segment_dynamic's ``retry``: the result segmented again at the retry threshold when
-    nothing was split though a window moved non-rigidly, if that finds more clusters.
+    """segment_dynamic's ``retry``: the result segmented again at the retry threshold, then
+    with wider fits, when nothing was split though a window moved non-rigidly, if that
+    finds more clusters.
     ``loop_clusters``: the frame loop's cluster count before the whole-sequence stage
     (None without one), which may split what the eigengap left whole."""
     moved_non_rigidly = any(r > params.rigid_tolerance for r in state.confirmed.values())
@@ -297,12 +302,20 @@ def _retried(seq: MeshSequence, params: Params, result: Segmentation, state: Clu
     # the mesh must not count as a part found)
     found = max(result.num_clusters) if loop_clusters is None else min(max(result.num_clusters), loop_clusters)
     unsplit = found <= components
-    if params.retry_eigengap_threshold > 0 and unsplit and moved_non_rigidly:
-        again = segment_dynamic(seq, params.replace(eigengap_threshold=params.retry_eigengap_threshold), None)
+    if params.retry_eigengap_threshold <= 0 or not unsplit or not moved_non_rigidly:
+        return result
+    # the lower threshold first; then wider fits, which average measurement noise out of
+    # the per-vertex motions (noise compresses every window's eigengap alike)
+    lower = {"eigengap_threshold": params.retry_eigengap_threshold}
+    tries = [lower]
+    for rings in range(params.fit_rings + 1, min(params.fit_rings + 2, MAX_RINGS) + 1):
+        tries += [{"fit_rings": rings}, {"fit_rings": rings, **lower}]
+    for change in tries:
+        again = segment_dynamic(seq, params.replace(**change), None)
         if max(again.num_clusters) > max(result.num_clusters):
             again.params = params
             again.events.insert(0, {"frame": 0, "key": seq.keys[0], "type": "retry", "reason": "nothing split, not rigid",
-                                    "eigengap_threshold": params.retry_eigengap_threshold})
+                                    **change})
             return again
     return result
 

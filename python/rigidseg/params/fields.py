@@ -106,7 +106,8 @@ class Params:
         A dynamic mesh in which nothing was split (one cluster per connected piece of
         mesh, sliver islands not counted) although a window found it moving
         non-rigidly (by more than ``rigid_tolerance``) is segmented again with this
-        eigengap threshold (0: never; the paper has no retry).
+        eigengap threshold, then with one and two more ``fit_rings`` if that splits
+        nothing either (vertex noise); 0: never (the paper has no retry).
     sequence_refine_frames : int
         Most frames the whole-sequence stage reads (bounds its memory).
     sequence_refine_converged : float
