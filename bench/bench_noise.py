@@ -21,6 +21,7 @@ import os
 import pathlib
 import sys
 import time
+import zlib
 
 import numpy as np
 
@@ -86,10 +87,10 @@ def main(argv=None) -> int:
     sigmas = [float(s) for s in args.sigmas.split(",")]
     rows = []
     print(f"{'dataset':20s} {'mode':13s} {'sigma':>6s} {'residual':>8s} {'K':>7s} {'FAE':>7s} {'s':>6s}")
-    for d, (name, frames, faces, truth) in enumerate(noise_datasets(data, args.only)):
+    for name, frames, faces, truth in noise_datasets(data, args.only):
         for mode in args.modes.split(","):
             for s, sigma in enumerate(sigmas):
-                moved = noisy(frames, faces, sigma, seed=1000 * d + s)
+                moved = noisy(frames, faces, sigma, seed=zlib.crc32(name.encode()) + s)  # same draw with any --only
                 residual = fit_residual(moved, faces)
                 t0 = time.perf_counter()
                 seg = rigidseg.segment(np.stack(moved), faces=faces, mode=mode, **overrides)
