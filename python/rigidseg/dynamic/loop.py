@@ -19,13 +19,13 @@ from ..canonical import CanonicalSequence, moment_diagonal, vertex_masses
 from ..errors import InputError
 from ..io import ArraySequence, MeshSequence, Subsequence
 from ..params import Params
-from ..params.validation import MAX_RINGS
 from ..progress import Timer, report
 from ..segmentation import FrameMotion, LabelStore, Segmentation
 from ..spill import TempSpill
 from .clustering import merge, reassign_boundary, refine
 from .frame_state import ClusterState, FrameContext, dense_labels
 from .motions import frame_motion
+from .retry import retried
 from .sequence import sliver_islands
 from .stages import force_cluster_count, global_motions, merge_per_window, refine_over_sequence
 
@@ -113,7 +113,8 @@ def segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[Progre
         source=seq.source, global_cluster_ids=global_ids, global_transforms=global_T,
         timings=timer.seconds, version=__version__,
     )
-    return _retried(seq, params, result, state, components, loop_clusters) if retry else result
+    return (retried(lambda s, p: segment_dynamic(s, p, None), seq, params, result, state, components,
+                    loop_clusters) if retry else result)
 
 
 @dataclass
@@ -288,36 +289,6 @@ def _apply_surface_refine(state: ClusterState, surface_refine: Callable[[np.ndar
         state.events.append({"frame": N - 1, "key": "", "type": "refine", "moved": moved,
                              "reason": "surface"})
     state.labels = refined
-
-
-def _retried(seq: MeshSequence, params: Params, result: Segmentation, state: ClusterState,
-             components: int, loop_clusters: Optional[int]) -> Segmentation:
-    """segment_dynamic's ``retry``: the result segmented again at the retry threshold, then
-    with wider fits, when nothing was split though a window moved non-rigidly, if that
-    finds more clusters.
-    ``loop_clusters``: the frame loop's cluster count before the whole-sequence stage
-    (None without one), which may split what the eigengap left whole."""
-    moved_non_rigidly = any(r > params.rigid_tolerance for r in state.confirmed.values())
-    # nothing was split: one cluster per connected component at most (a stray island of
-    # the mesh must not count as a part found)
-    found = max(result.num_clusters) if loop_clusters is None else min(max(result.num_clusters), loop_clusters)
-    unsplit = found <= components
-    if params.retry_eigengap_threshold <= 0 or not unsplit or not moved_non_rigidly:
-        return result
-    # the lower threshold first; then wider fits, which average measurement noise out of
-    # the per-vertex motions (noise compresses every window's eigengap alike)
-    lower = {"eigengap_threshold": params.retry_eigengap_threshold}
-    tries = [lower]
-    for rings in range(params.fit_rings + 1, min(params.fit_rings + 2, MAX_RINGS) + 1):
-        tries += [{"fit_rings": rings}, {"fit_rings": rings, **lower}]
-    for change in tries:
-        again = segment_dynamic(seq, params.replace(**change), None)
-        if max(again.num_clusters) > max(result.num_clusters):
-            again.params = params
-            again.events.insert(0, {"frame": 0, "key": seq.keys[0], "type": "retry", "reason": "nothing split, not rigid",
-                                    **change})
-            return again
-    return result
 
 
 def resolve_length_unit(params: Params, bbox_diagonal: float, mean_edge: float) -> float:

@@ -1,0 +1,42 @@
+"""The retry of a dynamic mesh in which nothing was split (``Params.retry_eigengap_threshold``)."""
+from __future__ import annotations
+
+from typing import Callable, Optional
+
+from ..io import MeshSequence
+from ..params import Params
+from ..params.validation import MAX_RINGS
+from ..segmentation import Segmentation
+from .frame_state import ClusterState
+
+
+def retried(run: Callable[[MeshSequence, Params], Segmentation], seq: MeshSequence, params: Params,
+            result: Segmentation, state: ClusterState, components: int,
+            loop_clusters: Optional[int]) -> Segmentation:
+    """``result`` segmented again (by ``run``) at the retry threshold, then with wider fits,
+    when nothing was split though a window moved non-rigidly, if that finds more clusters.
+
+    ``components``: the pieces of mesh (sliver islands not counted); ``loop_clusters``: the
+    frame loop's cluster count before the whole-sequence stage (None without one), which
+    may split what the eigengap left whole."""
+    moved_non_rigidly = any(r > params.rigid_tolerance for r in state.confirmed.values())
+    # nothing was split: one cluster per connected component at most (a stray island of
+    # the mesh must not count as a part found)
+    found = max(result.num_clusters) if loop_clusters is None else min(max(result.num_clusters), loop_clusters)
+    unsplit = found <= components
+    if params.retry_eigengap_threshold <= 0 or not unsplit or not moved_non_rigidly:
+        return result
+    # the lower threshold first; then wider fits, which average measurement noise out of
+    # the per-vertex motions (noise compresses every window's eigengap alike)
+    lower = {"eigengap_threshold": params.retry_eigengap_threshold}
+    tries = [lower]
+    for rings in range(params.fit_rings + 1, min(params.fit_rings + 2, MAX_RINGS) + 1):
+        tries += [{"fit_rings": rings}, {"fit_rings": rings, **lower}]
+    for change in tries:
+        again = run(seq, params.replace(**change))
+        if max(again.num_clusters) > max(result.num_clusters):
+            again.params = params
+            again.events.insert(0, {"frame": 0, "key": seq.keys[0], "type": "retry", "reason": "nothing split, not rigid",
+                                    **change})
+            return again
+    return result
