@@ -187,10 +187,8 @@ class Params:
     fit_rings : int
         Rings of neighbours in each per-vertex rigid fit (1: the paper's one-ring).
         Wider fits average out noise but blur the motion across joints that are a few
-        rings wide. Independent jitter of 2% of a mean edge is enough for one-ring fits to
-        find almost no parts on the smooth wolf; 2 or 3 rings hold to 2-5%
-        (``bench/bench_noise.py``), and the retry (``retry_eigengap_threshold``) tries
-        them when nothing was split.
+        rings wide. Jitter of 2% of a mean edge can hide the parts from one-ring fits; 2
+        or 3 rings hold to 2-5% (``bench/bench_noise.py``), tried by the retry.
     sequence_split_gain : float
         Global mode: after the frame loop, a cluster is cut in two (2-motion k-means over
         the sequence) when the cut divides its rigid residual by at least this factor
