@@ -4,11 +4,17 @@ Every dataset of ``bench_invariance.py`` (the built-in figures; with the shared 
 smooth cylinder and wolf, horse-gallop and the rigid wolf's x2 copy) and pdance is
 segmented as given and with noise of standard deviation ``sigma`` mean edge lengths (of frame 0) added to
 every coordinate of every frame, one fixed random draw per dataset and ``sigma``. The
-table gives, per dataset, mode and ``sigma``, the noise level the data shows (the median
-one-ring fit residual, :func:`fit_residual`), the cluster count and the FAE against the
+table gives, per dataset, mode and ``sigma``, the noise level the data shows
+(:func:`rigidseg.dynamic.noise.vertex_noise`, in mean edges: about ``sigma`` for added
+noise), the cluster count, the FAE against the
 truth where there is one (the global truth in both modes, as ``bench_invariance.py``
-scores), with JSON. Captures and exporters that round coordinates add such noise; a
-segmentation of the motion should degrade with it gradually, not collapse.
+scores) and the retry step that gave the result, with JSON. Captures and exporters that
+round coordinates add such noise; a segmentation of the motion should degrade with it
+gradually, not collapse.
+
+A second table gives the retry's cost where it can find nothing: soft tubes with no
+rigid parts (:func:`soft_tubes`), timed with the retry and without it
+(``retry_eigengap_threshold`` 0) in the same run, median of ``--repeats``.
 
     python bench/bench_noise.py                                   # every dataset, global mode
     python bench/bench_noise.py --only wolf --sigmas 0,0.01,0.02 --params '{"fit_rings": 2}'
@@ -43,19 +49,61 @@ def noisy(frames, faces, sigma: float, seed: int):
     return [np.asarray(v, dtype=np.float64) + sigma * edge * rng.standard_normal(np.shape(v)) for v in frames]
 
 
-def fit_residual(frames, faces) -> float:
-    """Median over vertices of the one-ring rigid fits' rms residual from frame 0 to five
-    frames spread over the sequence, in mean edges of frame 0: the noise level the data
-    shows (about 2.1 sigma for added noise), soft deformation included."""
-    from rigidseg import _core
-    from rigidseg.datasets.remesh import mean_edge_length
+def soft_tubes(num_frames: int = 30):
+    """Open tubes (2,400 vertices) with no rigid parts: one bends into an arc of growing
+    curvature, one bulges with a travelling wave. Yields (name, frames, faces)."""
+    rings, around, radius = 60, 40, 0.15
+    z = np.linspace(-1.0, 1.0, rings)
+    theta = np.linspace(0.0, 2 * np.pi, around, endpoint=False)
+    zz, tt = np.meshgrid(z, theta, indexing="ij")
+    ring, col = np.meshgrid(np.arange(rings - 1), np.arange(around), indexing="ij")
+    a, b = ring * around + col, ring * around + (col + 1) % around
+    faces = np.concatenate([np.stack([a, b, a + around], -1).reshape(-1, 3),
+                            np.stack([b, b + around, a + around], -1).reshape(-1, 3)])
+    x, y = radius * np.cos(tt).ravel(), radius * np.sin(tt).ravel()
+    zz = zz.ravel()
+    bend, wave = [], []
+    for t in np.linspace(0.0, 1.0, num_frames):
+        k = 1e-3 + 1.5 * t  # curvature of the arc the axis bends into
+        phi = zz * k
+        bend.append(np.stack([(1 - np.cos(phi)) / k + x * np.cos(phi), y, np.sin(phi) / k - x * np.sin(phi)], -1))
+        s = 1.0 + 0.3 * np.sin(4.0 * zz - 2 * np.pi * t)
+        wave.append(np.stack([x * s, y * s, zz], -1))
+    yield "soft tube, bending", np.array(bend), faces
+    yield "soft tube, wave", np.array(wave), faces
 
-    F = np.ascontiguousarray(faces[0] if isinstance(faces, list) else faces, dtype=np.int32)
-    V0 = np.ascontiguousarray(frames[0], dtype=np.float64)
-    ks = np.unique(np.linspace(1, len(frames) - 1, 5).astype(int))
-    targets = np.ascontiguousarray(np.concatenate([frames[k] for k in ks]), dtype=np.float64)
-    _, rms = _core.fit_vertex_motions(_core.MeshTopology(F, len(V0), 1), V0, targets)
-    return float(np.median(rms)) / mean_edge_length(V0, F)
+
+def retry_cost(modes, repeats: int):
+    """Rows of the soft tubes' cost with and without the retry."""
+    import rigidseg
+
+    rows = []
+    print(f"\n{'soft, no parts':20s} {'mode':13s} {'K':>3s} {'s retry':>8s} {'s off':>7s} {'ratio':>6s}  retry")
+    for name, frames, faces in soft_tubes():
+        for mode in modes:
+            times, segs = {}, {}
+            for label, kw in (("retry", {}), ("off", {"retry_eigengap_threshold": 0.0})):
+                spent = []
+                for _ in range(repeats):
+                    t0 = time.perf_counter()
+                    segs[label] = rigidseg.segment(frames, faces=faces, mode=mode, **kw)
+                    spent.append(time.perf_counter() - t0)
+                times[label] = float(np.median(spent))
+            seg = segs["retry"]
+            rows.append({"dataset": name, "mode": mode, "clusters": int(max(seg.num_clusters)),
+                         "seconds_retry": times["retry"], "seconds_off": times["off"],
+                         "ratio": times["retry"] / times["off"], "retry": retry_used(seg)})
+            print(f"{name:20s} {mode:13s} {max(seg.num_clusters):3d} {times['retry']:8.2f} {times['off']:7.2f} "
+                  f"{times['retry'] / times['off']:5.1f}x  {retry_used(seg) or '-'}", flush=True)
+    return rows
+
+
+def retry_used(seg) -> str:
+    """The retry's parameter change that gave the result ("" when the first run was kept)."""
+    for event in seg.events:
+        if event.get("type") == "retry":
+            return " ".join(f"{k}={v}" for k, v in event.items() if k not in ("frame", "key", "type", "reason"))
+    return ""
 
 
 def noise_datasets(data, only):
@@ -71,6 +119,7 @@ def noise_datasets(data, only):
 
 def main(argv=None) -> int:
     import rigidseg
+    from rigidseg.dynamic.noise import vertex_noise
     from rigidseg.evaluation import frame_assignment_error
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -80,29 +129,33 @@ def main(argv=None) -> int:
     ap.add_argument("--sigmas", default="0,0.005,0.01,0.02,0.05,0.1",
                     help="comma-separated noise levels, in mean edge lengths of frame 0")
     ap.add_argument("--params", default="{}", help="JSON Params overrides")
+    ap.add_argument("--repeats", type=int, default=3, help="timed runs per soft tube (0: no cost table)")
     ap.add_argument("--json", default=str(HERE / "results" / "noise.json"))
     args = ap.parse_args(argv)
     data = pathlib.Path(args.data) if pathlib.Path(args.data).is_dir() else None
     overrides = json.loads(args.params)
     sigmas = [float(s) for s in args.sigmas.split(",")]
     rows = []
-    print(f"{'dataset':20s} {'mode':13s} {'sigma':>6s} {'residual':>8s} {'K':>7s} {'FAE':>7s} {'s':>6s}")
+    print(f"{'dataset':20s} {'mode':13s} {'sigma':>6s} {'noise':>8s} {'K':>7s} {'FAE':>7s} {'s':>6s}  retry")
     for name, frames, faces, truth in noise_datasets(data, args.only):
         for mode in args.modes.split(","):
             for s, sigma in enumerate(sigmas):
                 moved = noisy(frames, faces, sigma, seed=zlib.crc32(name.encode()) + s)  # same draw with any --only
-                residual = fit_residual(moved, faces)
+                noise = vertex_noise(rigidseg.load_sequence(np.stack(moved), faces=faces))
                 t0 = time.perf_counter()
                 seg = rigidseg.segment(np.stack(moved), faces=faces, mode=mode, **overrides)
                 seconds = time.perf_counter() - t0
                 fae = (float(np.mean([frame_assignment_error(np.asarray(l), truth) for l in seg.labels]))
                        if truth is not None else None)
                 k = f"{min(seg.num_clusters)}-{max(seg.num_clusters)}"
-                rows.append({"dataset": name, "mode": mode, "sigma_edges": sigma, "fit_residual_edges": residual,
-                             "clusters": k, "fae": fae, "seconds": seconds})
-                print(f"{name:20s} {mode:13s} {sigma:6.3f} {residual:8.4f} {k:>7s} "
-                      f"{'-' if fae is None else f'{100 * fae:5.1f}%':>7s} {seconds:6.1f}", flush=True)
-    out = {"machine": machine_info(), "params": overrides, "sigmas_in_mean_edges": sigmas, "rows": rows}
+                retry = retry_used(seg)
+                rows.append({"dataset": name, "mode": mode, "sigma_edges": sigma, "noise_estimate_edges": noise,
+                             "clusters": k, "fae": fae, "seconds": seconds, "retry": retry})
+                print(f"{name:20s} {mode:13s} {sigma:6.3f} {noise:8.4f} {k:>7s} "
+                      f"{'-' if fae is None else f'{100 * fae:5.1f}%':>7s} {seconds:6.1f}  {retry or '-'}", flush=True)
+    soft = retry_cost(args.modes.split(","), args.repeats) if args.repeats > 0 else []
+    out = {"machine": machine_info(), "params": overrides, "sigmas_in_mean_edges": sigmas, "rows": rows,
+           "retry_cost": soft}
     print(f"\nwritten {write_json(args.json, out)}")
     return 0
 

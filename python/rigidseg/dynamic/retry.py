@@ -8,6 +8,12 @@ from ..params import Params
 from ..params.validation import MAX_RINGS
 from ..segmentation import Segmentation
 from .frame_state import ClusterState
+from .noise import vertex_noise
+
+# Vertex noise (in mean edges, :func:`vertex_noise`) under which wider fits are not tried:
+# in ``bench/bench_noise.py`` they were first needed at 0.02 (read as 0.0196); its soft
+# tubes read 0.0014 at most.
+NOISELESS = 0.005
 
 
 def retried(run: Callable[[MeshSequence, Params], Segmentation], seq: MeshSequence, params: Params,
@@ -27,12 +33,14 @@ def retried(run: Callable[[MeshSequence, Params], Segmentation], seq: MeshSequen
     if params.retry_eigengap_threshold <= 0 or not unsplit or not moved_non_rigidly:
         return result
     # the lower threshold first; then wider fits, which average measurement noise out of
-    # the per-vertex motions (noise compresses every window's eigengap alike)
+    # the per-vertex motions (noise compresses every window's eigengap alike), still at the
+    # lower threshold: wider fits restore only part of the gap
     lower = {"eigengap_threshold": params.retry_eigengap_threshold}
-    tries = [lower]
-    for rings in range(params.fit_rings + 1, min(params.fit_rings + 2, MAX_RINGS) + 1):
-        tries += [{"fit_rings": rings}, {"fit_rings": rings, **lower}]
-    for change in tries:
+    tries = [lower] + [{"fit_rings": rings, **lower}
+                       for rings in range(params.fit_rings + 1, min(params.fit_rings + 2, MAX_RINGS) + 1)]
+    for i, change in enumerate(tries):
+        if i == 1 and vertex_noise(seq) < NOISELESS:  # nan (too few frames to tell) tries them
+            break  # without noise to average out, wider fits cannot find what one ring did not
         again = run(seq, params.replace(**change))
         if max(again.num_clusters) > max(result.num_clusters):
             again.params = params

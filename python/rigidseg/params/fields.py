@@ -107,7 +107,7 @@ class Params:
         mesh, sliver islands not counted) although a window found it moving
         non-rigidly (by more than ``rigid_tolerance``) is segmented again with this
         eigengap threshold, then with one and two more ``fit_rings`` if that splits
-        nothing either (vertex noise); 0: never (the paper has no retry).
+        nothing either and the data shows vertex noise; 0: never (the paper has none).
     sequence_refine_frames : int
         Most frames the whole-sequence stage reads (bounds its memory).
     sequence_refine_converged : float

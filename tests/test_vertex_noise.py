@@ -1,0 +1,91 @@
+"""The vertex noise estimate (rigidseg.dynamic.noise) and the retry steps it gates."""
+import numpy as np
+import pytest
+
+import rigidseg
+from rigidseg.datasets.remesh import mean_edge_length
+from rigidseg.datasets.synthetic import articulated_figure
+from rigidseg.dynamic import retry
+from rigidseg.dynamic.noise import vertex_noise
+
+
+def _noisy(fig, sigma, seed=0):
+    edge = mean_edge_length(fig.vertices[0], fig.faces)
+    return fig.vertices + sigma * edge * np.random.default_rng(seed).standard_normal(fig.vertices.shape)
+
+
+def _bending_tube(num_frames=12, rings=40, around=24):
+    """An open tube bending into an arc of growing curvature: soft, no rigid part."""
+    z = np.linspace(-1.0, 1.0, rings)
+    theta = np.linspace(0.0, 2 * np.pi, around, endpoint=False)
+    zz, tt = (a.ravel() for a in np.meshgrid(z, theta, indexing="ij"))
+    r, c = np.meshgrid(np.arange(rings - 1), np.arange(around), indexing="ij")
+    a, b = r * around + c, r * around + (c + 1) % around
+    faces = np.concatenate([np.stack([a, b, a + around], -1).reshape(-1, 3),
+                            np.stack([b, b + around, a + around], -1).reshape(-1, 3)])
+    x, y = 0.15 * np.cos(tt), 0.15 * np.sin(tt)
+    frames = []
+    for k in np.linspace(1e-3, 1.5, num_frames):
+        phi = zz * k
+        frames.append(np.stack([(1 - np.cos(phi)) / k + x * np.cos(phi), y, np.sin(phi) / k - x * np.sin(phi)], -1))
+    return np.array(frames), faces
+
+
+@pytest.mark.parametrize("sigma", [0.01, 0.05])
+def test_added_noise_is_read_back_in_mean_edges(sigma):
+    fig = articulated_figure(num_vertices=1500, num_frames=12)
+    estimate = vertex_noise(rigidseg.load_sequence(_noisy(fig, sigma), faces=fig.faces))
+    assert estimate == pytest.approx(sigma, rel=0.1)
+
+
+def test_the_estimate_is_invariant_to_units_and_placement():
+    fig = articulated_figure(num_vertices=1500, num_frames=12)
+    V = _noisy(fig, 0.02)
+    base = vertex_noise(rigidseg.load_sequence(V, faces=fig.faces))
+    moved = vertex_noise(rigidseg.load_sequence(V * 1e3 + 1e4, faces=fig.faces))
+    assert moved == pytest.approx(base, rel=1e-6)
+
+
+def test_soft_deformation_without_noise_reads_as_little_noise():
+    """The tube's one-ring fits leave a residual of their own (it bends), which grows with the
+    frame gap: it is not read as noise."""
+    V, F = _bending_tube()
+    assert vertex_noise(rigidseg.load_sequence(V, faces=F)) < 0.1 * retry.NOISELESS
+    noisy = V + 0.02 * mean_edge_length(V[0], F) * np.random.default_rng(1).standard_normal(V.shape)
+    assert vertex_noise(rigidseg.load_sequence(noisy, faces=F)) == pytest.approx(0.02, rel=0.15)
+
+
+def test_too_few_frames_to_tell_is_nan():
+    fig = articulated_figure(num_vertices=500, num_frames=2)
+    assert np.isnan(vertex_noise(rigidseg.load_sequence(fig.vertices, faces=fig.faces)))
+
+
+def _count_runs(monkeypatch):
+    """The fit_rings of each segmentation the retry starts (the first run is not counted)."""
+    from rigidseg.dynamic import loop
+
+    runs = []
+    original = loop.segment_dynamic
+
+    def counted(seq, params, progress, surface_refine=None, retry=False):
+        runs.append(params.fit_rings)
+        return original(seq, params, progress, surface_refine, retry)
+
+    monkeypatch.setattr(loop, "segment_dynamic", counted)
+    return runs
+
+
+def test_a_soft_mesh_without_noise_is_not_retried_with_wider_fits(monkeypatch):
+    V, F = _bending_tube()
+    runs = _count_runs(monkeypatch)
+    seg = rigidseg.segment(V, faces=F, mode="global", eigengap_threshold=1e9, retry_eigengap_threshold=1e9)
+    assert seg.num_clusters[0] >= 1
+    assert runs == [1]  # the retry threshold's run; no wider fits
+
+
+def test_a_noisy_mesh_in_which_nothing_splits_tries_two_wider_fits(monkeypatch):
+    V, F = _bending_tube()
+    V = V + 0.05 * mean_edge_length(V[0], F) * np.random.default_rng(2).standard_normal(V.shape)
+    runs = _count_runs(monkeypatch)
+    rigidseg.segment(V, faces=F, mode="global", eigengap_threshold=1e9, retry_eigengap_threshold=1e9)
+    assert runs == [1, 2, 3]
