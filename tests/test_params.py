@@ -24,7 +24,7 @@ FIELDS = [f.name for f in dataclasses.fields(Params)]
 #: field -> values its validation refuses (the range checks)
 BAD = {
     "mode": ["fast", ""], "sequence": ["static"], "window": [1, 0, 2 ** 40], "motion": ["both"],
-    "distance": ["l2"], "length_unit": ["m"], "eps": [0, -1e-3, math.inf], "min_cluster_size": [0.5, -0.1],
+    "distance": ["l2"], "length_unit": ["m"], "edge_unit": ["mm", "bbox"], "eps": [0, -1e-3, math.inf], "min_cluster_size": [0.5, -0.1],
     "eigengap_mode": ["ratio"], "eigengap_threshold": [-1, math.nan], "max_clusters": [1],
     "num_clusters": [0, -3], "merge_threshold": [-1e-3], "skip_rigid": ["yes", 1], "rigid_tolerance": [-1],
     "recheck_growth": [-1], "recheck_frames": [-2], "cut_contrast": [-4, math.nan], "rigid_join": [0],

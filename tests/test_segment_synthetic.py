@@ -202,7 +202,7 @@ def _same_partition(a, b):
 def test_sliver_islands_change_nothing_and_join_their_part(mode):
     """A soft figure with more sliver islands than parts: the islands are under the
     minimum cluster size and apart from the mesh, so the figure's parts are the same
-    as without them (no retry at the lower eigengap threshold, no fit disturbed), and
+    as without them (the same retries, no fit disturbed), and
     each island joins the part of the vertex it lies at."""
     fig = articulated_figure(num_vertices=1200, num_frames=12, blend=0.3, seed=1)
     V, F = fig.vertices, fig.faces
@@ -210,7 +210,10 @@ def test_sliver_islands_change_nothing_and_join_their_part(mode):
     plain = rigidseg.segment(V, faces=F, mode=mode)
     Vi, Fi, sources = _with_islands(V, F, 16)
     seg = rigidseg.segment(Vi, faces=Fi, mode=mode)
-    assert not [e for e in seg.events if e["type"] == "retry"]
+    def retries(s):
+        return [e for e in s.events if e["type"] == "retry"]
+
+    assert retries(seg) == retries(plain)
     assert np.unique(plain.labels[0]).size > 1
     for with_islands, without in zip(seg.labels, plain.labels):
         assert _same_partition(with_islands[:n], without)

@@ -36,7 +36,7 @@ class FrameContext:
         are all skipped as rigid never pay for the per-vertex fits, and the others pay
         only for the clusters they split.
     weights : (E,) float64 or None
-        1 / (d_ij + eps); computed with the distances when None.
+        1 / (d_ij * distance_scale + eps); computed with the distances when None.
     length_unit : float
         Unit of translations in distances.
     mean_edge : float
@@ -45,6 +45,8 @@ class FrameContext:
         Minimum cluster size, in the units of ``mass``.
     mass : (V,) float64 or None
         Every vertex's mass (its share of the surface area); None: 1 per vertex.
+    distance_scale : float
+        Factor of d_ij in the weights (:mod:`rigidseg.dynamic.distance_scale`).
     """
 
     frame: int
@@ -59,6 +61,7 @@ class FrameContext:
     min_mass: float
     eps: float = 1e-3
     mass: Optional[np.ndarray] = None
+    distance_scale: float = 1.0
 
     def masses(self, vertices: np.ndarray) -> np.ndarray:
         """The masses of ``vertices`` (indices)."""
@@ -73,9 +76,9 @@ class FrameContext:
             self.distances = _DeferredDistances(self.distances, len(self.edges))
         if isinstance(self.distances, _DeferredDistances):
             d = self.distances.get(np.ones(len(self.edges), bool) if inside is None else inside)
-            return d, 1.0 / (d + self.eps)
+            return d, 1.0 / (d * self.distance_scale + self.eps)
         if self.weights is None:
-            self.weights = 1.0 / (self.distances + self.eps)
+            self.weights = 1.0 / (self.distances * self.distance_scale + self.eps)
         return self.distances, self.weights
 
 

@@ -23,6 +23,7 @@ from ..progress import Timer, report
 from ..segmentation import FrameMotion, LabelStore, Segmentation
 from ..spill import TempSpill
 from .clustering import merge, reassign_boundary, refine
+from .distance_scale import distance_scale
 from .frame_state import ClusterState, FrameContext, dense_labels
 from .motions import frame_motion
 from .retry import retried
@@ -128,6 +129,7 @@ class _FirstFrame:
     edges: np.ndarray
     length_unit: float
     mass: np.ndarray
+    distance_scale: float
 
     @property
     def n(self) -> int:
@@ -150,7 +152,8 @@ def _first_frame(seq: MeshSequence, V0: np.ndarray, F0: np.ndarray, params: Para
         raise InputError(f"{seq.describe(0)}: the mesh is degenerate (all vertices coincide)")
     length_unit = resolve_length_unit(params, diag, mean_edge)
     mass = vertex_masses(V0, F0)  # sizes are shares of the surface, not vertex counts
-    return _FirstFrame(V0, F0, topology, edges, length_unit, mass)
+    scale = distance_scale(V0, edges, mass, params)
+    return _FirstFrame(V0, F0, topology, edges, length_unit, mass, scale)
 
 
 class _Frames:
@@ -214,7 +217,8 @@ def _frame_loop(seq: MeshSequence, source: _Frames, mesh: _FirstFrame, state: Cl
                 distance_sum += d
             else:
                 d = distances  # deferred: computed for the edges of the clusters a split needs
-            ctx = frame_context(k, seq.keys[k], ref, targets, edges, d, loop, mesh.length_unit, mesh.mass)
+            ctx = frame_context(k, seq.keys[k], ref, targets, edges, d, loop, mesh.length_unit, mesh.mass,
+                                mesh.distance_scale)
             segment_step(ctx, state, loop, timer)
             if not is_global:
                 with timer("cluster_motion"):
@@ -245,8 +249,9 @@ def _whole_sequence(seq: MeshSequence, read: Callable[[int], np.ndarray], mesh: 
         # K first (merge/split), then the whole-sequence refinement of the new
         # boundaries, which may absorb a piece of a forced split: K once more.
         with timer("num_clusters"):
-            force_cluster_count(state, edges, mesh.vertices, distance_sum / max(N - 1, 1), params,
-                                 mesh.length_unit, N - 1, seq.keys[-1])
+            mean_distance = mesh.distance_scale * distance_sum / max(N - 1, 1)
+            force_cluster_count(state, edges, mesh.vertices, mean_distance, params, mesh.length_unit, N - 1,
+                                seq.keys[-1])
     rigid_labels = None
     if refine_on:
         report(progress, 0, 1, "whole-sequence stage")
@@ -263,8 +268,9 @@ def _whole_sequence(seq: MeshSequence, read: Callable[[int], np.ndarray], mesh: 
         _apply_surface_refine(state, surface_refine, N, timer)
     if params.num_clusters is not None and (refine_on or surface_refine is not None):
         with timer("num_clusters"):
-            force_cluster_count(state, edges, mesh.vertices, distance_sum / max(N - 1, 1), params,
-                                 mesh.length_unit, N - 1, seq.keys[-1])
+            mean_distance = mesh.distance_scale * distance_sum / max(N - 1, 1)
+            force_cluster_count(state, edges, mesh.vertices, mean_distance, params, mesh.length_unit, N - 1,
+                                seq.keys[-1])
     if merge_tv:
         report(progress, 0, 1, "window merges")
         with timer("window_merge"):
@@ -361,13 +367,13 @@ def segment_step(ctx: FrameContext, state: ClusterState, params: Params, timer: 
 
 def frame_context(frame: int, key: str, reference: np.ndarray, targets: np.ndarray, edges: np.ndarray,
                   distances: np.ndarray, params: Params, length_unit: float,
-                  mass: np.ndarray) -> FrameContext:
+                  mass: np.ndarray, scale: float) -> FrameContext:
     """Build a FrameContext from one window's motion distances (an array, or a callable
     that computes them when a split first needs them); ``mass``: every vertex's share of
     the frame's surface area (canonical units, so residual tolerances are fractions of
-    the square root of the area)."""
+    the square root of the area); ``scale``: the distances' factor in the weights."""
     return FrameContext(frame, key, reference, targets, edges, distances, None, length_unit, 1.0,
-                        params.min_cluster_size * float(mass.sum()), params.eps, mass)
+                        params.min_cluster_size * float(mass.sum()), params.eps, mass, scale)
 
 
 def _in_memory(seq: MeshSequence) -> bool:

@@ -36,13 +36,15 @@ class Params:
     distance : {"log", "frobenius", "residual"}
         Distance between rigid motions (paper Section 6.3.2).
     length_unit : {"auto", "bbox", "edge"}
-        Unit of translations in the distances: the first frame's bounding-box diagonal or
-        its mean edge length. ``auto``: the diagonal for ``log`` and ``frobenius`` (where
-        translations sit beside rotations in radians), the mean edge length for
-        ``residual`` (a distance between positions, which would otherwise vanish under
-        ``eps``).
+        Unit of translations in the distances: frame 0's bounding-box diagonal or mean
+        edge length; ``auto``: the diagonal for ``log`` and ``frobenius`` (beside
+        rotations in radians), the mean edge for ``residual`` (else lost under ``eps``).
     eps : float
-        Edge weight ``w = 1 / (d + eps)``.
+        Edge weight ``w = 1 / (d s + eps)``, with ``s`` from ``edge_unit``.
+    edge_unit : {"surface", "edge"}
+        Unit of d in the weights: ``surface`` divides it by the mean edge length in 74ths
+        of sqrt(surface area), so the weights follow the motion's gradient at any density
+        (:mod:`rigidseg.dynamic.distance_scale`); ``edge``: ``s = 1`` (the paper).
     min_cluster_size : float
         Smallest cluster, as a fraction of the surface area (paper: 0.05, of the vertices).
     eigengap_mode : {"relative", "absolute"}
@@ -75,8 +77,7 @@ class Params:
         inside them are joined again. 0 disables the test (the paper's behaviour).
     rigid_join : bool
         After a split, adjacent pieces whose union still moves rigidly (rms residual at
-        most ``rigid_tolerance`` over the window) are joined again
-        (``false``: the paper's behaviour).
+        most ``rigid_tolerance`` over the window) are joined again (false: the paper).
     split_passes : int
         Refinement passes per frame: pieces created by a split are examined again in
         the same frame, up to this many passes (1: the paper's single pass).
@@ -112,8 +113,7 @@ class Params:
         Most frames the whole-sequence stage reads (bounds its memory).
     sequence_refine_converged : float
         The whole-sequence refinement stops when a round moves at most this fraction of
-        the vertices (0: only when none moves): its last rounds move a few boundary
-        vertices back and forth.
+        the vertices (0: only when none moves).
     unconstrained_refine_converged : float
         ``sequence_refine_converged`` of unconstrained sequences (``track``), whose
         registration noise keeps more vertices moving.
@@ -185,10 +185,9 @@ class Params:
         ``2 * switch_cost`` frames is a flicker and is removed. 0: every window decides
         on its own.
     fit_rings : int
-        Rings of neighbours in each per-vertex rigid fit (1: the paper's one-ring).
-        Wider fits average out noise but blur the motion across joints that are a few
-        rings wide. Jitter of 2% of a mean edge can hide the parts from one-ring fits; 2
-        or 3 rings hold to 2-5% (``bench/bench_noise.py``), tried by the retry.
+        Rings of neighbours in each per-vertex rigid fit (1: the paper's one-ring). Wider
+        fits average out vertex noise (the retry tries them, ``bench/bench_noise.py``)
+        but blur the motion across joints a few rings wide.
     sequence_split_gain : float
         Global mode: after the frame loop, a cluster is cut in two (2-motion k-means over
         the sequence) when the cut divides its rigid residual by at least this factor
@@ -241,6 +240,7 @@ class Params:
     distance: str = "log"
     length_unit: str = "auto"
     eps: float = 1e-3
+    edge_unit: str = "surface"
     min_cluster_size: float = 0.008
     eigengap_mode: str = "relative"
     eigengap_threshold: float = 3.0

@@ -18,6 +18,6 @@ PRESETS = {
         "min_cluster_size": 0.05, "skip_rigid": False, "rigid_join": False, "cut_contrast": 0.0,
         "boundary": "none", "sequence_refine": "none", "sequence_split_gain": 0.0,
         "sequence_merge_gain": 0.0, "sequence_assign": "rigid", "retry_eigengap_threshold": 0.0,
-        "switch_cost": 0.0, "recheck_growth": 0.0,
+        "switch_cost": 0.0, "recheck_growth": 0.0, "edge_unit": "edge",
     },
 }

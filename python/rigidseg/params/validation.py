@@ -40,6 +40,7 @@ def validate_params(p) -> None:
     _choice("distance", p.distance, DISTANCES)
     _choice("motion", p.motion, MOTIONS)
     _choice("length_unit", p.length_unit, LENGTH_UNITS)
+    _choice("edge_unit", p.edge_unit, ("surface", "edge"))
     _choice("eigengap_mode", p.eigengap_mode, EIGENGAP_MODES)
     _choice("boundary", p.boundary, BOUNDARY_MODES)
     _int("window", p.window, 2)

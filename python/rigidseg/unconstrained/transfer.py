@@ -78,6 +78,7 @@ import numpy as np
 from .. import _core
 from .._core import __version__
 from ..canonical import Similarity, moment_diagonal, vertex_masses
+from ..dynamic.distance_scale import distance_scale
 from ..dynamic.frame_state import ClusterState, dense_labels
 from ..dynamic.loop import frame_context, resolve_length_unit, segment_step
 from ..dynamic.motions import frame_motion
@@ -239,8 +240,9 @@ def _segment_window(seq: MeshSequence, store: FrameStore, pairs: Dict[int, PairM
     with timer("motion"):
         d = _core.window_edge_distances(fr.topology, fr.vertices, targets, fr.edges,
                                         params.distance, length_unit, True)
-    ctx = frame_context(k, seq.keys[k], fr.vertices, targets, fr.edges, d, loop, length_unit,
-                        vertex_masses(fr.vertices, fr.faces))
+    mass = vertex_masses(fr.vertices, fr.faces)
+    ctx = frame_context(k, seq.keys[k], fr.vertices, targets, fr.edges, d, loop, length_unit, mass,
+                        distance_scale(fr.vertices, fr.edges, mass, params))
     segment_step(ctx, state, loop, timer)
 
 
