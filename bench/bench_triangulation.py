@@ -1,7 +1,8 @@
 """Triangulation and density: the same animation on other triangulations of its surface.
 
-Each skinned character (smooth and rigid weights) and horse-gallop is segmented on its
-own mesh and on re-triangulated copies, in both modes, with one parameter set. Every
+Each skinned character (smooth and rigid weights), horse-gallop and the captured pdance
+(every second frame of those two) is segmented on its own mesh and on re-triangulated
+copies, in both modes, with one parameter set. Every
 vertex of a copy is a point of the original surface (``rigidseg.datasets.remesh``), so it moves
 exactly as the surface does and the optimal segmentation is carried through: whatever
 changes between the rows is the triangulation's doing. Copies (``--copies``):
@@ -16,13 +17,14 @@ result often turns on a single split decided either way, and several show the sp
 
 On a copy, only the vertices whose source triangle carries one optimal label are scored
 (the others move as a blend of two parts: no label is right for them); the count left out
-is reported. Horse-gallop has no truth: global mode is scored by ERMS on each mesh.
+is reported. Horse-gallop and pdance have no truth: global mode is scored by ERMS on each
+mesh.
 
 Per dataset, weights and mode the summary gives the original mesh's FAE and cluster
 count, the copies' mean and worst FAE (each copy's mean over frames) and cluster counts
 (time-varying: mean per frame), against the targets: copies' mean FAE within 2 points
-of the original's, the worst within 4, cluster counts within max(1, 10%), horse ERMS
-within 10%. JSON with machine info in ``results/triangulation.json``.
+of the original's, the worst within 4, cluster counts within max(1, 10%), ERMS (horse,
+pdance) within 10%. JSON with machine info in ``results/triangulation.json``.
 
     python bench/bench_triangulation.py
     python bench/bench_triangulation.py --only wolf --modes global
@@ -51,6 +53,8 @@ CHARACTERS = [("cylinder", "poses-1"), ("cheburashka", "poses-2"), ("wolf", "pos
 #: name -> (vertex-count factor, Lloyd steps, sliver islands)
 COPIES = {"x0.5": (0.5, 2, 0), "x1": (1.0, 2, 0), "x1-irregular": (1.0, 0, 4), "x2": (2.0, 2, 0)}
 HORSE_FRAMES = "0:48:2"
+#: the sequences without truth (scored by ERMS) -> the frames read
+CAPTURES = {"horse-gallop": HORSE_FRAMES, "pdance": "0:201:2"}
 
 
 def add_slivers(frame, count: int, rng: np.random.Generator):
@@ -122,13 +126,15 @@ def datasets(data: pathlib.Path, only, names, seeds: int = 1):
                 single = (truth[corners[:, 0]] == truth[corners[:, 1]]) & (truth[corners[:, 1]] == truth[corners[:, 2]])
                 tv_copy = np.stack([remesh.carry_labels(fr, t) for t in tv])
                 yield label, weights, name, frames, fr.faces, remesh.carry_labels(fr, truth), tv_copy, single
-    if not only or any(o in "horse-gallop" for o in only):
-        seq = load_sequence(str(data / "horse-gallop"), frames=HORSE_FRAMES)
+    for capture, frames in CAPTURES.items():
+        if only and not any(o in capture for o in only):
+            continue
+        seq = load_sequence(str(data / capture), frames=frames)
         V = np.stack([seq.read(i)[0] for i in range(len(seq))])
         F = seq.read(0)[1]
-        yield "horse-gallop", "-", "original", V, F, None, None, None
+        yield capture, "-", "original", V, F, None, None, None
         for name, fr in copies_of(V, F, names, seeds):
-            yield "horse-gallop", "-", name, np.stack([remesh.true_positions(fr, v) for v in V]), fr.faces, \
+            yield capture, "-", name, np.stack([remesh.true_positions(fr, v) for v in V]), fr.faces, \
                 None, None, None
 
 
@@ -245,7 +251,7 @@ def summary_table(rows, names) -> str:
 
 def kind_table(rows, names, kinds) -> str:
     """Per dataset, weights, mode and parameter set: each kind of copy's mean FAE (ERMS
-    for horse-gallop) over its re-triangulations, with their range."""
+    for the captures) over its re-triangulations, with their range."""
     lines = ["| dataset | weights | mode | set | original | " + " | ".join(kinds) + " |",
              "|---|---|---|---|---|" + "---|" * len(kinds)]
     def value(result):
