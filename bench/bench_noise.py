@@ -50,27 +50,13 @@ def noisy(frames, faces, sigma: float, seed: int):
 
 
 def soft_tubes(num_frames: int = 30):
-    """Open tubes (2,400 vertices) with no rigid parts: one bends into an arc of growing
-    curvature, one bulges with a travelling wave. Yields (name, frames, faces)."""
-    rings, around, radius = 60, 40, 0.15
-    z = np.linspace(-1.0, 1.0, rings)
-    theta = np.linspace(0.0, 2 * np.pi, around, endpoint=False)
-    zz, tt = np.meshgrid(z, theta, indexing="ij")
-    ring, col = np.meshgrid(np.arange(rings - 1), np.arange(around), indexing="ij")
-    a, b = ring * around + col, ring * around + (col + 1) % around
-    faces = np.concatenate([np.stack([a, b, a + around], -1).reshape(-1, 3),
-                            np.stack([b, b + around, a + around], -1).reshape(-1, 3)])
-    x, y = radius * np.cos(tt).ravel(), radius * np.sin(tt).ravel()
-    zz = zz.ravel()
-    bend, wave = [], []
-    for t in np.linspace(0.0, 1.0, num_frames):
-        k = 1e-3 + 1.5 * t  # curvature of the arc the axis bends into
-        phi = zz * k
-        bend.append(np.stack([(1 - np.cos(phi)) / k + x * np.cos(phi), y, np.sin(phi) / k - x * np.sin(phi)], -1))
-        s = 1.0 + 0.3 * np.sin(4.0 * zz - 2 * np.pi * t)
-        wave.append(np.stack([x * s, y * s, zz], -1))
-    yield "soft tube, bending", np.array(bend), faces
-    yield "soft tube, wave", np.array(wave), faces
+    """Open tubes (2,400 vertices) with no rigid parts (:func:`rigidseg.datasets.synthetic.soft_tube`):
+    one bends into an arc of growing curvature, one bulges with a travelling wave. Yields
+    (name, frames, faces)."""
+    from rigidseg.datasets.synthetic import soft_tube
+
+    yield ("soft tube, bending", *soft_tube(num_frames, "bend"))
+    yield ("soft tube, wave", *soft_tube(num_frames, "wave"))
 
 
 def retry_cost(modes, repeats: int):

@@ -4,7 +4,7 @@ import pytest
 
 import rigidseg
 from rigidseg.datasets.remesh import mean_edge_length
-from rigidseg.datasets.synthetic import articulated_figure
+from rigidseg.datasets.synthetic import articulated_figure, soft_tube
 from rigidseg.dynamic import retry
 from rigidseg.dynamic.noise import vertex_noise
 
@@ -14,21 +14,9 @@ def _noisy(fig, sigma, seed=0):
     return fig.vertices + sigma * edge * np.random.default_rng(seed).standard_normal(fig.vertices.shape)
 
 
-def _bending_tube(num_frames=12, rings=40, around=24):
+def _bending_tube():
     """An open tube bending into an arc of growing curvature: soft, no rigid part."""
-    z = np.linspace(-1.0, 1.0, rings)
-    theta = np.linspace(0.0, 2 * np.pi, around, endpoint=False)
-    zz, tt = (a.ravel() for a in np.meshgrid(z, theta, indexing="ij"))
-    r, c = np.meshgrid(np.arange(rings - 1), np.arange(around), indexing="ij")
-    a, b = r * around + c, r * around + (c + 1) % around
-    faces = np.concatenate([np.stack([a, b, a + around], -1).reshape(-1, 3),
-                            np.stack([b, b + around, a + around], -1).reshape(-1, 3)])
-    x, y = 0.15 * np.cos(tt), 0.15 * np.sin(tt)
-    frames = []
-    for k in np.linspace(1e-3, 1.5, num_frames):
-        phi = zz * k
-        frames.append(np.stack([(1 - np.cos(phi)) / k + x * np.cos(phi), y, np.sin(phi) / k - x * np.sin(phi)], -1))
-    return np.array(frames), faces
+    return soft_tube(num_frames=12, motion="bend", rings=40, around=24)
 
 
 @pytest.mark.parametrize("sigma", [0.01, 0.05])

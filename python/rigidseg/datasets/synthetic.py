@@ -3,6 +3,8 @@
 - :func:`articulated_figure`: a closed, slab-shaped figure (torso, head, two-segment
   arms and legs: 10 parts) driven by forward kinematics with seeded joint motions.
 - :func:`two_boxes`: two boxes glued along a face, each moving rigidly.
+- :func:`soft_tube`: a tube that bends or bulges with no rigid part (what a
+  segmentation into rigid parts should not invent parts in, and what it costs).
 """
 from __future__ import annotations
 
@@ -245,3 +247,35 @@ def two_boxes(num_frames: int = 6, resolution: int = 6, seed: int = 0) -> Tuple[
             sel = parts == side if side == 1 else parts != 1
             frames[f, sel] = (rest[sel] - c) @ R.T + c + t
     return frames, faces, parts
+
+
+def soft_tube(num_frames: int = 30, motion: str = "bend", rings: int = 60, around: int = 40,
+              radius: float = 0.15) -> Tuple[np.ndarray, np.ndarray]:
+    """An open tube of length 2 with no rigid part: ``bend`` bends its axis into an arc of
+    growing curvature (up to 1.5), ``wave`` bulges it with a travelling wave.
+
+    Returns
+    -------
+    vertices : (frames, rings * around, 3)
+    faces : (F, 3)
+    """
+    if motion not in ("bend", "wave"):
+        raise ValueError(f"motion must be 'bend' or 'wave', got {motion!r}")
+    z = np.linspace(-1.0, 1.0, rings)
+    theta = np.linspace(0.0, 2 * np.pi, around, endpoint=False)
+    zz, tt = (a.ravel() for a in np.meshgrid(z, theta, indexing="ij"))
+    ring, col = np.meshgrid(np.arange(rings - 1), np.arange(around), indexing="ij")
+    a, b = ring * around + col, ring * around + (col + 1) % around
+    faces = np.concatenate([np.stack([a, b, a + around], -1).reshape(-1, 3),
+                            np.stack([b, b + around, a + around], -1).reshape(-1, 3)])
+    x, y = radius * np.cos(tt), radius * np.sin(tt)
+    frames = []
+    for t in np.linspace(0.0, 1.0, num_frames):
+        if motion == "bend":
+            k = 1e-3 + 1.5 * t  # curvature of the arc the axis bends into
+            phi = zz * k
+            frames.append(np.stack([(1 - np.cos(phi)) / k + x * np.cos(phi), y, np.sin(phi) / k - x * np.sin(phi)], -1))
+        else:
+            s = 1.0 + 0.3 * np.sin(4.0 * zz - 2 * np.pi * t)
+            frames.append(np.stack([x * s, y * s, zz], -1))
+    return np.array(frames), faces.astype(np.int64)

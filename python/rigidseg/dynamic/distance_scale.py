@@ -8,6 +8,8 @@ surface, makes the weights a function of the motion's gradient, the same at any 
 """
 from __future__ import annotations
 
+from typing import Optional
+
 import numpy as np
 
 from ..params import Params
@@ -20,19 +22,22 @@ from .sequence import sliver_islands
 REFERENCE_EDGE = 1.0 / 74.0
 
 
-def distance_scale(vertices: np.ndarray, edges: np.ndarray, mass: np.ndarray, params: Params) -> float:
+def distance_scale(vertices: np.ndarray, edges: np.ndarray, mass: np.ndarray, params: Params,
+                   islands: Optional[np.ndarray] = None) -> float:
     """The factor of every edge distance in the motion graph's weights: 1 for
     ``params.edge_unit = "edge"`` (the paper), else ``REFERENCE_EDGE`` over the mean edge
     length in square roots of the surface area (``mass``: the vertices' shares of it).
-    Sliver islands (:func:`rigidseg.dynamic.sequence.sliver_islands`) do not count: a
-    mesher's stray triangles are no part of the surface's density."""
+    Sliver islands do not count: a mesher's stray triangles are no part of the surface's
+    density. ``islands``: their vertices when the caller has them, else found here
+    (:func:`rigidseg.dynamic.sequence.sliver_islands`)."""
     if params.edge_unit == "edge":
         return 1.0
     v = np.asarray(vertices, dtype=np.float64)
-    labels = ClusterState.from_components(edges, len(v)).labels
     area = float(np.sum(mass))
-    surface = ~sliver_islands(labels, edges, mass, params.min_cluster_size * area)
-    kept = edges[surface[edges[:, 0]] & surface[edges[:, 1]]]
+    if islands is None:
+        labels = ClusterState.from_components(edges, len(v)).labels
+        islands = sliver_islands(labels, edges, mass, params.min_cluster_size * area)
+    kept = edges[~islands[edges[:, 0]] & ~islands[edges[:, 1]]]
     if len(kept) == 0:
         kept = edges
     mean_edge = float(np.linalg.norm(v[kept[:, 0]] - v[kept[:, 1]], axis=1).mean())

@@ -89,6 +89,7 @@ def segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[Progre
     # which split nothing keeps as a cluster of its own
     islands = sliver_islands(state.labels, mesh.edges, mesh.mass, params.min_cluster_size * float(mesh.mass.sum()))
     components = max(1, int(np.unique(state.labels[(state.labels >= 0) & ~islands]).size))
+    mesh.distance_scale = distance_scale(mesh.vertices, mesh.edges, mesh.mass, params, islands)
     # time-varying by merging the global clusters per window: the frame loop runs as in
     # global mode, then each frame's labels are its window's merges (merge_per_window)
     merge_tv = params.mode == "time-varying" and params.time_varying_method == "global-merge"
@@ -129,7 +130,7 @@ class _FirstFrame:
     edges: np.ndarray
     length_unit: float
     mass: np.ndarray
-    distance_scale: float
+    distance_scale: float = 1.0  # set once the sliver islands are known (segment_dynamic)
 
     @property
     def n(self) -> int:
@@ -152,8 +153,7 @@ def _first_frame(seq: MeshSequence, V0: np.ndarray, F0: np.ndarray, params: Para
         raise InputError(f"{seq.describe(0)}: the mesh is degenerate (all vertices coincide)")
     length_unit = resolve_length_unit(params, diag, mean_edge)
     mass = vertex_masses(V0, F0)  # sizes are shares of the surface, not vertex counts
-    scale = distance_scale(V0, edges, mass, params)
-    return _FirstFrame(V0, F0, topology, edges, length_unit, mass, scale)
+    return _FirstFrame(V0, F0, topology, edges, length_unit, mass)
 
 
 class _Frames:

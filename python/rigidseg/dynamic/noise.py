@@ -28,11 +28,11 @@ def vertex_noise(seq: MeshSequence, samples: int = SAMPLES) -> float:
     V0, F0 = seq.read(0)
     F = np.ascontiguousarray(F0, dtype=np.int32)
     n = len(V0)
-    edges = np.unique(np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1), axis=0)
+    topology = _core.MeshTopology(F, n, 1)
+    edges = np.asarray(topology.edges)
     edge = float(np.linalg.norm(V0[edges[:, 0]] - V0[edges[:, 1]], axis=1).mean())
     ring = np.bincount(edges.ravel(), minlength=n) + 1.0  # the vertex and its neighbours
     share = 6.0 * np.maximum(1.0 - 2.0 / ring, 1.0 / 3.0)  # noise left per unit variance
-    topology = _core.MeshTopology(F, n, 1)
 
     def squared_rms(source: np.ndarray, target: np.ndarray) -> np.ndarray:
         _, rms = _core.fit_vertex_motions(topology, source, target)
