@@ -51,3 +51,14 @@ def write_json(path, data) -> pathlib.Path:
     with atomic_file(path, "w") as fh:
         json.dump(data, fh, indent=1)
     return path
+
+
+def events_per_frame(seg) -> float:
+    """Split and merge events of a time-varying result per frame, from the first frame
+    whose window is full on (frame 0's build-up and the whole-sequence stage's refine
+    events are not changes of the grouping)."""
+    w = seg.params.window
+    frames = [e for e in seg.events if e.get("type") in ("split", "merge") and e.get("reason") in ("static", "moving")
+              and e.get("frame", 0) >= 1] if seg.params.time_varying_method == "global-merge" else \
+        [e for e in seg.events if e.get("type") in ("split", "merge") and e.get("frame", 0) >= 1]
+    return len(frames) / max(1, len(seg) - w)

@@ -36,7 +36,7 @@ import numpy as np
 
 HERE = pathlib.Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
-from bench_common import machine_info, write_json  # noqa: E402
+from bench_common import events_per_frame, machine_info, write_json  # noqa: E402
 
 # (character, pose folder): the default pose set of each character
 SKINNED = [("cylinder", "poses-1"), ("cheburashka", "poses-2"), ("wolf", "poses-1")]
@@ -98,17 +98,6 @@ def run_rigidseg(vertices, faces, mode, params):
     seconds = time.perf_counter() - t0
     labels = np.stack(seg.labels).astype(np.int64)
     return labels, seconds, events_per_frame(seg)
-
-
-def events_per_frame(seg) -> float:
-    """Split and merge events of a time-varying result per frame, from the first frame
-    whose window is full on (frame 0's build-up and the whole-sequence stage's refine
-    events are not changes of the grouping)."""
-    w = seg.params.window
-    frames = [e for e in seg.events if e.get("type") in ("split", "merge") and e.get("reason") in ("static", "moving")
-              and e.get("frame", 0) >= 1] if seg.params.time_varying_method == "global-merge" else \
-        [e for e in seg.events if e.get("type") in ("split", "merge") and e.get("frame", 0) >= 1]
-    return len(frames) / max(1, len(seg) - w)
 
 
 def posthoc_refine(vertices, faces, labels, mode, window, options):

@@ -46,7 +46,7 @@ import numpy as np
 HERE = pathlib.Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from bench_common import machine_info, write_json  # noqa: E402
+from bench_common import events_per_frame, machine_info, write_json  # noqa: E402
 
 CONFIGS = {"default": {}}
 CHARACTERS = [("cylinder", "poses-1"), ("cheburashka", "poses-2"), ("wolf", "poses-1")]
@@ -149,7 +149,7 @@ def segment_one(job):
     seconds = time.perf_counter() - t0
     labels = np.stack([np.asarray(l) for l in seg.labels])
     out = {"clusters": float(np.mean(seg.num_clusters)), "seconds": seconds,
-           "events_per_frame": len([e for e in seg.events if e.get("type") in ("split", "merge")]) / len(seg)}
+           "events_per_frame": events_per_frame(seg) if mode == "time-varying" else None}
     if truth is not None:
         ref = truth[None].repeat(len(labels), 0) if mode == "global" else tv
         errs = [1.0 - correct_vertices(labels[k], ref[k])[mask].mean() for k in range(len(labels))]
@@ -158,6 +158,33 @@ def segment_one(job):
     elif mode == "global":
         out["erms"] = float(rigid_reconstruction_error(frames, labels[0]))
     return out
+
+
+def collect(meshes, modes, configs_for, workers: int):
+    """Segment every mesh of ``datasets(...)`` in each mode with each parameter set of
+    ``configs_for(mode)`` (name -> overrides), printing a line per mesh and mode; the rows."""
+    rows = []
+    print(f"{'dataset':22s} {'weights':7s} {'mesh':13s} {'mode':13s} results", flush=True)
+    with ProcessPoolExecutor(workers) as pool:
+        for label, weights, name, frames, faces, truth, tv, mask in meshes:
+            for mode in modes:
+                configs = configs_for(mode)
+                if (truth is None and mode != "global") or not configs:
+                    continue
+                jobs = [(frames, faces, truth, tv, mask, mode, over) for over in configs.values()]
+                results = list(pool.map(segment_one, jobs))
+                row = {"dataset": label, "weights": weights, "mesh": name, "mode": mode,
+                       "vertices": int(frames.shape[1]), "results": dict(zip(configs, results))}
+                if truth is not None:
+                    row["optimal_clusters"] = int(len(np.unique(truth)))
+                rows.append(row)
+                cells = []
+                for r in results:
+                    score = f"{100 * r['fae']:5.1f}%" if "fae" in r else f"E{r['erms']:5.2f}"
+                    cells.append(f"{score} K{r['clusters']:5.1f} {r['seconds']:5.1f}s")
+                print(f"{label:22s} {weights:7s} {name:13s} {mode:13s} " + " ".join(f"{c:>24s}" for c in cells),
+                      flush=True)
+    return rows
 
 
 def main(argv=None) -> int:
@@ -180,27 +207,7 @@ def main(argv=None) -> int:
     configs = json.loads(args.configs)
     names = [c for c in args.copies.split(",") if c]
     modes = [m for m in args.modes.split(",") if m]
-    rows = []
-    print(f"{'dataset':22s} {'weights':7s} {'mesh':13s} {'mode':13s} " + " ".join(f"{n:>24s}" for n in configs),
-          flush=True)
-    with ProcessPoolExecutor(args.workers) as pool:
-        for label, weights, name, frames, faces, truth, tv, mask in datasets(data, args.only, names, args.seeds):
-            for mode in modes:
-                if truth is None and mode != "global":
-                    continue
-                jobs = [(frames, faces, truth, tv, mask, mode, over) for over in configs.values()]
-                results = list(pool.map(segment_one, jobs))
-                row = {"dataset": label, "weights": weights, "mesh": name, "mode": mode,
-                       "vertices": int(frames.shape[1]), "results": dict(zip(configs, results))}
-                if truth is not None:
-                    row["optimal_clusters"] = int(len(np.unique(truth)))
-                rows.append(row)
-                cells = []
-                for r in results:
-                    score = f"{100 * r['fae']:5.1f}%" if "fae" in r else f"E{r['erms']:5.2f}"
-                    cells.append(f"{score} K{r['clusters']:5.1f} {r['seconds']:5.1f}s")
-                print(f"{label:22s} {weights:7s} {name:13s} {mode:13s} " + " ".join(f"{c:>24s}" for c in cells),
-                      flush=True)
+    rows = collect(datasets(data, args.only, names, args.seeds), modes, lambda mode: configs, args.workers)
     print()
     print(summary_table(rows, list(configs)))
     if args.seeds > 1:
@@ -220,32 +227,52 @@ def row_groups(rows):
     return list(groups.items())
 
 
+def group_scores(group, name):
+    """One parameter set's scores over a row group (one dataset, weights and mode), or None
+    without both an original and copies: the original's, the copies' mean and worst (FAE in
+    percent, or ERMS), cluster counts, the share left out and whether the targets are met."""
+    orig = [r for r in group if r["mesh"] == "original"]
+    copies = [r for r in group if r["mesh"] != "original"]
+    if not orig or not copies:
+        return None
+    o = orig[0]["results"][name]
+    cs = [c["results"][name] for c in copies]
+    k0, ks = o["clusters"], [c["clusters"] for c in cs]
+    k_ok = all(abs(k - k0) <= max(1.0, 0.1 * k0) for k in ks)
+    out = {"k_original": k0, "k_copies": ks, "seconds": o["seconds"] + sum(c["seconds"] for c in cs),
+           "events_original": o.get("events_per_frame"),
+           "events_copies": (None if o.get("events_per_frame") is None
+                             else float(np.mean([c["events_per_frame"] for c in cs])))}
+    if "fae" in o:
+        f0, fm, fw = 100 * o["fae"], 100 * np.mean([c["fae"] for c in cs]), 100 * max(c["fae"] for c in cs)
+        out.update(erms=False, original=f0, mean=fm, worst=fw, met=bool(fm - f0 <= 2 and fw - f0 <= 4 and k_ok),
+                   left_out=float(np.mean([c["left_out"] / (c["left_out"] + c["scored"]) for c in cs])))
+    else:
+        e0, es = o["erms"], [c["erms"] for c in cs]
+        out.update(erms=True, original=e0, mean=float(np.mean(es)), worst=max(es), met=bool(max(es) <= 1.1 * e0 and k_ok),
+                   left_out=None)
+    return out
+
+
 def summary_table(rows, names) -> str:
     """Per dataset, weights, mode and parameter set: the original against its copies."""
     lines = ["| dataset | weights | mode | set | original | copies mean | worst copy | K original | K copies | "
              "left out | targets |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for key, group in row_groups(rows):
-        orig = [r for r in group if r["mesh"] == "original"]
-        copies = [r for r in group if r["mesh"] != "original"]
-        if not orig or not copies:
-            continue
         for n in names:
-            o = orig[0]["results"][n]
-            cs = [c["results"][n] for c in copies]
-            k0, ks = o["clusters"], [c["clusters"] for c in cs]
-            k_ok = all(abs(k - k0) <= max(1.0, 0.1 * k0) for k in ks)
-            if "fae" in o:
-                f0, fm, fw = 100 * o["fae"], 100 * np.mean([c["fae"] for c in cs]), 100 * max(c["fae"] for c in cs)
-                ok = fm - f0 <= 2 and fw - f0 <= 4 and k_ok
-                left = f"{np.mean([c['left_out'] / (c['left_out'] + c['scored']) for c in cs]) * 100:.1f}%"
-                cells = (f"{f0:.1f}", f"{fm:.1f}", f"{fw:.1f}")
-            else:
-                e0, es = o["erms"], [c["erms"] for c in cs]
-                ok = max(es) <= 1.1 * e0 and k_ok
+            g = group_scores(group, n)
+            if g is None:
+                break
+            if g["erms"]:
+                cells = (f"ERMS {g['original']:.2f}", f"{g['mean']:.2f}", f"{g['worst']:.2f}")
                 left = "-"
-                cells = (f"ERMS {e0:.2f}", f"{np.mean(es):.2f}", f"{max(es):.2f}")
+            else:
+                cells = (f"{g['original']:.1f}", f"{g['mean']:.1f}", f"{g['worst']:.1f}")
+                left = f"{100 * g['left_out']:.1f}%"
+            ks = g["k_copies"]
             lines.append(f"| {key[0]} | {key[1]} | {key[2]} | {n} | {cells[0]} | {cells[1]} | {cells[2]} | "
-                         f"{k0:.1f} | {min(ks):.1f}-{max(ks):.1f} | {left} | {'met' if ok else 'not met'} |")
+                         f"{g['k_original']:.1f} | {min(ks):.1f}-{max(ks):.1f} | {left} | "
+                         f"{'met' if g['met'] else 'not met'} |")
     return "\n".join(lines)
 
 

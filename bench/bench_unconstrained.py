@@ -22,7 +22,7 @@ default, with its surface-refined boundaries and the velocity-predicted registra
 ``track-independent``, the same with the pairs registered independently, the paper's
 registration; ``track-tracked``, the default on the tracked trajectories' boundaries
 only; ``track-rings2``, the default with 2-ring per-vertex fits,
-``unconstrained_fit_rings = 2``; ``transfer``, the paper's loop), the registrations
+``fit_rings = 2``; ``transfer``, the paper's loop), the registrations
 computed once per dataset and set of options. Three more rows split the gap to the dynamic
 mesh into its causes, with motion from the re-meshing's truth instead of a registration
 (``run_ceiling``): ``exact-disp`` (the default method given the true displacements: what
@@ -114,7 +114,7 @@ METHOD_PARAMS = {
     "track-chain": {"unconstrained_method": "track", "unconstrained_boundaries": "surface",
                     "unconstrained_tracking": "chain"},
     "track-rings2": {"unconstrained_method": "track", "unconstrained_boundaries": "surface",
-                     "unconstrained_fit_rings": 2},
+                     "fit_rings": 2},
     "transfer": {"unconstrained_method": "transfer"},
     "exact-disp": {"unconstrained_method": "track", "unconstrained_boundaries": "surface"},
     "true-traj": {},

@@ -1,11 +1,12 @@
-"""Run every benchmark in bench/ (speed, quality, matching, unconstrained, triangulation, noise, batch) with default settings."""
+"""Run every benchmark in bench/ (speed, quality, matching, unconstrained, triangulation, invariance, noise,
+additions, batch) with default settings."""
 import pathlib
 import subprocess
 import sys
 
 HERE = pathlib.Path(__file__).resolve().parent
 SCRIPTS = ["bench_speed.py", "bench_quality.py", "bench_matching.py", "bench_unconstrained.py", "bench_triangulation.py",
-           "bench_noise.py", "bench_batch.py"]
+           "bench_invariance.py", "bench_noise.py", "bench_knobs.py", "bench_batch.py"]
 
 if __name__ == "__main__":
     code = 0

@@ -77,7 +77,7 @@ def shown(value) -> str:
 def render() -> str:
     """The whole page, as text."""
     import rigidseg
-    from rigidseg.params import AUTO, KINDS, PRESETS, Params
+    from rigidseg.params import AUTO, INVARIANT, KINDS, PRESETS, UNITS, Params
 
     fields = dataclasses.fields(Params)
     docs = attribute_docs(Params.__doc__ or "")
@@ -115,14 +115,22 @@ def render() -> str:
         "",
         "A resolved column is blank where the value is the default. The `paper` column is",
         "`Params.preset(\"paper\")`: the method of the report, without rigidseg's additions",
-        "(blank: the preset keeps the default). Why each addition exists: [decisions.md](decisions.md).",
+        "(blank: the preset keeps the default). Why each addition exists: [decisions.md](decisions.md);",
+        "what each earns on re-triangulated copies: `bench/bench_knobs.py`.",
         "",
-        "| parameter | default | " + " | ".join(f"`{k}`" for k in KINDS) + " | `paper` |",
-        "|---|---|" + "---|" * len(KINDS) + "---|",
+        "Every unit is one that does not change with the model's units, placement or",
+        "triangulation (`rigidseg.params.UNITS`):",
+        "",
+    ]
+    lines += [f"- {unit}: {text}" for unit, text in INVARIANT.items()]
+    lines += [
+        "",
+        "| parameter | unit | default | " + " | ".join(f"`{k}`" for k in KINDS) + " | `paper` |",
+        "|---|---|---|" + "---|" * len(KINDS) + "---|",
     ]
     for f in fields:
         value = getattr(default, f.name)
-        cells = [f"[`{f.name}`](#{f.name})", f"`{shown(value)}`"]
+        cells = [f"[`{f.name}`](#{f.name})", UNITS[f.name], f"`{shown(value)}`"]
         for kind in KINDS:
             v = getattr(resolved[kind], f.name)
             cells.append("" if v == value and type(v) is type(value) else f"`{shown(v)}`")
@@ -141,7 +149,7 @@ def render() -> str:
     lines += ["", "## Every parameter", ""]
     for f in fields:
         kind, text = docs.get(f.name, (_type_name(f.type), "(no description in `Params`)"))
-        lines += [f"### {f.name}", "", f"`{markdown(kind)}`, default `{shown(getattr(default, f.name))}`"
+        lines += [f"### {f.name}", "", f"`{markdown(kind)}` ({UNITS[f.name]}), default `{shown(getattr(default, f.name))}`"
                   + (f"; `paper`: `{shown(paper[f.name])}`" if f.name in paper else "") + ".", ""]
         lines += [markdown(text), ""]
     return "\n".join(lines).rstrip() + "\n"

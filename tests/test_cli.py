@@ -134,8 +134,8 @@ def test_differing_connectivity_and_window(tmp_path):
                    "window_merge_soft_ratio", "0.5")
     one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--set", "window_merge_gate=1"), "window_merge_gate")
     one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--set", "fit_rings=0"), "fit_rings")
-    one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--set", "unconstrained_fit_rings=0"),
-                   "unconstrained_fit_rings")
+    one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--set", "fit_rings=0"),
+                   "fit_rings")
     one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--set", "unconstrained_method=chain"),
                    "unconstrained_method", "chain")
     one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--set", "unconstrained_boundaries=icp"),

@@ -27,12 +27,12 @@ BAD = {
     "distance": ["l2"], "length_unit": ["m"], "edge_unit": ["mm", "bbox"], "eps": [0, -1e-3, math.inf], "min_cluster_size": [0.5, -0.1],
     "eigengap_mode": ["ratio"], "eigengap_threshold": [-1, math.nan], "max_clusters": [1],
     "num_clusters": [0, -3], "merge_threshold": [-1e-3], "skip_rigid": ["yes", 1], "rigid_tolerance": [-1],
-    "recheck_growth": [-1], "recheck_frames": [-2], "cut_contrast": [-4, math.nan], "rigid_join": [0],
+    "recheck_growth": [-1], "recheck_frames": [-2], "cut_contrast": [-4, math.nan],
     "split_passes": [0], "boundary_factor": [0, 1.5], "boundary": ["edge"], "sequence_refine": ["magic"],
     "sequence_assign": ["weights"], "retry_eigengap_threshold": [-2], "sequence_refine_frames": [1],
-    "sequence_refine_converged": [1.0, -0.1], "unconstrained_refine_converged": [1.5],
+    "sequence_refine_converged": [1.0, -0.1],
     "sequence_split_gain": [0.5, -1], "sequence_merge_gain": [0.5, -1], "fit_rings": [0, 11],
-    "unconstrained_eigengap_threshold": [-1], "unconstrained_fit_rings": [0, 11], "unconstrained_method": ["chain"],
+    "unconstrained_method": ["chain"],
     "unconstrained_boundaries": ["icp"], "unconstrained_tracking": ["drift"], "time_varying_method": ["batch"],
     "window_merge_ratio": [0.5],
     "window_merge_tolerance": [-1], "window_merge_bridges": ["no"], "window_merge_soft_ratio": [0.5, -1],
@@ -47,6 +47,17 @@ BAD = {
 
 def test_every_field_has_bad_values_here():
     assert sorted(BAD) == sorted(FIELDS)
+
+
+def test_every_field_has_a_unit_that_does_not_depend_on_the_model():
+    from rigidseg.params import INVARIANT, UNITS
+
+    assert sorted(UNITS) == sorted(FIELDS)
+    assert {name: u for name, u in UNITS.items() if u not in INVARIANT} == {}
+    # a field with a length in it must say which length: never the model's own units
+    lengths = {name for name, u in UNITS.items() if "area" in u or u == "motion distance"}
+    assert {"min_cluster_size", "rigid_tolerance", "window_merge_tolerance", "eps", "merge_threshold",
+            "match_patch_radii"} <= lengths
 
 
 def one_line_error(name, **values):
@@ -82,7 +93,7 @@ def test_defaults_and_presets_are_valid_and_num_clusters_needs_global_mode():
 
 # ----------------------------------------------------------------------------- values as text
 @pytest.mark.parametrize("text, value", [
-    ("window=7", 7), ("eps=1e-4", 1e-4), ("skip_rigid=false", False), ("rigid_join=yes", True),
+    ("window=7", 7), ("eps=1e-4", 1e-4), ("skip_rigid=false", False), ("window_merge_bridges=yes", True),
     ("recheck_frames=none", None), ("recheck_frames=4", 4), ("sequence_merge_gain=2", 2.0),
     ("mode=global", "global"), ("frames=1:5", "1:5"), ("match_patch_radii=0,0.1,0.05", (0.0, 0.1, 0.05)),
     ("match_patch_radii=[0, 0.2]", (0.0, 0.2)), ("min-cluster-size=0.02", 0.02), ("match_prediction=none", "none"),
@@ -131,26 +142,42 @@ def test_resolve_leaves_no_auto_value_and_is_idempotent(kind):
     p = Params().resolve(kind)
     for name, value in AUTO[kind].items():
         assert getattr(p, name) == value
-    assert None not in (p.recheck_frames, p.sequence_merge_gain, p.window_merge_soft_ratio, p.unconstrained_fit_rings)
+    assert None not in (p.recheck_frames, p.sequence_merge_gain, p.window_merge_soft_ratio, p.eigengap_threshold,
+                        p.sequence_refine_converged)
     assert p.sequence_assign == ("rigid" if kind == "transfer" else "skinning")
     assert p.resolve(kind) == p
+    # registration noise compresses the spectrum and keeps boundary vertices moving
     unconstrained = kind != "dynamic"
-    assert p.eigengap_threshold == (Params.unconstrained_eigengap_threshold if unconstrained
-                                    else Params.eigengap_threshold)
-    assert p.sequence_refine_converged == (Params.unconstrained_refine_converged if unconstrained
-                                           else Params.sequence_refine_converged)
+    assert (p.eigengap_threshold < AUTO["dynamic"]["eigengap_threshold"]) == unconstrained
+    assert (p.sequence_refine_converged > AUTO["dynamic"]["sequence_refine_converged"]) == unconstrained
     assert (p.sequence == "dynamic") if kind == "tracked" else (p.sequence == "auto")
 
 
 @pytest.mark.parametrize("kind", KINDS)
 def test_resolve_keeps_explicit_values(kind):
     given = dict(recheck_frames=0, sequence_merge_gain=2.0, window_merge_soft_ratio=3.0, sequence_assign="rigid",
-                 unconstrained_fit_rings=2, unconstrained_eigengap_threshold=2.5)
+                 fit_rings=2, eigengap_threshold=2.5, sequence_refine_converged=0.01)
     p = Params(**given).resolve(kind)
-    assert (p.recheck_frames, p.sequence_merge_gain, p.window_merge_soft_ratio, p.sequence_assign) == \
-        (0, 2.0, 3.0, "rigid")
-    assert p.fit_rings == (2 if kind == "tracked" else 1)
-    assert p.eigengap_threshold == (3.0 if kind == "dynamic" else 2.5)
+    assert {name: getattr(p, name) for name in given} == given
+
+
+def test_retired_fields_name_their_replacement_and_old_summaries_keep_their_values(tmp_path):
+    import json
+
+    from rigidseg.params import RETIRED
+
+    for old, new in RETIRED.items():
+        with pytest.raises(InputError, match=f"{old}.*removed: " + (f"set '{new}'" if new else "it changed no result")):
+            Params.from_dict({old: 2})
+        assert old not in FIELDS
+    # an earlier release's summary of an unconstrained run: the values its kind used
+    resolved = {**Params().resolve("tracked").to_dict(), "unconstrained_eigengap_threshold": 2.0}
+    given = {**Params().to_dict(), "eigengap_threshold": 3.0, "unconstrained_eigengap_threshold": 2.0,
+             "unconstrained_fit_rings": None, "unconstrained_refine_converged": 0.005, "rigid_join": True}
+    (tmp_path / "summary.json").write_text(json.dumps({"params": given, "resolved_params": resolved}))
+    again = Params.from_summary(tmp_path)
+    assert (again.eigengap_threshold, again.sequence_refine_converged) == (2.0, 0.005)
+    assert again.resolve("tracked") == Params().resolve("tracked")
 
 
 def test_resolve_refuses_an_unknown_kind():

@@ -16,7 +16,6 @@ from rigidseg.dynamic.clustering import ClusterState
 from rigidseg.errors import InputError
 from rigidseg.evaluation import frame_assignment_error
 from rigidseg.params import AUTO
-from rigidseg.unconstrained.tracked import tracked_fit_rings
 from rigidseg.datasets.synthetic import articulated_figure
 from rigidseg.unconstrained.transfer import carry_labels
 
@@ -160,7 +159,7 @@ def test_figure_with_true_correspondences_reaches_fae_under_10_percent(figure_se
     else:
         fig = s["fig"]
         dyn = rigidseg.segment(fig.vertices, faces=fig.faces, mode=mode,
-                               eigengap_threshold=rigidseg.Params().unconstrained_eigengap_threshold)
+                               eigengap_threshold=AUTO["tracked"]["eigengap_threshold"])
         reference = [remesh.carry_labels(fr, dyn.labels[k], fig.faces) for k, fr in enumerate(s["frames"])]
     fae = [frame_assignment_error(l, t) for l, t in zip(seg.labels, reference)]
     assert max(fae) < 0.10, f"FAE per frame {np.round(fae, 3)}"
@@ -242,16 +241,15 @@ def test_figure_registered_reaches_fae_under_10_percent(figure_sequence, registe
 def _tracked_against_dynamic(mode, rings):
     """A dynamic mesh given its own displacements, segmented as unconstrained (``track``,
     tracked boundaries) and as a dynamic mesh with the parameters the tracked points get
-    (``rings``: the ``unconstrained_fit_rings`` override, which the tracked fits must
-    use); the two label sequences must be equal."""
+    (``rings``: ``fit_rings``, which the tracked fits must use); the two label sequences
+    must be equal."""
     fig = articulated_figure(num_vertices=1200, num_frames=10, seed=5)
     V, F = fig.vertices, fig.faces
-    p = rigidseg.Params(mode=mode, unconstrained_fit_rings=rings)
-    assert tracked_fit_rings(p) == (rings or p.fit_rings)
+    p = rigidseg.Params(mode=mode, **({"fit_rings": rings} if rings else {}))
     dyn = rigidseg.segment(V, faces=F, params=p.resolve("tracked"))
     disp = list(V[1:] - V[:-1])
     unc = rigidseg.segment(V, faces=F, mode=mode, displacements=disp, unconstrained_boundaries="tracked",
-                           unconstrained_fit_rings=rings, unconstrained_tracking="chain")
+                           fit_rings=p.fit_rings, unconstrained_tracking="chain")
     assert unc.sequence == "unconstrained" and unc.params.unconstrained_method == "track"
     for a, b in zip(dyn.labels, unc.labels):
         assert np.array_equal(a, b)
@@ -272,12 +270,12 @@ def test_tracked_dynamic_mesh_with_exact_displacements_is_the_dynamic_result(mod
         assert (a != b).mean() <= 0.01
 
 
-def test_unconstrained_fit_rings_reach_the_tracked_fits():
+def test_fit_rings_reach_the_tracked_fits():
     """2-ring fits on the tracked points: the labels are the dynamic pipeline's at 2 rings,
     and they differ from the one-ring labels (so the override is not ignored)."""
     V, F, _, _, unc, p = _tracked_against_dynamic("global", 2)
     # the one-ring run differs from it in the rings only
-    one = rigidseg.segment(V, faces=F, params=p.replace(unconstrained_fit_rings=None).resolve("tracked"))
+    one = rigidseg.segment(V, faces=F, params=p.replace(fit_rings=1).resolve("tracked"))
     assert any(not np.array_equal(a, b) for a, b in zip(one.labels, unc.labels))
 
 
@@ -301,7 +299,7 @@ def test_transfer_dynamic_mesh_with_exact_displacements_matches_dynamic():
     # the transfer loop is the paper's streaming one (time_varying_method="stream")
     dyn = rigidseg.segment(V, faces=F, mode="time-varying", time_varying_method="stream")
     unc = rigidseg.segment(V, faces=F, mode="time-varying", displacements=list(V[1:] - V[:-1]),
-                           unconstrained_method="transfer", unconstrained_eigengap_threshold=3.0)
+                           unconstrained_method="transfer", eigengap_threshold=3.0)
     assert unc.sequence == "unconstrained"
     for a, b in zip(dyn.labels, unc.labels):
         assert frame_assignment_error(b, a) < 0.02
@@ -525,20 +523,19 @@ def test_cli_match_options_change_the_registration(small_folder, tmp_path):
             np.testing.assert_array_equal(x.registered, y.registered)
 
 
-def test_unconstrained_eigengap_threshold_governs_the_unconstrained_splits(figure_sequence):
+def test_eigengap_threshold_governs_the_unconstrained_splits(figure_sequence):
+    """Left at None, unconstrained input gets a lower threshold than a dynamic mesh (its
+    registration noise compresses the spectrum); a value given applies to it."""
     s = figure_sequence
     p = rigidseg.Params(mode="global")
-    assert p.unconstrained_eigengap_threshold == 2.0 and p.eigengap_threshold == 3.0
+    assert p.resolve("tracked").eigengap_threshold < p.resolve("dynamic").eigengap_threshold
+    auto = rigidseg.segment(s["seq"], params=p.replace(sequence_split_gain=0.0), displacements=s["disp"])
+    assert auto.summary()["resolved_params"]["eigengap_threshold"] == AUTO["tracked"]["eigengap_threshold"]
+    assert max(auto.num_clusters) >= 8
     # the whole-sequence split test off: it takes a whole figure apart on its own
-    never = rigidseg.segment(s["seq"], params=p.replace(unconstrained_eigengap_threshold=1e9, sequence_split_gain=0.0),
+    never = rigidseg.segment(s["seq"], params=p.replace(eigengap_threshold=1e9, sequence_split_gain=0.0),
                              displacements=s["disp"])
     assert max(never.num_clusters) == 1                       # no split passes an impossible gap
-    assert never.params.unconstrained_eigengap_threshold == 1e9 and never.params.eigengap_threshold == 3.0
-    fig = s["fig"]
-    dyn = rigidseg.segment(fig.vertices, faces=fig.faces,
-                           params=p.replace(unconstrained_eigengap_threshold=1e9))
-    assert dyn.num_clusters[0] >= 8                           # dynamic meshes use eigengap_threshold
-    with pytest.raises(rigidseg.InputError, match="unconstrained_eigengap_threshold"):
-        p.replace(unconstrained_eigengap_threshold=-1.0)
-    with pytest.raises(rigidseg.InputError, match="unconstrained_fit_rings"):
-        p.replace(unconstrained_fit_rings=0)
+    assert never.summary()["resolved_params"]["eigengap_threshold"] == 1e9
+    with pytest.raises(rigidseg.InputError, match="eigengap_threshold"):
+        p.replace(eigengap_threshold=-1.0)

@@ -40,8 +40,7 @@ MAIN = [
 
 #: Flags of earlier releases, now ``--set FIELD=VALUE``: flag -> field (removed in the next release).
 DEPRECATED = {f"--{name.replace('_', '-')}": name for name in (
-    "min_cluster_size", "merge_threshold", "eigengap_threshold", "eigengap_mode", "unconstrained_eigengap_threshold",
-    "unconstrained_fit_rings", "max_clusters", "distance", "motion", "length_unit", "eps", "rigid_tolerance",
+    "min_cluster_size", "merge_threshold", "eigengap_threshold", "eigengap_mode", "max_clusters", "distance", "motion", "length_unit", "eps", "rigid_tolerance",
     "cut_contrast", "sequence_refine", "sequence_assign", "sequence_split_gain", "sequence_merge_gain",
     "recheck_frames", "window_merge_soft_ratio", "window_merge_gate", "retry_eigengap_threshold",
     "unconstrained_method", "unconstrained_boundaries", "time_varying_method", "fit_rings", "boundary")}

@@ -7,7 +7,7 @@ here too). The heavy lifting is in the C++ kernels of ``_core``.
 """
 from __future__ import annotations
 
-from typing import List, Optional, Tuple
+from typing import List, Optional
 
 import numpy as np
 
@@ -102,63 +102,6 @@ def apply_split(state: ClusterState, cluster_id: int, vertices: np.ndarray, resu
     return [int(i) for i in new_ids]
 
 
-def join_rigid_pieces(ctx: FrameContext, vertices: np.ndarray, pieces: np.ndarray,
-                      params: Params) -> Tuple[np.ndarray, int]:
-    """Join adjacent pieces of a split whose union still moves rigidly.
-
-    A cut is only worth keeping between pieces that move differently: adjacent pieces
-    whose union's rigid fit over the window has an rms residual (worst window frame) of
-    at most ``rigid_tolerance`` mean edge lengths are joined again, the most rigid union
-    first. One-ring motions bleed across articulations, so the motion distances inside
-    a rigid part are not zero near its border, and spectral clustering may cut that
-    band off; the vertex positions themselves show that it moves with the part.
-
-    Returns the pieces (0.., largest first) and their number.
-    """
-    pieces = np.asarray(pieces, dtype=np.int64).copy()
-    n = ctx.reference.shape[0]
-    m = ctx.targets.shape[0] // n
-    ref = ctx.reference[vertices]
-    tgt = ctx.targets.reshape(m, n, 3)[:, vertices].reshape(-1, 3)
-    local = np.full(n, -1, dtype=np.int64)
-    local[vertices] = np.arange(len(vertices))
-    inside = (local[ctx.edges[:, 0]] >= 0) & (local[ctx.edges[:, 1]] >= 0)
-    e = local[ctx.edges[inside]]
-    tol = params.rigid_tolerance * ctx.mean_edge
-    rejected = set()
-    while True:
-        ids, dense = np.unique(pieces, return_inverse=True)
-        if len(ids) < 2:
-            break
-
-        a, b = dense[e[:, 0]], dense[e[:, 1]]
-        cross = a != b
-        if not cross.any():
-            break
-        keys = np.unique(np.minimum(a[cross], b[cross]) * len(ids) + np.maximum(a[cross], b[cross]))
-        best, best_pair = np.inf, None
-        for key in keys:
-            pa, pb = int(key // len(ids)), int(key % len(ids))
-            if (int(ids[pa]), int(ids[pb])) in rejected:
-                continue
-            union = np.where((dense == pa) | (dense == pb), 0, -1).astype(np.int64)
-            _, rms, _ = _core.fit_cluster_motions(ref, tgt, union, 1)
-            r = float(rms[0].max())
-            if r <= tol and r < best:
-                best, best_pair = r, (pa, pb)
-            elif r > tol:
-                rejected.add((int(ids[pa]), int(ids[pb])))
-        if best_pair is None:
-            break
-        pieces[dense == best_pair[1]] = ids[best_pair[0]]
-    ids, dense = np.unique(pieces, return_inverse=True)
-    sizes = np.bincount(dense)
-    order = np.lexsort((np.array([np.flatnonzero(dense == i)[0] for i in range(len(ids))]), -sizes))
-    rank = np.empty(len(ids), dtype=np.int64)
-    rank[order] = np.arange(len(ids))
-    return rank[dense], len(ids)
-
-
 def refine(ctx: FrameContext, state: ClusterState, params: Params) -> None:
     """Spectral clustering inside each cluster (paper 5.1), skipping rigid ones.
 
@@ -193,10 +136,9 @@ def _refine_pass(ctx: FrameContext, state: ClusterState, params: Params, only=No
         if sizes[ci] < 2 * ctx.min_mass or counts[ci] < 3:
             continue
         residual = float(rms[ci].max()) / ctx.mean_edge
-        if params.skip_rigid or params.rigid_join:
+        if params.skip_rigid:
             if residual <= params.rigid_tolerance:
                 continue
-        if params.skip_rigid:
             before = state.confirmed.get(cid)
             # recheck_frames: a window where other parts move is new evidence at the same
             # residual, so an old confirmation expires
@@ -206,9 +148,6 @@ def _refine_pass(ctx: FrameContext, state: ClusterState, params: Params, only=No
                     and not expired):
                 continue
         result, vertices = spectral_split(ctx, state.labels == cid, params)
-        if result["num_pieces"] > 1 and params.rigid_join:
-            labels, count = join_rigid_pieces(ctx, vertices, result["labels"], params)
-            result = dict(result, labels=labels, num_pieces=count)
         if result["num_pieces"] <= 1:
             state.confirmed[cid] = residual
             state.confirmed_at[cid] = ctx.frame

@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any, Mapping, Optional, Tuple
 
 from ..errors import InputError
-from .presets import AUTO, KINDS, PRESETS
+from .presets import AUTO, KINDS, PRESETS, RETIRED
 from .validation import validate_params
 
 
@@ -50,8 +50,9 @@ class Params:
     eigengap_mode : {"relative", "absolute"}
         ``relative``: split when lambda_K / lambda_{K-1} >= eigengap_threshold;
         ``absolute``: when lambda_K - lambda_{K-1} >= eigengap_threshold.
-    eigengap_threshold : float
-        Under it the cluster is left whole.
+    eigengap_threshold : float or None
+        Under it the cluster is left whole. None: 3 on dynamic meshes, 2 on unconstrained
+        sequences, whose registration noise compresses the spectrum (``docs/decisions.md``).
     max_clusters : int
         Largest number of parts one spectral split may create.
     num_clusters : int or None
@@ -75,9 +76,6 @@ class Params:
         A split is kept only where it cuts a motion discontinuity: adjacent pieces whose
         shared edges' mean motion distance is under this multiple of the mean distance
         inside them are joined again. 0 disables the test (the paper's behaviour).
-    rigid_join : bool
-        After a split, adjacent pieces whose union still moves rigidly (rms residual at
-        most ``rigid_tolerance`` over the window) are joined again (false: the paper).
     split_passes : int
         Refinement passes per frame: pieces created by a split are examined again in
         the same frame, up to this many passes (1: the paper's single pass).
@@ -111,20 +109,10 @@ class Params:
         nothing either and the data shows vertex noise; 0: never (the paper has none).
     sequence_refine_frames : int
         Most frames the whole-sequence stage reads (bounds its memory).
-    sequence_refine_converged : float
+    sequence_refine_converged : float or None
         The whole-sequence refinement stops when a round moves at most this fraction of
-        the vertices (0: only when none moves).
-    unconstrained_refine_converged : float
-        ``sequence_refine_converged`` of unconstrained sequences (``track``), whose
-        registration noise keeps more vertices moving.
-    unconstrained_eigengap_threshold : float
-        ``eigengap_threshold`` of unconstrained sequences, whose registration noise
-        compresses the spectrum (``docs/decisions.md``).
-    unconstrained_fit_rings : int or None
-        ``fit_rings`` of the ``track`` method (its tracked points and each frame's own
-        fits); None: ``fit_rings``. Wider fits average the registration noise out of the
-        motion distances but see the registration's small bends of rigid parts; 2 suits
-        soft-bodied captures.
+        the vertices (0: only when none moves). None: 0.001 on dynamic meshes, 0.005 on
+        unconstrained sequences, whose registration noise keeps more vertices moving.
     unconstrained_method : {"track", "transfer"}
         Unconstrained sequences: ``track`` follows frame 0's vertices through every
         registration and segments those trajectories as a dynamic mesh (every stage of
@@ -187,7 +175,8 @@ class Params:
     fit_rings : int
         Rings of neighbours in each per-vertex rigid fit (1: the paper's one-ring). Wider
         fits average out vertex noise (the retry tries them, ``bench/bench_noise.py``)
-        but blur the motion across joints a few rings wide.
+        and an unconstrained sequence's registration noise (2 suits soft-bodied
+        captures), but blur the motion across joints a few rings wide.
     sequence_split_gain : float
         Global mode: after the frame loop, a cluster is cut in two (2-motion k-means over
         the sequence) when the cut divides its rigid residual by at least this factor
@@ -243,7 +232,7 @@ class Params:
     edge_unit: str = "surface"
     min_cluster_size: float = 0.008
     eigengap_mode: str = "relative"
-    eigengap_threshold: float = 3.0
+    eigengap_threshold: Optional[float] = None
     max_clusters: int = 12
     num_clusters: Optional[int] = None
     merge_threshold: float = 1e-3
@@ -252,7 +241,6 @@ class Params:
     recheck_growth: float = 1.2
     recheck_frames: Optional[int] = None
     cut_contrast: float = 4.0
-    rigid_join: bool = True
     split_passes: int = 1
     boundary_factor: float = 0.5
     boundary: str = "motion"
@@ -260,13 +248,10 @@ class Params:
     sequence_assign: str = "auto"
     retry_eigengap_threshold: float = 2.0
     sequence_refine_frames: int = 64
-    sequence_refine_converged: float = 0.001
-    unconstrained_refine_converged: float = 0.005
+    sequence_refine_converged: Optional[float] = None
     sequence_split_gain: float = 5.0
     sequence_merge_gain: Optional[float] = None
     fit_rings: int = 1
-    unconstrained_eigengap_threshold: float = 2.0
-    unconstrained_fit_rings: Optional[int] = None
     unconstrained_method: str = "track"
     unconstrained_boundaries: str = "surface"
     unconstrained_tracking: str = "template"
@@ -306,6 +291,12 @@ class Params:
         if not isinstance(values, Mapping):
             raise InputError(f"parameters must be a mapping of names to values, got {type(values).__name__}")
         names = {f.name for f in dataclasses.fields(cls)}
+        retired = sorted(set(values) & set(RETIRED))
+        if retired:
+            old, new = retired[0], RETIRED[retired[0]]
+            instead = (f"set {new!r}, whose default now depends on the kind of input" if new else
+                       "it changed no result (bench/bench_knobs.py)")
+            raise InputError(f"parameter {old!r} was removed: {instead}")
         unknown = sorted(map(str, set(values) - names))
         if unknown:
             raise InputError(f"unknown parameter(s): {', '.join(unknown)}")
@@ -325,7 +316,14 @@ class Params:
             raise InputError(f"{path}: not a readable JSON file ({exc})") from None
         if not isinstance(data, dict) or not isinstance(data.get("params", data), dict):
             raise InputError(f"{path}: no 'params' object")
-        return cls.from_dict(data.get("params", data))
+        values = dict(data.get("params", data))
+        resolved = data.get("resolved_params") if isinstance(data.get("resolved_params"), dict) else {}
+        for old, new in RETIRED.items():  # an earlier release's run: the values it used
+            if old in values:
+                del values[old]
+                if new is not None and new in resolved:
+                    values[new] = resolved[new]
+        return cls.from_dict(values)
 
     def replace(self, **changes: Any) -> "Params":
         """A copy with some values changed (validated)."""
@@ -368,15 +366,10 @@ class Params:
             raise InputError(f"kind must be one of {', '.join(KINDS)}, got {kind!r}")
         auto = AUTO[kind]
         changes = {name: auto[name] for name in auto if getattr(self, name) is None}
-        changes["unconstrained_fit_rings"] = (self.fit_rings if self.unconstrained_fit_rings is None
-                                              else self.unconstrained_fit_rings)
         if self.sequence_assign == "auto":
             changes["sequence_assign"] = "rigid" if kind == "transfer" else "skinning"
-        if kind != "dynamic":
-            changes.update(eigengap_threshold=self.unconstrained_eigengap_threshold,
-                           sequence_refine_converged=self.unconstrained_refine_converged)
         if kind == "tracked":
-            changes.update(fit_rings=changes["unconstrained_fit_rings"], sequence="dynamic")
+            changes["sequence"] = "dynamic"
         return self.replace(**changes)
 
     @classmethod

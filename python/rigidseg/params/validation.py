@@ -52,22 +52,20 @@ def validate_params(p) -> None:
     _int("seed", p.seed, 0, 2**63 - 1)
     _int("split_passes", p.split_passes, 1)
     _int("fit_rings", p.fit_rings, 1, MAX_RINGS)
-    if p.unconstrained_fit_rings is not None:
-        _int("unconstrained_fit_rings", p.unconstrained_fit_rings, 1, MAX_RINGS)
     _choice("time_varying_method", p.time_varying_method, ("global-merge", "stream"))
     _choice("unconstrained_method", p.unconstrained_method, ("track", "transfer"))
     _choice("unconstrained_boundaries", p.unconstrained_boundaries, ("surface", "tracked"))
     _choice("unconstrained_tracking", p.unconstrained_tracking, ("template", "chain"))
     _positive("window_merge_tolerance", p.window_merge_tolerance, allow_zero=True)
     _positive("switch_cost", p.switch_cost, allow_zero=True)
-    for name in ("sequence_refine_converged", "unconstrained_refine_converged"):
-        _number(name, getattr(p, name), lambda v: 0 <= v < 1, "a fraction in [0, 1)")
-    _positive("unconstrained_eigengap_threshold", p.unconstrained_eigengap_threshold, allow_zero=True)
+    if p.sequence_refine_converged is not None:
+        _number("sequence_refine_converged", p.sequence_refine_converged, lambda v: 0 <= v < 1, "a fraction in [0, 1)")
     _positive("retry_eigengap_threshold", p.retry_eigengap_threshold, allow_zero=True)
     _number("window_merge_ratio", p.window_merge_ratio, lambda v: v >= 1, "a number >= 1")
     _number("boundary_factor", p.boundary_factor, lambda v: 0 < v <= 1, "a number in (0, 1]")
     _positive("eps", p.eps)
-    _positive("eigengap_threshold", p.eigengap_threshold, allow_zero=True)
+    if p.eigengap_threshold is not None:
+        _positive("eigengap_threshold", p.eigengap_threshold, allow_zero=True)
     _positive("merge_threshold", p.merge_threshold, allow_zero=True)
     _positive("rigid_tolerance", p.rigid_tolerance, allow_zero=True)
     _positive("cut_contrast", p.cut_contrast, allow_zero=True)
@@ -88,8 +86,6 @@ def validate_params(p) -> None:
             raise InputError("num_clusters is only available in global mode (--mode global)")
     if not isinstance(p.skip_rigid, bool):
         raise InputError(f"skip_rigid must be true or false, got {p.skip_rigid!r}")
-    if not isinstance(p.rigid_join, bool):
-        raise InputError(f"rigid_join must be true or false, got {p.rigid_join!r}")
     if p.window_merge_soft_ratio is not None:
         _number("window_merge_soft_ratio", p.window_merge_soft_ratio, lambda v: v == 0 or v >= 1,
                 "0 (off) or a number >= 1")

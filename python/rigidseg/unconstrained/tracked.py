@@ -55,7 +55,7 @@ from ..spill import TempSpill
 from .matching import MatchOptions, transport_affine
 from .transfer import FrameStore, PairSource, carry_labels, chain_global_transforms, fetch_pairs, min_vertices
 
-__all__ = ["segment_tracked", "tracked_fit_rings", "lay_template", "template_options"]
+__all__ = ["segment_tracked", "lay_template", "template_options"]
 
 
 class _ArraySpill(TempSpill):
@@ -239,11 +239,6 @@ def _refine_on_surfaces(tracked: _TrackedFrames, labels: np.ndarray) -> np.ndarr
     return refine_on_surfaces(np.asarray(tracked.tracked[0]), tracked.faces, labels, frames)
 
 
-def tracked_fit_rings(params: Params) -> int:
-    """Rings of the per-vertex fits of the ``track`` method."""
-    return params.resolve("tracked").fit_rings
-
-
 def segment_tracked(seq: MeshSequence, params: Params, progress=None, *, matches=None, displacements=None,
                     executor: Optional[Executor] = None, match_options: Optional[MatchOptions] = None,
                     ahead: Optional[int] = None, similarity=None) -> Segmentation:
@@ -264,7 +259,7 @@ def segment_tracked(seq: MeshSequence, params: Params, progress=None, *, matches
     """
     timer = Timer()
     N = len(seq)
-    store = FrameStore(seq, timer, tracked_fit_rings(params))
+    store = FrameStore(seq, timer, params.fit_rings)
     if not np.ptp(store.edges(0).vertices, axis=0).any():
         raise InputError(f"{seq.describe(0)}: the mesh is degenerate (all vertices coincide)")
     workers = os.cpu_count() or 1
