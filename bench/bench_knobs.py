@@ -14,14 +14,17 @@ Per addition and dataset the table gives what turning it off changes against the
 defaults: the original mesh's score and the copies' mean (FAE in points, ERMS in
 percent; positive: worse without it) with the original's cluster count (ERMS falls as
 clusters are added), the rows meeting the triangulation targets, the run time against
-the defaults' and the time-varying copies' split and merge events per frame. An addition
-earns its place where turning it off makes some row worse by more than ``--margin`` (FAE
-points; ERMS: the same number in percent) on the original or the copies' mean, makes the
-run more than 10% slower, or adds more than a quarter to the events per frame. One
-copy's result often turns on a single split decided either way (the smooth cheburashka
-moves by several points with any small change of the weights): ``--seeds`` makes more
-copies of each kind.
-JSON with machine info in ``results/knobs.json``.
+the defaults' and the time-varying rows' split and merge events per frame (from the
+first full window on, as ``bench_quality.py`` counts them). Horse-gallop and pdance are
+run in time-varying mode too, scored by their cluster counts and events only.
+
+An addition earns its place where turning it off makes some row worse by more than
+``--margin`` (FAE points; ERMS: the same number in percent) on the original or the
+copies' mean, makes the run more than 10% slower, or gives a time-varying row more than
+a quarter more events per frame (and at least ``FLICKER_SLACK`` more). One copy's result
+often turns on a single split decided either way (the smooth cheburashka moves by
+several points with any small change of the weights): ``--seeds`` makes more copies of
+each kind. JSON with machine info in ``results/knobs.json``.
 
     python bench/bench_knobs.py
     python bench/bench_knobs.py --only wolf --knobs cut_contrast,boundary
@@ -43,6 +46,9 @@ from bench_common import machine_info, write_json  # noqa: E402
 from bench_triangulation import COPIES, collect, datasets, group_scores, row_groups  # noqa: E402
 
 BOTH = ("global", "time-varying")
+#: events per frame a row may gain before it counts as flicker: a fifth of the at most one
+#: split or merge per 2 frames that temporal coherence allows (bench_quality.py)
+FLICKER_SLACK = 0.1
 #: name -> (overrides that turn the addition off, modes it acts in)
 ABLATIONS = {
     "skip_rigid": ({"skip_rigid": False}, BOTH),
@@ -87,24 +93,26 @@ def verdicts(rows, knobs, margin: float):
             if g is None:
                 continue
             scale = 100.0 / d["original"] if g["erms"] and d["original"] > 0 else 1.0
+            scored = g["erms"] is not None  # a capture's time-varying rows: K and events only
             per_group["/".join(key)] = {
                 "original": g["original"], "mean": g["mean"], "worst": g["worst"], "erms": g["erms"],
                 "k_original": g["k_original"], "k_copies": g["k_copies"], "met": g["met"],
                 "events_original": g["events_original"], "events_copies": g["events_copies"],
-                "original_change": (g["original"] - d["original"]) * scale,
-                "mean_change": (g["mean"] - d["mean"]) * scale}
+                "original_change": (g["original"] - d["original"]) * scale if scored else None,
+                "mean_change": (g["mean"] - d["mean"]) * scale if scored else None}
             met += g["met"]
             seconds += g["seconds"]
             base_seconds += d["seconds"]
             if key[2] == "time-varying":
-                events.append(g["events_copies"])
-                base_events.append(d["events_copies"])
-        changes = [c for v in per_group.values() for c in (v["original_change"], v["mean_change"])]
+                events += [g["events_original"], g["events_copies"]]
+                base_events += [d["events_original"], d["events_copies"]]
+        changes = [c for v in per_group.values() for c in (v["original_change"], v["mean_change"]) if c is not None]
         worse, better = (float(max(changes)), float(min(changes))) if changes else (0.0, 0.0)
         ratio = seconds / base_seconds if base_seconds else float("nan")
         ev = float(np.mean(events)) if events else None
         base_ev = float(np.mean(base_events)) if base_events else None
-        flicker = ev is not None and ev > 1.25 * base_ev + 0.01
+        # more events on a time-varying row: a part changes where the motion does not
+        flicker = any(e > 1.25 * b + FLICKER_SLACK for e, b in zip(events, base_events))
         out[knob] = {"groups": per_group, "rows_met": int(met), "rows": len(per_group), "time_ratio": ratio,
                      "worst_change": worse, "best_change": better, "events_per_frame": ev,
                      "default_events_per_frame": base_ev, "quality": worse > margin, "speed": ratio > 1.1,
@@ -116,7 +124,7 @@ def verdicts(rows, knobs, margin: float):
 def knob_table(result, margin: float) -> str:
     """One line per knob: the largest change either way, targets met, time, events, verdict."""
     lines = ["| turned off | worst change | best change | rows meeting targets | time vs default | "
-             "events per frame (tv copies) | earns its place |", "|---|---|---|---|---|---|---|"]
+             "events per frame (tv rows' mean) | earns its place |", "|---|---|---|---|---|---|---|"]
     for knob, v in result.items():
         ev = "-" if v["events_per_frame"] is None else f"{v['events_per_frame']:.2f}"
         if knob == "default":
@@ -129,23 +137,25 @@ def knob_table(result, margin: float) -> str:
 
 
 def change_table(result) -> str:
-    """Per knob and row group: original and copies' mean change when it is off."""
+    """Per knob and row group: original and copies' mean change when it is off, with the
+    original's cluster count; a capture's time-varying rows: the events per frame of the
+    original and the copies' mean, and the original's mean cluster count."""
     keys = list(result["default"]["groups"])
-    short = [k.replace("/poses-", "").replace("time-varying", "tv").replace("global", "gl") for k in keys]
+    short = [k.replace("/poses-", "").replace("time-varying", "tv").replace("global", "gl").replace("/-/", "/")
+             for k in keys]
     lines = ["| turned off | " + " | ".join(short) + " |", "|---|" + "---|" * len(keys)]
-    d = result["default"]["groups"]
-    lines.append("| (defaults) | " + " | ".join(
-        (f"{d[k]['original']:.2f} / {d[k]['mean']:.2f}" if d[k]["erms"] else f"{d[k]['original']:.1f} / {d[k]['mean']:.1f}")
-        + f" (K {d[k]['k_original']:.0f})" for k in keys) + " |")
+
+    def cell(g, change):
+        if g["erms"] is None:
+            return f"ev {g['events_original']:.2f} / {g['events_copies']:.2f} (K {g['k_original']:.1f})"
+        if change:
+            return f"{g['original_change']:+.1f} / {g['mean_change']:+.1f} (K {g['k_original']:.0f})"
+        digits = 2 if g["erms"] else 1
+        return f"{g['original']:.{digits}f} / {g['mean']:.{digits}f} (K {g['k_original']:.0f})"
+
     for knob, v in result.items():
-        if knob == "default":
-            continue
-        cells = []
-        for k in keys:
-            g = v["groups"].get(k)
-            cells.append("" if g is None else f"{g['original_change']:+.1f} / {g['mean_change']:+.1f} "
-                                              f"(K {g['k_original']:.0f})")
-        lines.append(f"| {knob} | " + " | ".join(cells) + " |")
+        cells = ["" if v["groups"].get(k) is None else cell(v["groups"][k], knob != "default") for k in keys]
+        lines.append(f"| {'(defaults)' if knob == 'default' else knob} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -171,12 +181,14 @@ def main(argv=None) -> int:
         print(f"bench_knobs: --knobs: unknown {unknown}; known: {list(ABLATIONS)}", file=sys.stderr)
         return 2
     names = [c for c in args.copies.split(",") if c]
-    rows = collect(datasets(data, args.only, names, args.seeds), list(BOTH), configs_for(knobs), args.workers)
+    rows = collect(datasets(data, args.only, names, args.seeds), list(BOTH), configs_for(knobs), args.workers,
+                   captures_time_varying=True)
     result = verdicts(rows, knobs, args.margin)
     print()
     print(knob_table(result, args.margin))
     print()
-    print("Original / copies' mean change with the addition off (FAE points; ERMS percent):\n")
+    print("Original / copies' mean change with the addition off (FAE points; ERMS percent); "
+          "captures time-varying: events per frame, original / copies:\n")
     print(change_table(result))
     out = {"machine": machine_info(), "ablations": {k: ABLATIONS[k][0] for k in knobs}, "margin": args.margin,
            "copies": {n: COPIES[n] for n in names}, "seeds": args.seeds, "verdicts": result, "rows": rows}

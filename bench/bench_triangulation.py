@@ -160,16 +160,18 @@ def segment_one(job):
     return out
 
 
-def collect(meshes, modes, configs_for, workers: int):
+def collect(meshes, modes, configs_for, workers: int, captures_time_varying: bool = False):
     """Segment every mesh of ``datasets(...)`` in each mode with each parameter set of
-    ``configs_for(mode)`` (name -> overrides), printing a line per mesh and mode; the rows."""
+    ``configs_for(mode)`` (name -> overrides), printing a line per mesh and mode; the rows.
+    The sequences without truth are segmented in time-varying mode too if
+    ``captures_time_varying`` (scored by cluster count and events only)."""
     rows = []
     print(f"{'dataset':22s} {'weights':7s} {'mesh':13s} {'mode':13s} results", flush=True)
     with ProcessPoolExecutor(workers) as pool:
         for label, weights, name, frames, faces, truth, tv, mask in meshes:
             for mode in modes:
                 configs = configs_for(mode)
-                if (truth is None and mode != "global") or not configs:
+                if (truth is None and mode != "global" and not captures_time_varying) or not configs:
                     continue
                 jobs = [(frames, faces, truth, tv, mask, mode, over) for over in configs.values()]
                 results = list(pool.map(segment_one, jobs))
@@ -180,7 +182,8 @@ def collect(meshes, modes, configs_for, workers: int):
                 rows.append(row)
                 cells = []
                 for r in results:
-                    score = f"{100 * r['fae']:5.1f}%" if "fae" in r else f"E{r['erms']:5.2f}"
+                    score = (f"{100 * r['fae']:5.1f}%" if "fae" in r else f"E{r['erms']:5.2f}" if "erms" in r
+                             else f"v{r['events_per_frame']:5.2f}")
                     cells.append(f"{score} K{r['clusters']:5.1f} {r['seconds']:5.1f}s")
                 print(f"{label:22s} {weights:7s} {name:13s} {mode:13s} " + " ".join(f"{c:>24s}" for c in cells),
                       flush=True)
@@ -247,10 +250,12 @@ def group_scores(group, name):
         f0, fm, fw = 100 * o["fae"], 100 * np.mean([c["fae"] for c in cs]), 100 * max(c["fae"] for c in cs)
         out.update(erms=False, original=f0, mean=fm, worst=fw, met=bool(fm - f0 <= 2 and fw - f0 <= 4 and k_ok),
                    left_out=float(np.mean([c["left_out"] / (c["left_out"] + c["scored"]) for c in cs])))
-    else:
+    elif "erms" in o:
         e0, es = o["erms"], [c["erms"] for c in cs]
         out.update(erms=True, original=e0, mean=float(np.mean(es)), worst=max(es), met=bool(max(es) <= 1.1 * e0 and k_ok),
                    left_out=None)
+    else:  # a capture in time-varying mode: its cluster counts only
+        out.update(erms=None, original=k0, mean=float(np.mean(ks)), worst=max(ks), met=bool(k_ok), left_out=None)
     return out
 
 
