@@ -134,8 +134,12 @@ def test_differing_connectivity_and_window(tmp_path):
                    "window_merge_soft_ratio", "0.5")
     one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--set", "window_merge_gate=1"), "window_merge_gate")
     one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--set", "fit_rings=0"), "fit_rings")
-    one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--set", "fit_rings=0"),
-                   "fit_rings")
+    one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--set", "unconstrained_fit_rings=2"),
+                   "unconstrained_fit_rings", "removed", "'fit_rings'")
+    # a retired twin's old flag sets the field that replaced it (0 rings is refused as fit_rings)
+    r = run_cli("segment", ok, "--out", tmp_path / "o", "--unconstrained-fit-rings", "0")
+    warning, error = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and "use --set fit_rings=VALUE" in warning and "fit_rings" in error, r.stderr
     one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--set", "unconstrained_method=chain"),
                    "unconstrained_method", "chain")
     one_line_error(run_cli("segment", ok, "--out", tmp_path / "o", "--set", "unconstrained_boundaries=icp"),

@@ -40,11 +40,15 @@ MAIN = [
 
 #: Flags of earlier releases, now ``--set FIELD=VALUE``: flag -> field (removed in the next release).
 DEPRECATED = {f"--{name.replace('_', '-')}": name for name in (
-    "min_cluster_size", "merge_threshold", "eigengap_threshold", "eigengap_mode", "max_clusters", "distance", "motion", "length_unit", "eps", "rigid_tolerance",
+    "min_cluster_size", "merge_threshold", "eigengap_threshold", "eigengap_mode", "max_clusters", "distance", "motion",
+    "length_unit", "eps", "rigid_tolerance",
     "cut_contrast", "sequence_refine", "sequence_assign", "sequence_split_gain", "sequence_merge_gain",
     "recheck_frames", "window_merge_soft_ratio", "window_merge_gate", "retry_eigengap_threshold",
     "unconstrained_method", "unconstrained_boundaries", "time_varying_method", "fit_rings", "boundary")}
 DEPRECATED["--prediction"] = "match_prediction"
+# retired per-kind twins: their field now applies to every kind of input
+DEPRECATED["--unconstrained-eigengap-threshold"] = "eigengap_threshold"
+DEPRECATED["--unconstrained-fit-rings"] = "fit_rings"
 #: Switches of earlier releases: flag -> (field, value as --set takes it).
 DEPRECATED_SWITCHES = {"--no-skip-rigid": ("skip_rigid", "false"),
                        "--no-window-merge-bridges": ("window_merge_bridges", "false")}

@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any, Mapping, Optional, Tuple
 
 from ..errors import InputError
-from .presets import AUTO, KINDS, PRESETS, RETIRED
+from .presets import AUTO, KINDS, PRESETS, RETIRED, retired_message
 from .validation import validate_params
 
 
@@ -293,10 +293,7 @@ class Params:
         names = {f.name for f in dataclasses.fields(cls)}
         retired = sorted(set(values) & set(RETIRED))
         if retired:
-            old, new = retired[0], RETIRED[retired[0]]
-            instead = (f"set {new!r}, whose default now depends on the kind of input" if new else
-                       "it changed no result (bench/bench_knobs.py)")
-            raise InputError(f"parameter {old!r} was removed: {instead}")
+            raise InputError(retired_message(retired[0]))
         unknown = sorted(map(str, set(values) - names))
         if unknown:
             raise InputError(f"unknown parameter(s): {', '.join(unknown)}")

@@ -18,6 +18,14 @@ AUTO = {
 RETIRED = {"unconstrained_eigengap_threshold": "eigengap_threshold", "unconstrained_fit_rings": "fit_rings",
            "unconstrained_refine_converged": "sequence_refine_converged", "rigid_join": None}
 
+
+def retired_message(name: str) -> str:
+    """Why the retired field ``name`` is refused, and what to set instead."""
+    new = RETIRED[name]
+    instead = (f"set {new!r}, whose default now depends on the kind of input" if new else
+               "it changed no result (bench/bench_knobs.py)")
+    return f"parameter {name!r} was removed: {instead}"
+
 #: name -> the values that differ from the defaults
 PRESETS = {
     "default": {},

@@ -7,6 +7,7 @@ from typing import Any, Tuple
 
 from ..errors import InputError
 from .fields import Params
+from .presets import RETIRED, retired_message
 from .validation import shown
 
 
@@ -25,6 +26,8 @@ def unknown_name(name: str, where: str = "parameter") -> InputError:
     """The error for a name that is no :class:`Params` field, naming the nearest field."""
     import difflib
 
+    if name in RETIRED:
+        return InputError(retired_message(name))
     near = difflib.get_close_matches(name, [f.name for f in dataclasses.fields(Params)], n=1)
     hint = f"; did you mean {near[0]!r}?" if near else ""
     return InputError(f"unknown {where} {name!r}{hint} (the parameters are the fields of rigidseg.Params)")
