@@ -26,6 +26,7 @@ from .clustering import merge, reassign_boundary, refine
 from .distance_scale import distance_scale
 from .frame_state import ClusterState, FrameContext, dense_labels
 from .motions import frame_motion
+from .noise import NOISELESS, vertex_noise
 from .retry import retried
 from .sequence import sliver_islands
 from .stages import force_cluster_count, global_motions, merge_per_window, refine_over_sequence
@@ -232,6 +233,13 @@ def _frame_loop(seq: MeshSequence, source: _Frames, mesh: _FirstFrame, state: Cl
     return labels_out, motions_out, distance_sum
 
 
+def _shown_noise(seq: MeshSequence, read: Callable[[int], np.ndarray], faces: np.ndarray) -> float:
+    """The vertex noise the data shows, in mean edges; 0 under ``NOISELESS`` (and nan, too
+    few frames), where the estimate does not tell noise from noise-free motion."""
+    noise = vertex_noise(seq, read=read, faces=faces)
+    return noise if noise >= NOISELESS else 0.0
+
+
 def _whole_sequence(seq: MeshSequence, read: Callable[[int], np.ndarray], mesh: _FirstFrame, state: ClusterState,
                     params: Params, loop: Params, merge_tv: bool, distance_sum: np.ndarray,
                     surface_refine: Optional[Callable[[np.ndarray], np.ndarray]],
@@ -256,7 +264,8 @@ def _whole_sequence(seq: MeshSequence, read: Callable[[int], np.ndarray], mesh: 
     if refine_on:
         report(progress, 0, 1, "whole-sequence stage")
         with timer("sequence_refine"):
-            rigid_labels = refine_over_sequence(state, read, N, mesh.faces, edges, loop, mesh.mass, min_mass)
+            rigid_labels = refine_over_sequence(state, read, N, mesh.faces, edges, loop, mesh.mass, min_mass,
+                                                lambda: _shown_noise(seq, read, mesh.faces))
         report(progress, 1, 1, "whole-sequence stage")
     # per-window merges are decided on the clusters the rigid fits gave (their
     # boundaries are the ones the motions fit; the skinning assignment's and the

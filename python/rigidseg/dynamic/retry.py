@@ -8,12 +8,7 @@ from ..params import Params
 from ..params.validation import MAX_RINGS
 from ..segmentation import Segmentation
 from .frame_state import ClusterState
-from .noise import vertex_noise
-
-# Vertex noise (in mean edges, :func:`vertex_noise`) under which wider fits are not tried:
-# in ``bench/bench_noise.py`` they were first needed at 0.02 (read as 0.0196); its soft
-# tubes read 0.0014 at most.
-NOISELESS = 0.005
+from .noise import NOISELESS, vertex_noise
 
 
 def retried(run: Callable[[MeshSequence, Params], Segmentation], seq: MeshSequence, params: Params,

@@ -37,7 +37,7 @@ trajectory and its cluster's best rigid motion from frame 0.
 
 from __future__ import annotations
 
-from typing import Callable, Dict, Optional, Tuple
+from typing import Callable, Dict, Optional, Tuple, Union
 
 import numpy as np
 
@@ -46,6 +46,8 @@ from .boundary import cluster_cost, split_two, cluster_motions, motion_costs
 from .data_cost import VertexCosts
 from .clustering import cluster_adjacency, dense_labels
 from .motions import vertex_frames
+from .noise import noise_excess
+from .sequence_cuts import near_cut
 
 __all__ = ["absorb_small", "sliver_islands", "split_by_gain", "interior_gain", "near_cut", "merge_by_fit",
            "union_fit_factor", "side_fit_factor", "ISLAND_FRACTION"]
@@ -126,7 +128,7 @@ def split_by_gain(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, min
                   gain: float, new_id: Callable[[], int],
                   log: Optional[Callable[[dict], None]] = None, mass: Optional[np.ndarray] = None,
                   propose: Optional[Callable[[np.ndarray], Optional[np.ndarray]]] = None,
-                  rigid_cost: float = 0.0) -> np.ndarray:
+                  rigid_cost: float = 0.0, noise: Union[float, Callable[[], float]] = 0.0) -> np.ndarray:
     """Split clusters in two while a cut divides a cluster's rigid cost by ``gain``.
 
     Parameters
@@ -151,6 +153,11 @@ def split_by_gain(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, min
     rigid_cost : float
         Rigid cost per vertex at or under which a union moves rigidly: no cut of it
         gains (:func:`interior_gain`).
+    noise : float or callable
+        Vertex noise's deviation in the frames' length unit (0: none), or a function that
+        estimates it, called once if a cluster over ``rigid_cost`` needs it: costs are
+        taken above the noise's share (:func:`rigidseg.dynamic.noise.noise_excess`),
+        which would otherwise pull a joint's ratio under ``gain``.
 
     Returns
     -------
@@ -162,6 +169,7 @@ def split_by_gain(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, min
     vertex_mass = np.ones(labels.size) if mass is None else np.asarray(mass, dtype=np.float64)
     rejected: Dict[int, int] = {}  # cluster id -> membership hash at which no cut passed
     costs = VertexCosts(frames)
+    sigma = None if callable(noise) else float(noise)
     while True:
         ids, dense = dense_labels(labels)
         _, own = _own_costs(frames, dense, ids.size, costs)
@@ -175,7 +183,11 @@ def split_by_gain(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, min
             if (vertex_mass[members].sum() < 2 * min_size or own[c] <= rigid_cost * members.size
                     or rejected.get(cid) == key):
                 continue
-            passed = _passing_cut(frames, members, edges, vertex_mass, min_size, gain, propose, rigid_cost)
+            sigma = float(noise()) if sigma is None else sigma  # rigid clusters never need it
+            above, floor = noise_excess(own[c], members.size, frames.shape[0], sigma)
+            if above <= rigid_cost * members.size + floor:
+                continue
+            passed = _passing_cut(frames, members, edges, vertex_mass, min_size, gain, propose, rigid_cost, sigma)
             if passed is not None:
                 first, second, ratio = passed
                 smaller = first if vertex_mass[first].sum() <= vertex_mass[second].sum() else second
@@ -193,7 +205,7 @@ def split_by_gain(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, min
 
 def _passing_cut(frames: np.ndarray, members: np.ndarray, edges: np.ndarray, mass: np.ndarray,
                  min_size: float, gain: float, propose,
-                 rigid_cost: float = 0.0) -> Optional[Tuple[np.ndarray, np.ndarray, float]]:
+                 rigid_cost: float = 0.0, noise: float = 0.0) -> Optional[Tuple[np.ndarray, np.ndarray, float]]:
     """The first cut of cluster ``members`` (2-motion k-means', then ``propose``'s) with
     both pieces of ``min_size`` whose :func:`interior_gain` reaches ``gain``: the two
     pieces' vertex masks and the ratio; None when neither passes."""
@@ -205,14 +217,14 @@ def _passing_cut(frames: np.ndarray, members: np.ndarray, edges: np.ndarray, mas
         first[members[part]] = True
         second = np.zeros(mass.size, dtype=bool)
         second[members[~part]] = True
-        ratio = interior_gain(frames, first, second, edges, mass, min_size, rigid_cost)
+        ratio = interior_gain(frames, first, second, edges, mass, min_size, rigid_cost, noise)
         if ratio >= gain:
             return first, second, ratio
     return None
 
 
 def interior_gain(frames: np.ndarray, first: np.ndarray, second: np.ndarray, edges: np.ndarray,
-                  mass: np.ndarray, min_size: float, rigid_cost: float = 0.0) -> float:
+                  mass: np.ndarray, min_size: float, rigid_cost: float = 0.0, noise: float = 0.0) -> float:
     """The split test's ratio for a cut of a cluster into ``first`` and ``second``
     (vertex masks): the union's rigid cost divided by the two pieces' summed cost, both
     without the cluster's outer ring (its vertices with a neighbour in another cluster);
@@ -237,51 +249,37 @@ def interior_gain(frames: np.ndarray, first: np.ndarray, second: np.ndarray, edg
 
     A union whose rigid cost is at most ``rigid_cost`` per vertex moves rigidly, and
     its ratio is 1: the costs of a rigid part and of its pieces are round-off, and
-    their ratio is noise that can reach any gain."""
+    their ratio is noise that can reach any gain. ``noise``: as :func:`split_by_gain`."""
     union = first | second
     outside = ~union[edges[:, 0]] | ~union[edges[:, 1]]
     ring = np.zeros(union.size, dtype=bool)
     ring[edges[outside].ravel()] = True
     inner = [first & ~ring, second & ~ring]
     if min(mass[inner[0]].sum(), mass[inner[1]].sum()) < min_size:
-        return _union_ratio(frames, first, second, rigid_cost=rigid_cost)  # a strip: no interior to judge apart
+        return _union_ratio(frames, first, second, None, rigid_cost, noise)  # a strip: no interior to judge apart
     small, large = sorted(inner, key=lambda m: mass[m].sum())
     own_small = cluster_cost(frames, small, 0)  # shared by both ratios
-    whole = _union_ratio(frames, small, large, own_small, rigid_cost)
+    whole = _union_ratio(frames, small, large, own_small, rigid_cost, noise)
     near = near_cut(small, large, edges, mass)
     if not near.any() or near.sum() == large.sum():
         return whole
-    return max(whole, _union_ratio(frames, small, near, own_small, rigid_cost))
+    return max(whole, _union_ratio(frames, small, near, own_small, rigid_cost, noise))
 
 
 def _union_ratio(frames: np.ndarray, a: np.ndarray, b: np.ndarray, own_a: Optional[float] = None,
-                 rigid_cost: float = 0.0) -> float:
+                 rigid_cost: float = 0.0, noise: float = 0.0) -> float:
     """The union's rigid cost over the two pieces' summed cost (``own_a``: ``a``'s, if
-    known); 1 if the union's cost is at most ``rigid_cost`` per vertex."""
-    union = cluster_cost(frames, a | b, 0)
-    if union <= rigid_cost * float((a | b).sum()):
+    known), both above the noise's share (:func:`rigidseg.dynamic.noise.noise_excess`);
+    1 if the union's is at most ``rigid_cost`` per vertex, or within the noise's margin."""
+    n_frames = frames.shape[0]
+    union, floor = noise_excess(cluster_cost(frames, a | b, 0), int((a | b).sum()), n_frames, noise)
+    if union <= rigid_cost * float((a | b).sum()) + floor:
         return 1.0
     own_a = cluster_cost(frames, a, 0) if own_a is None else own_a
-    after = own_a + cluster_cost(frames, b, 0)
+    (ea, fa), (eb, fb) = (noise_excess(c, int(m.sum()), n_frames, noise)
+                          for c, m in ((own_a, a), (cluster_cost(frames, b, 0), b)))
+    after = max(ea + eb, fa + fb)  # pieces at the noise are known only to its margin
     return union / after if after > 0 else np.inf
-
-
-def near_cut(small: np.ndarray, large: np.ndarray, edges: np.ndarray, mass: np.ndarray) -> np.ndarray:
-    """The vertices of ``large`` (mask) nearest ``small`` (mask), ring by ring over
-    ``edges`` from the cut, until they weigh as much as ``small`` (or ``large`` runs out)."""
-    target = float(mass[small].sum())
-    near = np.zeros_like(large)
-    front = small.copy()
-    while mass[near].sum() < target:
-        step = np.zeros_like(large)
-        step[edges[front[edges[:, 0]], 1]] = True
-        step[edges[front[edges[:, 1]], 0]] = True
-        step &= large & ~near
-        if not step.any():
-            break
-        near |= step
-        front = step
-    return near
 
 
 def merge_by_fit(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, gain: float,

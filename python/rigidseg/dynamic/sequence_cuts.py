@@ -18,7 +18,7 @@ import numpy as np
 
 from .. import _core
 
-__all__ = ["SpectralCuts", "edge_strain", "STRAIN_FLOOR"]
+__all__ = ["SpectralCuts", "edge_strain", "near_cut", "STRAIN_FLOOR"]
 
 #: squared relative stretch per frame under which an edge counts as rigid (0.1%): keeps
 #: the weights of rigid parts' edges finite
@@ -79,3 +79,21 @@ class SpectralCuts:
             return None
         pieces = np.asarray(result["labels"])
         return pieces != pieces[0]
+
+
+def near_cut(small: np.ndarray, large: np.ndarray, edges: np.ndarray, mass: np.ndarray) -> np.ndarray:
+    """The vertices of ``large`` (mask) nearest ``small`` (mask), ring by ring over
+    ``edges`` from the cut, until they weigh as much as ``small`` (or ``large`` runs out)."""
+    target = float(mass[small].sum())
+    near = np.zeros_like(large)
+    front = small.copy()
+    while mass[near].sum() < target:
+        step = np.zeros_like(large)
+        step[edges[front[edges[:, 0]], 1]] = True
+        step[edges[front[edges[:, 1]], 0]] = True
+        step &= large & ~near
+        if not step.any():
+            break
+        near |= step
+        front = step
+    return near
