@@ -249,7 +249,8 @@ def interior_gain(frames: np.ndarray, first: np.ndarray, second: np.ndarray, edg
 
     A union whose rigid cost is at most ``rigid_cost`` per vertex moves rigidly, and
     its ratio is 1: the costs of a rigid part and of its pieces are round-off, and
-    their ratio is noise that can reach any gain. ``noise``: as :func:`split_by_gain`."""
+    their ratio is noise that can reach any gain. ``noise``: the deviation, as for
+    :func:`split_by_gain` (a number)."""
     union = first | second
     outside = ~union[edges[:, 0]] | ~union[edges[:, 1]]
     ring = np.zeros(union.size, dtype=bool)
