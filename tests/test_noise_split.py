@@ -103,3 +103,22 @@ def test_rigid_clusters_never_ask_for_the_noise_estimate(figure):
     sq.split_by_gain(figure.vertices, merged, edges, 25, 5.0, _ids(), rigid_cost=rigid_cost,
                      noise=lambda: asked.append(1) or 0.0)
     assert asked == [1]
+
+
+def test_the_smooth_wolf_under_noise_keeps_its_parts(shared_data):
+    # noise of 0.05 mean edges pulled the joints' ratios under the gain: 17-18 clusters
+    # and 17-19% FAE against 22 and 8.2% without noise; above the noise, 19-21 and 8-12%
+    import rigidseg
+    from rigidseg.datasets.remesh import mean_edge_length
+    from rigidseg.datasets.skinning import make_animation, read_character
+    from rigidseg.evaluation.truth import ground_truth
+
+    anim = make_animation(read_character(shared_data / "skinned" / "wolf"), "poses-1")
+    V, F = np.asarray(anim.vertices), anim.faces
+    truth = np.asarray(ground_truth(V, anim.transforms, F, anim.smooth_weights, anim.bones, oracle=False).global_labels)
+    clean = frame_assignment_error(np.asarray(rigidseg.segment(V, faces=F, mode="global").labels[0]), truth)
+    edge = mean_edge_length(V[0], F)
+    noisy = [frame_assignment_error(np.asarray(rigidseg.segment(
+        V + 0.05 * edge * np.random.default_rng(seed).standard_normal(V.shape), faces=F, mode="global").labels[0]), truth)
+        for seed in range(3)]
+    assert np.mean(noisy) <= clean + 0.03
