@@ -6,7 +6,8 @@ segmented as given and with noise of standard deviation ``sigma`` mean edge leng
 every coordinate of every frame, one fixed random draw per dataset and ``sigma``. The
 table gives, per dataset, mode and ``sigma``, the noise level the data shows
 (:func:`rigidseg.dynamic.noise.vertex_noise`, in mean edges: about ``sigma`` for added
-noise), the cluster count, the FAE against the
+noise), that estimate in the model's units over the added noise's variance (``var``: the
+precision of what the whole-sequence split test subtracts), the cluster count, the FAE against the
 truth where there is one (the global truth in both modes, as ``bench_invariance.py``
 scores) and the retry step that gave the result, with JSON. Captures and exporters that
 round coordinates add such noise; a segmentation of the motion should degrade with it
@@ -105,6 +106,7 @@ def noise_datasets(data, only):
 
 def main(argv=None) -> int:
     import rigidseg
+    from rigidseg.datasets.remesh import mean_edge_length
     from rigidseg.dynamic.noise import vertex_noise
     from rigidseg.evaluation import frame_assignment_error
 
@@ -122,12 +124,17 @@ def main(argv=None) -> int:
     overrides = json.loads(args.params)
     sigmas = [float(s) for s in args.sigmas.split(",")]
     rows = []
-    print(f"{'dataset':20s} {'mode':13s} {'sigma':>6s} {'noise':>8s} {'K':>7s} {'FAE':>7s} {'s':>6s}  retry")
+    print(f"{'dataset':20s} {'mode':13s} {'sigma':>6s} {'noise':>8s} {'var':>6s} {'K':>7s} {'FAE':>7s} {'s':>6s}  retry")
     for name, frames, faces, truth in noise_datasets(data, args.only):
+        first_faces = np.asarray(faces[0] if isinstance(faces, list) else faces)
+        edge = mean_edge_length(np.asarray(frames[0]), first_faces)
         for mode in args.modes.split(","):
             for s, sigma in enumerate(sigmas):
                 moved = noisy(frames, faces, sigma, seed=zlib.crc32(name.encode()) + s)  # same draw with any --only
                 noise = vertex_noise(rigidseg.load_sequence(np.stack(moved), faces=faces))
+                # the estimate in model units (what the split test subtracts) over the added variance
+                variance = ((noise * mean_edge_length(moved[0], first_faces) / (sigma * edge)) ** 2
+                            if sigma > 0 else float("nan"))
                 t0 = time.perf_counter()
                 seg = rigidseg.segment(np.stack(moved), faces=faces, mode=mode, **overrides)
                 seconds = time.perf_counter() - t0
@@ -136,8 +143,9 @@ def main(argv=None) -> int:
                 k = f"{min(seg.num_clusters)}-{max(seg.num_clusters)}"
                 retry = retry_used(seg)
                 rows.append({"dataset": name, "mode": mode, "sigma_edges": sigma, "noise_estimate_edges": noise,
-                             "clusters": k, "fae": fae, "seconds": seconds, "retry": retry})
-                print(f"{name:20s} {mode:13s} {sigma:6.3f} {noise:8.4f} {k:>7s} "
+                             "variance_read_over_added": variance, "clusters": k, "fae": fae, "seconds": seconds,
+                             "retry": retry})
+                print(f"{name:20s} {mode:13s} {sigma:6.3f} {noise:8.4f} {variance:6.3f} {k:>7s} "
                       f"{'-' if fae is None else f'{100 * fae:5.1f}%':>7s} {seconds:6.1f}  {retry or '-'}", flush=True)
     soft = retry_cost(args.modes.split(","), args.repeats) if args.repeats > 0 else []
     out = {"machine": machine_info(), "params": overrides, "sigmas_in_mean_edges": sigmas, "rows": rows,

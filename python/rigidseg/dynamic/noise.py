@@ -16,10 +16,10 @@ SAMPLES = 5
 #: most and the tracked points of a re-meshed wolf 0.003.
 NOISELESS = 0.005
 
-#: How well the estimate knows the noise's variance, as a fraction of it: added noise
-#: reads back within 6% (``bench/bench_noise.py``), so its square within about 12%. A
-#: cost above the noise by less than this share of the noise's own is not told apart
-#: from it.
+#: How well the estimate knows the noise's variance, as a fraction of it: in the model's
+#: units, added noise reads back at 0.94-1.0 of its variance where the data has no other
+#: (``bench/bench_noise.py``, ``var``). A cost above the noise by less than this share of
+#: the noise's own is not told apart from it.
 NOISE_PRECISION = 0.15
 
 
