@@ -6,6 +6,7 @@ import itertools
 import numpy as np
 import pytest
 
+from rigidseg.datasets.remesh import mean_edge_length
 from rigidseg.datasets.synthetic import articulated_figure
 from rigidseg.dynamic import sequence as sq
 from rigidseg.dynamic.boundary import mesh_edges
@@ -23,8 +24,7 @@ def figure():
 
 def _noisy(figure, sigma_edges, seed=0):
     edges = mesh_edges(figure.faces)
-    v0 = figure.vertices[0]
-    mean_edge = float(np.linalg.norm(v0[edges[:, 0]] - v0[edges[:, 1]], axis=1).mean())
+    mean_edge = mean_edge_length(figure.vertices[0], figure.faces)
     rng = np.random.default_rng(seed)
     return figure.vertices + sigma_edges * mean_edge * rng.standard_normal(figure.vertices.shape), edges, mean_edge
 
@@ -89,8 +89,7 @@ def test_rigid_clusters_never_ask_for_the_noise_estimate(figure):
     import rigidseg
 
     edges = mesh_edges(figure.faces)
-    v0 = figure.vertices[0]
-    mean_edge = np.linalg.norm(v0[edges[:, 0]] - v0[edges[:, 1]], axis=1).mean()
+    mean_edge = mean_edge_length(figure.vertices[0], figure.faces)
     rigid_cost = (rigidseg.Params().rigid_tolerance * mean_edge) ** 2 * len(figure.vertices)
     asked = []
     out = sq.split_by_gain(figure.vertices, figure.parts, edges, 25, 5.0, _ids(), rigid_cost=rigid_cost,
@@ -109,7 +108,6 @@ def test_the_smooth_wolf_under_noise_keeps_its_parts(shared_data):
     # noise of 0.05 mean edges pulled the joints' ratios under the gain: 17-18 clusters
     # and 17-19% FAE against 22 and 8.2% without noise; above the noise, 19-21 and 8-12%
     import rigidseg
-    from rigidseg.datasets.remesh import mean_edge_length
     from rigidseg.datasets.skinning import make_animation, read_character
     from rigidseg.evaluation.truth import ground_truth
 

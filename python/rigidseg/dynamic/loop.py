@@ -131,6 +131,7 @@ class _FirstFrame:
     edges: np.ndarray
     length_unit: float
     mass: np.ndarray
+    mean_edge: float
     distance_scale: float = 1.0  # set once the sliver islands are known (segment_dynamic)
 
     @property
@@ -154,7 +155,7 @@ def _first_frame(seq: MeshSequence, V0: np.ndarray, F0: np.ndarray, params: Para
         raise InputError(f"{seq.describe(0)}: the mesh is degenerate (all vertices coincide)")
     length_unit = resolve_length_unit(params, diag, mean_edge)
     mass = vertex_masses(V0, F0)  # sizes are shares of the surface, not vertex counts
-    return _FirstFrame(V0, F0, topology, edges, length_unit, mass)
+    return _FirstFrame(V0, F0, topology, edges, length_unit, mass, mean_edge)
 
 
 class _Frames:
@@ -233,11 +234,12 @@ def _frame_loop(seq: MeshSequence, source: _Frames, mesh: _FirstFrame, state: Cl
     return labels_out, motions_out, distance_sum
 
 
-def _shown_noise(seq: MeshSequence, read: Callable[[int], np.ndarray], faces: np.ndarray) -> float:
-    """The vertex noise the data shows, in mean edges; 0 under ``NOISELESS`` (and nan, too
-    few frames), where the estimate does not tell noise from noise-free motion."""
-    noise = vertex_noise(seq, read=read, faces=faces)
-    return noise if noise >= NOISELESS else 0.0
+def _shown_noise(seq: MeshSequence, read: Callable[[int], np.ndarray], mesh: _FirstFrame) -> float:
+    """The deviation of the vertex noise the data shows, in the frames' length unit; 0 under
+    ``NOISELESS`` mean edges (and nan, too few frames), where the estimate does not tell
+    noise from noise-free motion."""
+    noise = vertex_noise(seq, read=read, faces=mesh.faces)  # in frame 0's mean edges
+    return noise * mesh.mean_edge if noise >= NOISELESS else 0.0
 
 
 def _whole_sequence(seq: MeshSequence, read: Callable[[int], np.ndarray], mesh: _FirstFrame, state: ClusterState,
@@ -265,7 +267,7 @@ def _whole_sequence(seq: MeshSequence, read: Callable[[int], np.ndarray], mesh: 
         report(progress, 0, 1, "whole-sequence stage")
         with timer("sequence_refine"):
             rigid_labels = refine_over_sequence(state, read, N, mesh.faces, edges, loop, mesh.mass, min_mass,
-                                                lambda: _shown_noise(seq, read, mesh.faces))
+                                                lambda: _shown_noise(seq, read, mesh))
         report(progress, 1, 1, "whole-sequence stage")
     # per-window merges are decided on the clusters the rigid fits gave (their
     # boundaries are the ones the motions fit; the skinning assignment's and the

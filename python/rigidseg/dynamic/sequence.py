@@ -272,9 +272,9 @@ def _union_ratio(frames: np.ndarray, a: np.ndarray, b: np.ndarray, own_a: Option
     """The union's rigid cost over the two pieces' summed cost (``own_a``: ``a``'s, if
     known), both above the noise's share (:func:`rigidseg.dynamic.noise.noise_excess`);
     1 if the union's is at most ``rigid_cost`` per vertex, or within the noise's margin."""
-    n_frames = frames.shape[0]
-    union, floor = noise_excess(cluster_cost(frames, a | b, 0), int((a | b).sum()), n_frames, noise)
-    if union <= rigid_cost * float((a | b).sum()) + floor:
+    n_frames, both = frames.shape[0], a | b
+    union, floor = noise_excess(cluster_cost(frames, both, 0), int(both.sum()), n_frames, noise)
+    if union <= rigid_cost * float(both.sum()) + floor:
         return 1.0
     own_a = cluster_cost(frames, a, 0) if own_a is None else own_a
     (ea, fa), (eb, fb) = (noise_excess(c, int(m.sum()), n_frames, noise)

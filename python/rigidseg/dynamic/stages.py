@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from collections import deque
 from concurrent.futures import ThreadPoolExecutor
-from typing import Callable, Dict, List, Optional, Tuple, Union
+from typing import Callable, Dict, List, Optional, Tuple
 
 import numpy as np
 
@@ -125,15 +125,15 @@ def merge_per_window(state: ClusterState, read, N: int, edges: np.ndarray, param
 
 def refine_over_sequence(state: ClusterState, read, N: int, faces: np.ndarray, edges: np.ndarray,
                           params: Params, mass: np.ndarray, min_mass: float,
-                          noise: Union[float, Callable[[], float]] = 0.0) -> Optional[np.ndarray]:
+                          noise: Callable[[], float] = lambda: 0.0) -> Optional[np.ndarray]:
     """Global mode's whole-sequence stage (``rigidseg.dynamic.sequence``), on at most
     ``sequence_refine_frames`` evenly spaced frames: small clusters absorbed, clusters
     split where a cut divides their rigid cost by ``sequence_split_gain``, adjacent
     clusters merged while one motion explains each within ``sequence_merge_gain``, then
     the boundary refinement against the clusters' motions (``rigidseg.dynamic.boundary``).
-    ``noise``: the data's vertex noise in mean edges (``rigidseg.dynamic.noise``), or a
-    function that estimates it when the split test first needs it; the test's costs are
-    taken above it."""
+    ``noise``: estimates the deviation of the data's vertex noise in its length unit
+    (``rigidseg.dynamic.noise``), called when the split test first needs it; the test's
+    costs are taken above it."""
     count = min(N, params.sequence_refine_frames)
     picks = np.unique(np.round(np.linspace(0, N - 1, count)).astype(int))
     frames = np.stack([np.array(read(int(i))) for i in picks])
@@ -181,7 +181,7 @@ def refine_over_sequence(state: ClusterState, read, N: int, faces: np.ndarray, e
         rigid_cost = (params.rigid_tolerance * mean_edge) ** 2 * len(sub)
         changed = split_by_gain(sub, changed, sub_edges, min_mass, params.sequence_split_gain,
                                 new_id, log, sub_mass, propose=cuts, rigid_cost=rigid_cost,
-                                noise=lambda: (noise() if callable(noise) else noise) * mean_edge)
+                                noise=noise)
     merge_gain = params.sequence_merge_gain
     if merge_gain > 0:
         changed = merge_by_fit(sub, changed, sub_edges, merge_gain, log)
