@@ -113,6 +113,32 @@ def test_motions_come_back_in_the_input_units(reference):
         assert np.allclose(a.residual, b.residual * scale, rtol=1e-6, atol=1e-9 * scale)
 
 
+@pytest.mark.parametrize("mode", ["global", "time-varying"])
+def test_labels_under_measurement_noise_do_not_depend_on_units_placement_or_orientation(mode, monkeypatch):
+    """Noisy input takes the whole-sequence split test above the estimated noise: the
+    estimate, in the frames' own unit, must follow the transform, and so the labels."""
+    from rigidseg.dynamic import sequence
+
+    edge = remesh.mean_edge_length(SOFT.vertices[0], SOFT.faces)
+    noisy = SOFT.vertices + 0.05 * edge * np.random.default_rng(1).standard_normal(SOFT.vertices.shape)
+    sigmas = []
+    excess = sequence.noise_excess
+
+    def recorded(cost, n, frames, sigma):
+        sigmas.append(sigma)
+        return excess(cost, n, frames, sigma)
+
+    monkeypatch.setattr(sequence, "noise_excess", recorded)
+    ref = rigidseg.segment(noisy, faces=SOFT.faces, mode=mode)
+    assert sigmas and min(sigmas) > 0  # the noise was estimated and subtracted: the case this is about
+    ref_sigma = sigmas[0]
+    for log_scale, shift, rotation in [(-3.0, 1e3, TILTED), (4.0, -1e6, IDENTITY)]:
+        sigmas.clear()
+        moved = transform(noisy, log_scale, shift, rotation)
+        assert_same_parts(rigidseg.segment(moved, faces=SOFT.faces, mode=mode), ref)
+        assert sigmas[0] == pytest.approx(ref_sigma, rel=1e-6)  # in the pipeline's frame-relative unit
+
+
 @pytest.fixture(scope="module")
 def remeshed_figure():
     """An unconstrained sequence: every frame of a small figure re-triangulated on its own."""
