@@ -115,7 +115,8 @@ def main(argv=None) -> int:
     ap.add_argument("--only", action="append", help="datasets whose name contains this (repeatable)")
     ap.add_argument("--modes", default="global")
     ap.add_argument("--sigmas", default="0,0.005,0.01,0.02,0.05,0.1",
-                    help="comma-separated noise levels, in mean edge lengths of frame 0")
+                    help="comma-separated noise levels, in mean edge lengths of frame 0; each level's draw "
+                         "is seeded by its place in this list, so runs compare draw for draw with the same list")
     ap.add_argument("--params", default="{}", help="JSON Params overrides")
     ap.add_argument("--repeats", type=int, default=3, help="timed runs per soft tube (0: no cost table)")
     ap.add_argument("--json", default=str(HERE / "results" / "noise.json"))
