@@ -55,6 +55,14 @@ def assert_same_parts(a, b) -> None:
         assert np.array_equal(x, y), f"frame {k}: {int((x != y).sum())} of {x.size} vertices in other parts"
 
 
+def assert_same_parts_up_to_ties(a, b, share: float = 0.005) -> None:
+    """The same parts but where a decision is a tie at the input's precision: at most
+    ``share`` of each frame's vertices in other parts (issue #18's allowance)."""
+    assert list(a.num_clusters) == list(b.num_clusters)
+    for k, (x, y) in enumerate(zip(partitions(a), partitions(b))):
+        assert (x != y).mean() <= share, f"frame {k}: {int((x != y).sum())} of {x.size} vertices in other parts"
+
+
 rotations = st.lists(st.floats(-1.0, 1.0), min_size=4, max_size=4).filter(
     lambda q: np.linalg.norm(q) > 0.1).map(lambda q: Rotation.from_quat(q).as_matrix())
 IDENTITY = np.eye(3)
@@ -115,8 +123,10 @@ def test_motions_come_back_in_the_input_units(reference):
 
 @pytest.mark.parametrize("mode", ["global", "time-varying"])
 def test_labels_under_measurement_noise_do_not_depend_on_units_placement_or_orientation(mode, monkeypatch):
-    """Noisy input takes the whole-sequence split test above the estimated noise: the
-    estimate, in the frames' own unit, must follow the transform, and so the labels."""
+    """Noisy input takes the whole-sequence split test above the estimated noise, and the
+    retry's wider fits: the estimate, in the frames' own unit, must follow the transform,
+    and so the labels. At x1e4 and 1e6 extents away the input itself is rounded at 1e-10
+    of its extent, and a 4-ring fit's decision within that is a tie."""
     from rigidseg.dynamic import sequence
 
     edge = remesh.mean_edge_length(SOFT.vertices[0], SOFT.faces)
@@ -135,7 +145,7 @@ def test_labels_under_measurement_noise_do_not_depend_on_units_placement_or_orie
     for log_scale, shift, rotation in [(-3.0, 1e3, TILTED), (4.0, -1e6, IDENTITY)]:
         sigmas.clear()
         moved = transform(noisy, log_scale, shift, rotation)
-        assert_same_parts(rigidseg.segment(moved, faces=SOFT.faces, mode=mode), ref)
+        assert_same_parts_up_to_ties(rigidseg.segment(moved, faces=SOFT.faces, mode=mode), ref)
         assert sigmas[0] == pytest.approx(ref_sigma, rel=1e-6)  # in the pipeline's frame-relative unit
 
 

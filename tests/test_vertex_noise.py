@@ -71,9 +71,27 @@ def test_a_soft_mesh_without_noise_is_not_retried_with_wider_fits(monkeypatch):
     assert runs == [1]  # the retry threshold's run; no wider fits
 
 
-def test_a_noisy_mesh_in_which_nothing_splits_tries_two_wider_fits(monkeypatch):
+@pytest.mark.parametrize("sigma, rings", [(0.02, [1, 2, 3]), (0.05, [1, 2, 3, 4])])
+def test_a_noisy_mesh_in_which_nothing_splits_tries_fits_as_wide_as_its_noise_asks(monkeypatch, sigma, rings):
+    # two rings more at least; at 0.05 mean edges a 3-ring fit still sees more noise than a
+    # one-ring fit does at NOISELESS, so a fourth ring is tried
     V, F = _bending_tube()
-    V = V + 0.05 * mean_edge_length(V[0], F) * np.random.default_rng(2).standard_normal(V.shape)
+    V = V + sigma * mean_edge_length(V[0], F) * np.random.default_rng(2).standard_normal(V.shape)
     runs = _count_runs(monkeypatch)
     rigidseg.segment(V, faces=F, mode="global", eigengap_threshold=1e9, retry_eigengap_threshold=1e9)
-    assert runs == [1, 2, 3]
+    assert runs == rings
+
+
+def test_rings_to_average_is_the_fewest_whose_fit_sees_the_noise_free_level():
+    assert retry.rings_to_average(retry.NOISELESS, 1) == 1
+    assert retry.rings_to_average(0.5 * retry.NOISELESS, 2) == 2
+    assert retry.rings_to_average(float("nan"), 1) == 1
+    for base in (1, 2, 3):
+        for noise in (0.007, 0.02, 0.05, 0.1):
+            r = retry.rings_to_average(noise, base)
+            wanted = retry.fit_spread(base) * noise / retry.NOISELESS
+            assert retry.fit_spread(r) >= wanted or r == retry.MAX_RINGS
+            assert retry.fit_spread(r - 1) < wanted  # the fewest
+    assert [retry.rings_to_average(n, 1) for n in (0.01, 0.02, 0.05, 0.1)] == sorted(
+        retry.rings_to_average(n, 1) for n in (0.01, 0.02, 0.05, 0.1))  # more noise, no fewer rings
+    assert retry.rings_to_average(10.0, 1) == retry.MAX_RINGS

@@ -75,8 +75,8 @@ def segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[Progre
     found moving non-rigidly (a spectral split was tried on it at a residual over
     ``rigid_tolerance`` and left it whole: ``ClusterState.confirmed``) is segmented
     again at ``retry_eigengap_threshold``, then (if that splits nothing either and the
-    data shows vertex noise) with one and two more rings in the per-vertex fits at that
-    threshold, and the first result with more
+    data shows vertex noise) with one, two and, under heavier noise, more rings in the
+    per-vertex fits at that threshold (``retry.rings_to_average``), and the first result with more
     clusters is kept: a mesh whose windows never reach the eigengap threshold, or whose
     vertex noise hides its parts from one-ring fits, is split then; a rigid mesh is not
     retried."""

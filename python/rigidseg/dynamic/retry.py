@@ -1,6 +1,7 @@
 """The retry of a dynamic mesh in which nothing was split (``Params.retry_eigengap_threshold``)."""
 from __future__ import annotations
 
+import math
 from typing import Callable, Optional
 
 from ..io import MeshSequence
@@ -9,6 +10,22 @@ from ..params.validation import MAX_RINGS
 from ..segmentation import Segmentation
 from .frame_state import ClusterState
 from .noise import NOISELESS, vertex_noise
+
+
+def fit_spread(rings: int) -> float:
+    """How a rigid fit over ``rings`` rings of neighbours averages vertex noise: its
+    rotation's error falls as the patch's radius times the square root of its vertex
+    count, ``r sqrt(1 + 3 r (r + 1))`` on a regular triangulation."""
+    return rings * math.sqrt(1 + 3 * rings * (rings + 1))
+
+
+def rings_to_average(noise: float, rings: int) -> int:
+    """The fewest rings (up to ``MAX_RINGS``) whose fits see no more of vertex noise
+    ``noise`` (mean edges) than fits of ``rings`` rings see of noise at ``NOISELESS``."""
+    if not noise >= NOISELESS:  # nan too
+        return rings
+    wanted = fit_spread(rings) * noise / NOISELESS
+    return next((r for r in range(rings, MAX_RINGS + 1) if fit_spread(r) >= wanted), MAX_RINGS)
 
 
 def retried(run: Callable[[MeshSequence, Params], Segmentation], seq: MeshSequence, params: Params,
@@ -29,13 +46,19 @@ def retried(run: Callable[[MeshSequence, Params], Segmentation], seq: MeshSequen
         return result
     # the lower threshold first; then wider fits, which average measurement noise out of
     # the per-vertex motions (noise compresses every window's eigengap alike), still at the
-    # lower threshold: wider fits restore only part of the gap
+    # lower threshold (wider fits restore only part of the gap): two rings more, or as many
+    # as average the data's noise down to the noise-free level
     lower = {"eigengap_threshold": params.retry_eigengap_threshold}
-    tries = [lower] + [{"fit_rings": rings, **lower}
-                       for rings in range(params.fit_rings + 1, min(params.fit_rings + 2, MAX_RINGS) + 1)]
-    for i, change in enumerate(tries):
-        if i == 1 and vertex_noise(seq) < NOISELESS:  # nan (too few frames to tell) tries them
-            break  # without noise to average out, wider fits cannot find what one ring did not
+    widest = None
+    for rings in range(params.fit_rings, MAX_RINGS + 1):
+        if rings > params.fit_rings and widest is None:
+            noise = vertex_noise(seq)
+            if noise < NOISELESS:  # nan (too few frames to tell) tries them
+                break  # without noise to average out, wider fits cannot find what one ring did not
+            widest = max(params.fit_rings + 2, rings_to_average(noise, params.fit_rings))
+        if widest is not None and rings > widest:
+            break
+        change = lower if rings == params.fit_rings else {"fit_rings": rings, **lower}
         again = run(seq, params.replace(**change))
         if max(again.num_clusters) > max(result.num_clusters):
             again.params = params

@@ -105,8 +105,9 @@ class Params:
         A dynamic mesh in which nothing was split (one cluster per connected piece of
         mesh, sliver islands not counted) although a window found it moving
         non-rigidly (by more than ``rigid_tolerance``) is segmented again with this
-        eigengap threshold, then with one and two more ``fit_rings`` if that splits
-        nothing either and the data shows vertex noise; 0: never (the paper has none).
+        eigengap threshold, then with one, two and, where the data's vertex noise asks
+        for them, more ``fit_rings`` if that splits nothing either and the data shows
+        vertex noise; 0: never (the paper has none).
     sequence_refine_frames : int
         Most frames the whole-sequence stage reads (bounds its memory).
     sequence_refine_converged : float or None
