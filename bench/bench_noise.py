@@ -14,8 +14,10 @@ round coordinates add such noise; a segmentation of the motion should degrade wi
 gradually, not collapse.
 
 A second table gives the retry's cost where it can find nothing: soft tubes with no
-rigid parts (:func:`soft_tubes`), timed with the retry and without it
-(``retry_eigengap_threshold`` 0) in the same run, median of ``--repeats``.
+rigid parts (:func:`soft_tubes`), without noise and under the noise of ``TUBE_SIGMAS``
+(where the retry's wider fits run, and where they reach past two rings more), timed
+with the retry and without it (``retry_eigengap_threshold`` 0) in the same run, median
+of ``--repeats``.
 
     python bench/bench_noise.py                                   # every dataset, global mode
     python bench/bench_noise.py --only wolf --sigmas 0,0.01,0.02 --params '{"fit_rings": 2}'
@@ -23,6 +25,7 @@ rigid parts (:func:`soft_tubes`), timed with the retry and without it
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import os
 import pathlib
@@ -60,28 +63,34 @@ def soft_tubes(num_frames: int = 30):
     yield ("soft tube, wave", *soft_tube(num_frames, "wave"))
 
 
+#: noise levels of the soft tubes' cost table: none, and where the retry's wider fits run
+#: (from NOISELESS) and reach past two rings more (from about 0.035 mean edges)
+TUBE_SIGMAS = (0.0, 0.02, 0.05, 0.1)
+
+
 def retry_cost(modes, repeats: int):
-    """Rows of the soft tubes' cost with and without the retry."""
+    """Rows of the soft tubes' cost with and without the retry, at each of ``TUBE_SIGMAS``."""
     import rigidseg
 
     rows = []
-    print(f"\n{'soft, no parts':20s} {'mode':13s} {'K':>3s} {'s retry':>8s} {'s off':>7s} {'ratio':>6s}  retry")
-    for name, frames, faces in soft_tubes():
-        for mode in modes:
-            times, segs = {}, {}
-            for label, kw in (("retry", {}), ("off", {"retry_eigengap_threshold": 0.0})):
-                spent = []
-                for _ in range(repeats):
-                    t0 = time.perf_counter()
-                    segs[label] = rigidseg.segment(frames, faces=faces, mode=mode, **kw)
-                    spent.append(time.perf_counter() - t0)
-                times[label] = float(np.median(spent))
-            seg = segs["retry"]
-            rows.append({"dataset": name, "mode": mode, "clusters": int(max(seg.num_clusters)),
-                         "seconds_retry": times["retry"], "seconds_off": times["off"],
-                         "ratio": times["retry"] / times["off"], "retry": retry_used(seg)})
-            print(f"{name:20s} {mode:13s} {max(seg.num_clusters):3d} {times['retry']:8.2f} {times['off']:7.2f} "
-                  f"{times['retry'] / times['off']:5.1f}x  {retry_used(seg) or '-'}", flush=True)
+    print(f"\n{'soft, no parts':20s} {'mode':13s} {'sigma':>6s} {'K':>3s} {'s retry':>8s} {'s off':>7s} "
+          f"{'ratio':>6s}  retry")
+    for (name, clean, faces), sigma, mode in itertools.product(soft_tubes(), TUBE_SIGMAS, modes):
+        frames = np.stack(noisy(clean, faces, sigma, seed=zlib.crc32(name.encode()) + int(round(1000 * sigma))))
+        times, segs = {}, {}
+        for label, kw in (("retry", {}), ("off", {"retry_eigengap_threshold": 0.0})):
+            spent = []
+            for _ in range(repeats):
+                t0 = time.perf_counter()
+                segs[label] = rigidseg.segment(frames, faces=faces, mode=mode, **kw)
+                spent.append(time.perf_counter() - t0)
+            times[label] = float(np.median(spent))
+        seg = segs["retry"]
+        rows.append({"dataset": name, "mode": mode, "sigma_edges": sigma, "clusters": int(max(seg.num_clusters)),
+                     "seconds_retry": times["retry"], "seconds_off": times["off"],
+                     "ratio": times["retry"] / times["off"], "retry": retry_used(seg)})
+        print(f"{name:20s} {mode:13s} {sigma:6.3f} {max(seg.num_clusters):3d} {times['retry']:8.2f} "
+              f"{times['off']:7.2f} {times['retry'] / times['off']:5.1f}x  {retry_used(seg) or '-'}", flush=True)
     return rows
 
 
