@@ -55,9 +55,9 @@ def _count_runs(monkeypatch):
     runs = []
     original = loop.segment_dynamic
 
-    def counted(seq, params, progress, surface_refine=None, retry=False):
+    def counted(seq, params, progress, surface_refine=None, retry=False, noise=None):
         runs.append(params.fit_rings)
-        return original(seq, params, progress, surface_refine, retry)
+        return original(seq, params, progress, surface_refine, retry, noise)
 
     monkeypatch.setattr(loop, "segment_dynamic", counted)
     return runs
@@ -95,3 +95,16 @@ def test_rings_to_average_is_the_fewest_whose_fit_sees_the_noise_free_level():
     assert [retry.rings_to_average(n, 1) for n in (0.01, 0.02, 0.05, 0.1)] == sorted(
         retry.rings_to_average(n, 1) for n in (0.01, 0.02, 0.05, 0.1))  # more noise, no fewer rings
     assert retry.rings_to_average(10.0, 1) == retry.MAX_RINGS
+
+
+def test_the_noise_is_estimated_once_however_many_runs_the_retry_makes(monkeypatch):
+    from rigidseg.dynamic import noise
+
+    V, F = _bending_tube()
+    V = V + 0.05 * mean_edge_length(V[0], F) * np.random.default_rng(2).standard_normal(V.shape)
+    runs = _count_runs(monkeypatch)
+    calls = []
+    estimate = noise.vertex_noise
+    monkeypatch.setattr(noise, "vertex_noise", lambda *a, **k: calls.append(1) or estimate(*a, **k))
+    rigidseg.segment(V, faces=F, mode="global", eigengap_threshold=1e9, retry_eigengap_threshold=1e9)
+    assert len(runs) == 4 and calls == [1]

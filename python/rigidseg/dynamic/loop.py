@@ -26,7 +26,7 @@ from .clustering import merge, reassign_boundary, refine
 from .distance_scale import distance_scale
 from .frame_state import ClusterState, FrameContext, dense_labels
 from .motions import frame_motion
-from .noise import NOISELESS, vertex_noise
+from .noise import NOISELESS, NoiseEstimate
 from .retry import retried
 from .sequence import sliver_islands
 from .stages import force_cluster_count, global_motions, merge_per_window, refine_over_sequence
@@ -65,7 +65,7 @@ class FrameCache(TempSpill):
 
 def segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[ProgressCallback],
                      surface_refine: Optional[Callable[[np.ndarray], np.ndarray]] = None,
-                     retry: bool = False) -> Segmentation:
+                     retry: bool = False, noise: Optional[NoiseEstimate] = None) -> Segmentation:
     """The dynamic pipeline. ``surface_refine`` (unconstrained ``track`` only) refines the
     sequence-wide labels after the whole-sequence stage, before the per-window merges.
 
@@ -79,7 +79,7 @@ def segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[Progre
     per-vertex fits at that threshold (``retry.rings_to_average``), and the first result with more
     clusters is kept: a mesh whose windows never reach the eigengap threshold, or whose
     vertex noise hides its parts from one-ring fits, is split then; a rigid mesh is not
-    retried."""
+    retried. ``noise``: the sequence's vertex noise estimate, if a run of it made one."""
     timer = Timer()
     frames = seq.iter_frames(prefetch=params.window + 1)
     with timer("read"):
@@ -97,6 +97,7 @@ def segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[Progre
     is_global = params.mode == "global" or merge_tv
     loop = params.replace(mode="global") if merge_tv else params  # what the frame loop runs
     source = _Frames(seq, frames, mesh, timer, FrameCache(mesh.n) if is_global and not _in_memory(seq) else None)
+    noise = NoiseEstimate(seq) if noise is None else noise
     try:
         labels_out, motions_out, distance_sum = _frame_loop(seq, source, mesh, state, params, loop, is_global,
                                                             progress, timer)
@@ -106,7 +107,8 @@ def segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[Progre
         global_ids = global_T = None
         if is_global:
             labels_out, motions_out, global_ids, global_T = _whole_sequence(
-                seq, source.reread, mesh, state, params, loop, merge_tv, distance_sum, surface_refine, progress, timer)
+                seq, source.reread, mesh, state, params, loop, merge_tv, distance_sum, surface_refine, progress, timer,
+                lambda: _shown_noise(noise, source.reread, mesh))
     finally:
         source.close()
 
@@ -116,8 +118,8 @@ def segment_dynamic(seq: MeshSequence, params: Params, progress: Optional[Progre
         source=seq.source, global_cluster_ids=global_ids, global_transforms=global_T,
         timings=timer.seconds, version=__version__,
     )
-    return (retried(lambda s, p: segment_dynamic(s, p, None), seq, params, result, state, components,
-                    loop_clusters) if retry else result)
+    return (retried(lambda s, p: segment_dynamic(s, p, None, noise=noise), seq, params, result, state, components,
+                    loop_clusters, noise) if retry else result)
 
 
 @dataclass
@@ -234,18 +236,18 @@ def _frame_loop(seq: MeshSequence, source: _Frames, mesh: _FirstFrame, state: Cl
     return labels_out, motions_out, distance_sum
 
 
-def _shown_noise(seq: MeshSequence, read: Callable[[int], np.ndarray], mesh: _FirstFrame) -> float:
+def _shown_noise(noise: NoiseEstimate, read: Callable[[int], np.ndarray], mesh: _FirstFrame) -> float:
     """The deviation of the vertex noise the data shows, in the frames' length unit; 0 under
     ``NOISELESS`` mean edges (and nan, too few frames), where the estimate does not tell
     noise from noise-free motion."""
-    noise = vertex_noise(seq, read=read, faces=mesh.faces)  # in frame 0's mean edges
-    return noise * mesh.mean_edge if noise >= NOISELESS else 0.0
+    edges = noise(read, mesh.faces)  # in frame 0's mean edges
+    return edges * mesh.mean_edge if edges >= NOISELESS else 0.0
 
 
 def _whole_sequence(seq: MeshSequence, read: Callable[[int], np.ndarray], mesh: _FirstFrame, state: ClusterState,
                     params: Params, loop: Params, merge_tv: bool, distance_sum: np.ndarray,
                     surface_refine: Optional[Callable[[np.ndarray], np.ndarray]],
-                    progress: Optional[ProgressCallback], timer: Timer):
+                    progress: Optional[ProgressCallback], timer: Timer, shown_noise: Callable[[], float]):
     """Global mode's stages after the frame loop (``num_clusters``, the whole-sequence
     refinement, ``surface_refine``, then the per-window merges or the clusters' motions).
     Returns the labels and motions of every frame, and the global ids and transforms
@@ -267,7 +269,7 @@ def _whole_sequence(seq: MeshSequence, read: Callable[[int], np.ndarray], mesh: 
         report(progress, 0, 1, "whole-sequence stage")
         with timer("sequence_refine"):
             rigid_labels = refine_over_sequence(state, read, N, mesh.faces, edges, loop, mesh.mass, min_mass,
-                                                lambda: _shown_noise(seq, read, mesh))
+                                                shown_noise)
         report(progress, 1, 1, "whole-sequence stage")
     # per-window merges are decided on the clusters the rigid fits gave (their
     # boundaries are the ones the motions fit; the skinning assignment's and the

@@ -71,6 +71,23 @@ def vertex_noise(seq: MeshSequence, samples: int = SAMPLES,
     return float(np.sqrt(max(variance, 0.0))) / edge if edge > 0 else float("nan")
 
 
+class NoiseEstimate:
+    """:func:`vertex_noise` of one sequence, estimated at the first call and kept: the
+    whole-sequence stage of every run of the sequence and the retry between them ask
+    for the same number."""
+
+    def __init__(self, seq: MeshSequence):
+        self.seq = seq
+        self._value: Optional[float] = None
+
+    def __call__(self, read: Optional[Callable[[int], np.ndarray]] = None,
+                 faces: Optional[np.ndarray] = None) -> float:
+        """In mean edges of frame 0 (``read``, ``faces``: as for :func:`vertex_noise`)."""
+        if self._value is None:
+            self._value = vertex_noise(self.seq, read=read, faces=faces)
+        return self._value
+
+
 def noise_excess(cost: float, points: int, frames: int, sigma: float) -> Tuple[float, float]:
     """A set's rigid cost above what noise alone leaves, and the margin under which the
     two are not told apart.
