@@ -10,28 +10,46 @@
 
 namespace rigidseg {
 
-Eigen::VectorXd nnls_normal(const Eigen::MatrixXd& gram, const Eigen::VectorXd& rhs) {
+namespace {
+
+// A vertex's candidate bones number at most a few dozen: matrices of up to kSmall rows
+// live on the stack, so the per-vertex solves allocate nothing.
+constexpr int kSmall = 16;
+template <int Cap>
+using SmallMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::ColMajor, Cap, Cap>;
+template <int Cap>
+using SmallVector = Eigen::Matrix<double, Eigen::Dynamic, 1, Eigen::ColMajor, Cap, 1>;
+
+template <int Cap>
+SmallVector<Cap> nnls_on(const SmallMatrix<Cap>& gram, const SmallVector<Cap>& rhs) {
   const Index c = rhs.size();
-  Eigen::VectorXd w = Eigen::VectorXd::Zero(c);
-  std::vector<bool> active(c, false);  // the passive set P of the literature: free weights
+  SmallVector<Cap> w = SmallVector<Cap>::Zero(c);
+  Eigen::Array<bool, Eigen::Dynamic, 1, Eigen::ColMajor, Cap, 1> active =
+      Eigen::Array<bool, Eigen::Dynamic, 1, Eigen::ColMajor, Cap, 1>::Constant(c, false);  // the passive set P
   const double tol = 1e-12 * std::max(1.0, rhs.cwiseAbs().maxCoeff());
-  auto solve_on = [&](Eigen::VectorXd& s) {
-    std::vector<Index> p;
+  Eigen::Matrix<Index, Eigen::Dynamic, 1, Eigen::ColMajor, Cap, 1> p(c);
+  SmallMatrix<Cap> g(c, c);
+  SmallVector<Cap> h(c), x(c), grad(c);
+  Eigen::LDLT<SmallMatrix<Cap>> ldlt(c);
+  auto solve_on = [&](SmallVector<Cap>& s) {
+    Index m = 0;
     for (Index i = 0; i < c; ++i)
-      if (active[i]) p.push_back(i);
-    Eigen::MatrixXd g(p.size(), p.size());
-    Eigen::VectorXd h(p.size());
-    for (size_t a = 0; a < p.size(); ++a) {
-      h(a) = rhs(p[a]);
-      for (size_t b = 0; b < p.size(); ++b) g(a, b) = gram(p[a], p[b]);
+      if (active[i]) p(m++) = i;
+    g.resize(m, m);
+    h.resize(m);
+    for (Index a = 0; a < m; ++a) {
+      h(a) = rhs(p(a));
+      for (Index b = 0; b < m; ++b) g(a, b) = gram(p(a), p(b));
     }
-    const Eigen::VectorXd x = g.ldlt().solve(h);
+    ldlt.compute(g);
+    x.resize(m);
+    x = ldlt.solve(h);
     s.setZero(c);
-    for (size_t a = 0; a < p.size(); ++a) s(p[a]) = x(a);
+    for (Index a = 0; a < m; ++a) s(p(a)) = x(a);
   };
-  Eigen::VectorXd s(c);
+  SmallVector<Cap> s(c);
   for (Index outer = 0; outer < 3 * c + 3; ++outer) {
-    const Eigen::VectorXd grad = rhs - gram * w;
+    grad.noalias() = rhs - gram * w;
     Index best = -1;
     for (Index i = 0; i < c; ++i)
       if (!active[i] && grad(i) > tol && (best < 0 || grad(i) > grad(best))) best = i;
@@ -61,16 +79,23 @@ Eigen::VectorXd nnls_normal(const Eigen::MatrixXd& gram, const Eigen::VectorXd& 
   return w;
 }
 
+}  // namespace
+
+Eigen::VectorXd nnls_normal(const Eigen::MatrixXd& gram, const Eigen::VectorXd& rhs) {
+  return nnls_on<Eigen::Dynamic>(gram, rhs);
+}
+
 namespace {
 
 // Weights from the normal equations of one vertex over its candidates: the sum-to-one
 // penalty, then the non-negative solve.
-Eigen::VectorXd penalized_weights(Eigen::MatrixXd gram, Eigen::VectorXd rhs) {
+template <int Cap>
+SmallVector<Cap> penalized_weights(SmallMatrix<Cap> gram, SmallVector<Cap> rhs) {
   const Index c = rhs.size();
   const double scale = 1e6 * std::max(gram.trace() / static_cast<double>(c), 1e-300);  // (1e3 rms norm)^2
   gram.array() += scale;
   rhs.array() += scale;
-  return nnls_normal(gram, rhs);
+  return nnls_on<Cap>(gram, rhs);
 }
 
 // Per pair of bones (a, b) that are candidates of one vertex together, the motions'
@@ -124,6 +149,48 @@ BonePairSums bone_pair_sums(const Eigen::Ref<const RowMatrixXd>& rotations,
   return s;
 }
 
+// One vertex's weights over its candidates, into its row of ``out``.
+template <int Cap>
+void vertex_weights(Index v, const Eigen::Ref<const RowMatrixX3d>& rest, const Eigen::Ref<const RowMatrixX3d>& targets,
+                    const Eigen::Ref<const RowMatrixXd>& rotations, const Eigen::Ref<const RowMatrixX3d>& translations,
+                    const Eigen::Ref<const VectorXi>& indptr, const Eigen::Ref<const VectorXi>& candidates,
+                    const BonePairSums& sums, Index max_influences, RowMatrixXd& out) {
+  const Index n = rest.rows(), F = targets.rows() / n, K = sums.K;
+  const Index begin = indptr(v), c = indptr(v + 1) - begin;
+  const Eigen::Vector3d p = rest.row(v).transpose();
+  SmallMatrix<Cap> gram(c, c);
+  SmallVector<Cap> rhs = SmallVector<Cap>::Zero(c);
+  for (Index a = 0; a < c; ++a) {
+    const Index ja = candidates(begin + a);
+    for (Index b = a; b < c; ++b) gram(a, b) = gram(b, a) = sums.gram(ja, candidates(begin + b), p);
+  }
+  for (Index f = 0; f < F; ++f) {
+    const Eigen::Vector3d y = targets.row(f * n + v).transpose();
+    for (Index a = 0; a < c; ++a) {
+      const Index row = f * K + candidates(begin + a);
+      const Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> R(rotations.row(row).data());
+      rhs(a) += y.dot(R * p + translations.row(row).transpose());
+    }
+  }
+  SmallVector<Cap> w = penalized_weights<Cap>(gram, rhs);
+  if ((w.array() > 0).count() > max_influences) {
+    Eigen::Matrix<Index, Eigen::Dynamic, 1, Eigen::ColMajor, Cap, 1> order(c);
+    std::iota(order.data(), order.data() + c, Index(0));
+    std::stable_sort(order.data(), order.data() + c, [&](Index a, Index b) { return w(a) > w(b); });
+    SmallMatrix<Cap> kept_gram(max_influences, max_influences);
+    SmallVector<Cap> kept_rhs(max_influences);
+    for (Index a = 0; a < max_influences; ++a) {
+      kept_rhs(a) = rhs(order(a));
+      for (Index b = 0; b < max_influences; ++b) kept_gram(a, b) = gram(order(a), order(b));
+    }
+    const SmallVector<Cap> wk = penalized_weights<Cap>(kept_gram, kept_rhs);
+    w.setZero();
+    for (Index a = 0; a < max_influences; ++a) w(order(a)) = wk(a);
+  }
+  const double sum = w.sum();
+  for (Index a = 0; a < c; ++a) out(v, candidates(begin + a)) += sum > 0 ? w(a) / sum : 1.0 / c;
+}
+
 }  // namespace
 
 RowMatrixXd blend_weights(const Eigen::Ref<const RowMatrixX3d>& rest, const Eigen::Ref<const RowMatrixX3d>& targets,
@@ -152,39 +219,11 @@ RowMatrixXd blend_weights(const Eigen::Ref<const RowMatrixX3d>& rest, const Eige
   RowMatrixXd out = RowMatrixXd::Zero(n, K);
 #pragma omp parallel for schedule(dynamic, 256)
   for (Index v = 0; v < n; ++v) {
-    const Index begin = indptr(v), c = indptr(v + 1) - begin;
-    const Eigen::Vector3d p = rest.row(v).transpose();
-    Eigen::MatrixXd gram(c, c);
-    Eigen::VectorXd rhs = Eigen::VectorXd::Zero(c);
-    for (Index a = 0; a < c; ++a) {
-      const Index ja = candidates(begin + a);
-      for (Index b = a; b < c; ++b) gram(a, b) = gram(b, a) = sums.gram(ja, candidates(begin + b), p);
-    }
-    for (Index f = 0; f < F; ++f) {
-      const Eigen::Vector3d y = targets.row(f * n + v).transpose();
-      for (Index a = 0; a < c; ++a) {
-        const Index row = f * K + candidates(begin + a);
-        const Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> R(rotations.row(row).data());
-        rhs(a) += y.dot(R * p + translations.row(row).transpose());
-      }
-    }
-    Eigen::VectorXd w = penalized_weights(gram, rhs);
-    if ((w.array() > 0).count() > max_influences) {
-      std::vector<Index> order(c);
-      std::iota(order.begin(), order.end(), Index(0));
-      std::stable_sort(order.begin(), order.end(), [&](Index a, Index b) { return w(a) > w(b); });
-      Eigen::MatrixXd kept_gram(max_influences, max_influences);
-      Eigen::VectorXd kept_rhs(max_influences);
-      for (Index a = 0; a < max_influences; ++a) {
-        kept_rhs(a) = rhs(order[a]);
-        for (Index b = 0; b < max_influences; ++b) kept_gram(a, b) = gram(order[a], order[b]);
-      }
-      const Eigen::VectorXd wk = penalized_weights(kept_gram, kept_rhs);
-      w.setZero();
-      for (Index a = 0; a < max_influences; ++a) w(order[a]) = wk(a);
-    }
-    const double sum = w.sum();
-    for (Index a = 0; a < c; ++a) out(v, candidates(begin + a)) += sum > 0 ? w(a) / sum : 1.0 / c;
+    if (indptr(v + 1) - indptr(v) <= kSmall)
+      vertex_weights<kSmall>(v, rest, targets, rotations, translations, indptr, candidates, sums, max_influences, out);
+    else
+      vertex_weights<Eigen::Dynamic>(v, rest, targets, rotations, translations, indptr, candidates, sums,
+                                     max_influences, out);
   }
   return out;
 }

@@ -3,6 +3,7 @@
 #include <Eigen/Geometry>
 #include <random>
 #include <stdexcept>
+#include <utility>
 
 #include "rigidseg/blend_weights.hpp"
 
@@ -90,6 +91,37 @@ TEST_CASE("blend_weights recovers the weights of a linear-blend-skinned vertex",
   single.setConstant(1);
   const RowMatrixXd fixed = blend_weights(rest, targets, rotations, translations, single_ptr, single, 4);
   CHECK((fixed.col(1).array() == 1.0).all());
+}
+
+TEST_CASE("blend_weights finds a two-bone blend among few or many candidates alike", "[blend]") {
+  // 24 bones: the same vertex with 3, 16 and 24 candidates (small and large solves)
+  const Index F = 8, K = 24;
+  RowMatrixXd rotations;
+  RowMatrixX3d translations;
+  random_bones(F, K, 3, rotations, translations);
+  RowMatrixX3d rest(1, 3);
+  rest << 0.3, -0.7, 1.1;
+  RowMatrixX3d targets = RowMatrixX3d::Zero(F, 3);
+  for (Index f = 0; f < F; ++f)
+    for (const auto& [j, w] : {std::pair<Index, double>{5, 0.7}, {2, 0.3}}) {
+      const Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> R(rotations.row(f * K + j).data());
+      targets.row(f) += w * (R * rest.row(0).transpose() + translations.row(f * K + j).transpose()).transpose();
+    }
+  RowMatrixXd previous;
+  for (const Index c : {Index(3), Index(16), Index(24)}) {
+    VectorXi indptr(2), candidates(c);
+    indptr << 0, static_cast<int>(c);
+    candidates(0) = 5;  // the blend's bones first, then the others
+    candidates(1) = 2;
+    for (Index i = 2, j = 0; i < c; ++j)
+      if (j != 2 && j != 5) candidates(i++) = static_cast<int>(j);
+    const RowMatrixXd w = blend_weights(rest, targets, rotations, translations, indptr, candidates, 4);
+    CHECK(std::abs(w(0, 5) - 0.7) < 1e-5);
+    CHECK(std::abs(w(0, 2) - 0.3) < 1e-5);
+    CHECK(std::abs(w.sum() - 1.0) < 1e-12);
+    if (previous.size()) CHECK((w - previous).cwiseAbs().maxCoeff() < 1e-5);
+    previous = w;
+  }
 }
 
 TEST_CASE("blend_weights rejects inconsistent input", "[blend]") {
