@@ -19,15 +19,17 @@ template <int Cap>
 using SmallMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::ColMajor, Cap, Cap>;
 template <int Cap>
 using SmallVector = Eigen::Matrix<double, Eigen::Dynamic, 1, Eigen::ColMajor, Cap, 1>;
+template <int Cap>
+using SmallIndices = Eigen::Matrix<Index, Eigen::Dynamic, 1, Eigen::ColMajor, Cap, 1>;
 
 template <int Cap>
 SmallVector<Cap> nnls_on(const SmallMatrix<Cap>& gram, const SmallVector<Cap>& rhs) {
   const Index c = rhs.size();
   SmallVector<Cap> w = SmallVector<Cap>::Zero(c);
-  Eigen::Array<bool, Eigen::Dynamic, 1, Eigen::ColMajor, Cap, 1> active =
-      Eigen::Array<bool, Eigen::Dynamic, 1, Eigen::ColMajor, Cap, 1>::Constant(c, false);  // the passive set P
+  using Flags = Eigen::Array<bool, Eigen::Dynamic, 1, Eigen::ColMajor, Cap, 1>;
+  Flags active = Flags::Constant(c, false);  // the passive set P of the literature: free weights
   const double tol = 1e-12 * std::max(1.0, rhs.cwiseAbs().maxCoeff());
-  Eigen::Matrix<Index, Eigen::Dynamic, 1, Eigen::ColMajor, Cap, 1> p(c);
+  SmallIndices<Cap> p(c);
   SmallMatrix<Cap> g(c, c);
   SmallVector<Cap> h(c), x(c), grad(c);
   Eigen::LDLT<SmallMatrix<Cap>> ldlt(c);
@@ -42,7 +44,6 @@ SmallVector<Cap> nnls_on(const SmallMatrix<Cap>& gram, const SmallVector<Cap>& r
       for (Index b = 0; b < m; ++b) g(a, b) = gram(p(a), p(b));
     }
     ldlt.compute(g);
-    x.resize(m);
     x = ldlt.solve(h);
     s.setZero(c);
     for (Index a = 0; a < m; ++a) s(p(a)) = x(a);
@@ -174,7 +175,7 @@ void vertex_weights(Index v, const Eigen::Ref<const RowMatrixX3d>& rest, const E
   }
   SmallVector<Cap> w = penalized_weights<Cap>(gram, rhs);
   if ((w.array() > 0).count() > max_influences) {
-    Eigen::Matrix<Index, Eigen::Dynamic, 1, Eigen::ColMajor, Cap, 1> order(c);
+    SmallIndices<Cap> order(c);
     std::iota(order.data(), order.data() + c, Index(0));
     std::stable_sort(order.data(), order.data() + c, [&](Index a, Index b) { return w(a) > w(b); });
     SmallMatrix<Cap> kept_gram(max_influences, max_influences);

@@ -9,7 +9,7 @@ from ..params import Params
 from ..params.validation import MAX_RINGS
 from ..segmentation import Segmentation
 from .frame_state import ClusterState
-from .noise import NOISELESS, NoiseEstimate
+from .noise import NOISELESS
 
 
 def fit_spread(rings: int) -> float:
@@ -46,14 +46,14 @@ def _steps(params: Params, noise: Callable[[], float]) -> Iterator[dict]:
 
 def retried(run: Callable[[MeshSequence, Params], Segmentation], seq: MeshSequence, params: Params,
             result: Segmentation, state: ClusterState, components: int,
-            loop_clusters: Optional[int], noise: Optional[Callable[[], float]] = None) -> Segmentation:
+            loop_clusters: Optional[int], noise: Callable[[], float]) -> Segmentation:
     """``result`` segmented again (by ``run``) at the retry threshold, then with wider fits,
     when nothing was split though a window moved non-rigidly, if that finds more clusters.
 
     ``components``: the pieces of mesh (sliver islands not counted); ``loop_clusters``: the
     frame loop's cluster count before the whole-sequence stage (None without one), which
     may split what the eigengap left whole; ``noise``: the sequence's vertex noise in mean
-    edges (:class:`rigidseg.dynamic.noise.NoiseEstimate`; estimated here without one)."""
+    edges, estimated when first asked (:class:`rigidseg.dynamic.noise.NoiseEstimate`)."""
     moved_non_rigidly = any(r > params.rigid_tolerance for r in state.confirmed.values())
     # nothing was split: one cluster per connected component at most (a stray island of
     # the mesh must not count as a part found)
@@ -61,7 +61,7 @@ def retried(run: Callable[[MeshSequence, Params], Segmentation], seq: MeshSequen
     unsplit = found <= components
     if params.retry_eigengap_threshold <= 0 or not unsplit or not moved_non_rigidly:
         return result
-    for change in _steps(params, NoiseEstimate(seq) if noise is None else noise):
+    for change in _steps(params, noise):
         again = run(seq, params.replace(**change))
         if max(again.num_clusters) > max(result.num_clusters):
             again.params = params
