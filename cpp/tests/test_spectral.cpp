@@ -44,25 +44,45 @@ Grid make_grid(int w, int h, std::vector<int> cuts, double weak) {
 }  // namespace
 
 TEST_CASE("three weakly joined blocks give three clusters at the cuts", "[spectral]") {
-  for (int width : {12, 60}) {  // dense and sparse (Spectra) paths
-    const Grid g = make_grid(width, 10, {width / 3, 2 * width / 3}, 1e-5);
-    SpectralOptions opt;
-    opt.min_cluster_size = 5;
-    const SpectralResult r = spectral_split(g.edges, g.weights, g.distances, g.n, opt);
-    REQUIRE(r.converged);
-    CHECK(r.chosen_k == 3);
-    CHECK(r.num_pieces == 3);
-    // Every column lies in one cluster and clusters change only at the cuts.
-    for (int x = 0; x < width; ++x) {
-      const Index block = x < width / 3 ? 0 : (x < 2 * width / 3 ? 1 : 2);
-      for (int y = 0; y < 10; ++y) {
-        CHECK(r.labels[x * 10 + y] == r.labels[(block * (width / 3)) * 10]);
+  for (int width : {12, 60}) {
+    for (bool dense : {true, false}) {  // the dense eigensolver and Spectra's Lanczos
+      const Grid g = make_grid(width, 10, {width / 3, 2 * width / 3}, 1e-5);
+      SpectralOptions opt;
+      opt.min_cluster_size = 5;
+      opt.dense_below = dense ? static_cast<int>(g.n) : 0;
+      const SpectralResult r = spectral_split(g.edges, g.weights, g.distances, g.n, opt);
+      REQUIRE(r.converged);
+      CHECK(r.chosen_k == 3);
+      CHECK(r.num_pieces == 3);
+      // Every column lies in one cluster and clusters change only at the cuts.
+      for (int x = 0; x < width; ++x) {
+        const Index block = x < width / 3 ? 0 : (x < 2 * width / 3 ? 1 : 2);
+        for (int y = 0; y < 10; ++y) {
+          CHECK(r.labels[x * 10 + y] == r.labels[(block * (width / 3)) * 10]);
+        }
       }
+      // Residual check of the eigenvalues: they are ascending and start at 0.
+      CHECK(r.eigenvalues[0] == Approx(0.0).margin(1e-8));
+      for (Index i = 1; i < r.eigenvalues.size(); ++i) CHECK(r.eigenvalues[i] >= r.eigenvalues[i - 1] - 1e-12);
     }
-    // Residual check of the eigenvalues: they are ascending and start at 0.
-    CHECK(r.eigenvalues[0] == Approx(0.0).margin(1e-8));
-    for (Index i = 1; i < r.eigenvalues.size(); ++i) CHECK(r.eigenvalues[i] >= r.eigenvalues[i - 1] - 1e-12);
   }
+}
+
+TEST_CASE("the dense and the Lanczos eigensolver agree", "[spectral]") {
+  // weak but unequal joints: the eigengap decides k, so both solvers must agree on it
+  const Grid g = make_grid(15, 10, {5, 10}, 0.02);
+  SpectralOptions dense, lanczos;
+  dense.min_cluster_size = lanczos.min_cluster_size = 5;
+  dense.dense_below = static_cast<int>(g.n);
+  lanczos.dense_below = 0;
+  const SpectralResult a = spectral_split(g.edges, g.weights, g.distances, g.n, dense);
+  const SpectralResult b = spectral_split(g.edges, g.weights, g.distances, g.n, lanczos);
+  REQUIRE(a.eigenvalues.size() == b.eigenvalues.size());
+  for (Index i = 0; i < a.eigenvalues.size(); ++i) CHECK(a.eigenvalues[i] == Approx(b.eigenvalues[i]).margin(1e-9));
+  CHECK(a.chosen_k == b.chosen_k);
+  CHECK(a.num_pieces == 3);
+  CHECK(b.num_pieces == 3);
+  CHECK(a.labels == b.labels);
 }
 
 TEST_CASE("a uniform grid is left whole", "[spectral]") {

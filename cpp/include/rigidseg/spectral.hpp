@@ -38,7 +38,9 @@ struct SpectralOptions {
   int kmeans_restarts = 4;           ///< best of this many seeded runs (lowest inertia)
   int kmeans_max_iterations = 100;
   double shift = -1e-6;              ///< shift-invert sigma, slightly below 0
-  int dense_below = 200;             ///< use a dense eigensolver under this many vertices
+  /// At or under this many vertices, a dense eigensolver (every eigenvector, O(n^3));
+  /// above, Spectra's Lanczos, already about 10 times faster at 100-200 vertices.
+  int dense_below = 50;
 };
 
 struct SpectralResult {
