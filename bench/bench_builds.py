@@ -16,10 +16,14 @@ The other build is a directory holding an installed ``rigidseg`` (``--against``)
 
     python bench/bench_builds.py --build a875acd /tmp/rigidseg-a875acd
     python bench/bench_builds.py --against /tmp/rigidseg-a875acd --repeats 3 --json bench/results/builds.json
+
+``--busy N`` runs N processes that each keep a core busy for the whole bench: a
+neighbour's load, under which a build's idle threads (OpenMP's waiting policy) show.
 """
 from __future__ import annotations
 
 import argparse
+import contextlib
 import hashlib
 import json
 import os
@@ -82,6 +86,18 @@ def run_child(name: str, mode: str, data: pathlib.Path, pythonpath) -> dict:
     return json.loads(r.stdout.strip().splitlines()[-1])
 
 
+@contextlib.contextmanager
+def busy_neighbours(count: int):
+    """``count`` processes that each spin on one core until the block ends."""
+    spinners = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(count)]
+    try:
+        yield
+    finally:
+        for p in spinners:
+            p.kill()
+            p.wait()
+
+
 def build_revision(rev: str, target: pathlib.Path) -> None:
     """Install rigidseg at git revision ``rev`` of this repository into ``target``."""
     root = HERE.parent
@@ -99,10 +115,11 @@ def build_revision(rev: str, target: pathlib.Path) -> None:
 
 
 def table(rows) -> str:
-    out = ["| case | mode | other wall s | this wall s | other CPU s | this CPU s | CPU this/other | labels |",
-           "|---|---|---|---|---|---|---|---|"]
+    out = ["| case | mode | other wall s | this wall s | wall this/other | other CPU s | this CPU s | "
+           "CPU this/other | labels |", "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         out.append(f"| {r['case']} | {r['mode']} | {r['other']['wall']:.2f} | {r['this']['wall']:.2f} | "
+                   f"{r['this']['wall'] / r['other']['wall']:.2f} | "
                    f"{r['other']['cpu']:.2f} | {r['this']['cpu']:.2f} | {r['cpu_ratio']:.2f} | "
                    f"{'identical' if r['identical'] else 'differ'} |")
     return "\n".join(out)
@@ -116,6 +133,7 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--cases", nargs="*", help="case names to keep (horse-gallop, pdance, figure-15k)")
     ap.add_argument("--json", default=str(HERE / "results" / "builds.json"))
+    ap.add_argument("--busy", type=int, default=0, help="processes that keep a core busy meanwhile")
     ap.add_argument("--child", nargs=3, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child:
@@ -129,10 +147,11 @@ def main(argv=None) -> int:
     data = pathlib.Path(args.data)
     cases = [c for c in CASES if not args.cases or c[0] in args.cases]
     runs = {}
-    for _ in range(args.repeats):
-        for case in cases:
-            for build, path in (("other", args.against), ("this", None)):
-                runs.setdefault((case, build), []).append(run_child(*case, data, path))
+    with busy_neighbours(args.busy):
+        for _ in range(args.repeats):
+            for case in cases:
+                for build, path in (("other", args.against), ("this", None)):
+                    runs.setdefault((case, build), []).append(run_child(*case, data, path))
     rows = []
     for case in cases:
         row = {"case": case[0], "mode": case[1]}
@@ -147,7 +166,7 @@ def main(argv=None) -> int:
     print(f"machine: {json.dumps(machine_info())}")
     print(table(rows))
     write_json(args.json, {"machine": machine_info(), "against": str(args.against), "repeats": args.repeats,
-                           "rows": rows})
+                           "busy_neighbours": args.busy, "rows": rows})
     return 0
 
 

@@ -12,7 +12,20 @@ Examples
 >>> seg.num_clusters[0] >= 5
 True
 """
-from ._core import __version__
+import os as _os
+
+# Idle OpenMP threads sleep unless the user chose a policy: spinning between the many
+# short parallel regions takes a core from the Python thread on a loaded machine.
+# libgomp reads the variable once, when _core loads it; the environment is then restored.
+_user_policy = _os.environ.get("OMP_WAIT_POLICY")
+if _user_policy is None:
+    _os.environ["OMP_WAIT_POLICY"] = "PASSIVE"
+try:
+    from ._core import __version__
+finally:
+    if _user_policy is None:
+        _os.environ.pop("OMP_WAIT_POLICY", None)
+    del _os, _user_policy
 from .errors import InputError
 from .io import MeshSequence, load_sequence, read_mesh
 from .params import Params
