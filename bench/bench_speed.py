@@ -2,9 +2,10 @@
 
 Cases, each in both modes with the default parameters, median of ``--repeats`` runs:
 
-* horse-gallop (48 x 8,431), pdance (201 x 7,061, a captured dance) and the procedural
-  figure at 15k vertices (200 frames, seed 0; rigid parts), in memory: seconds per stage
-  and frames per second;
+* horse-gallop (48 x 8,431), pdance (201 x 7,061, a captured dance), pdance
+  re-triangulated at 15,500 vertices (its motion carried by barycentric coordinates: a
+  soft capture at that size) and the procedural figure at 15k vertices (200 frames,
+  seed 0; rigid parts), in memory: seconds per stage and frames per second;
 * Dem Bones in rigid mode (``py-dem-bones``: ``solve_skinning(V[0], V, K, faces=F,
   max_influences=1, iterations=30)`` with rigidseg's global K) on the same sequences, in
   the same run (in a process of its own), as the frames-per-second ratio;
@@ -106,6 +107,17 @@ def run_child(folder, mode, out):
     return json.loads(r.stdout.strip().splitlines()[-1])
 
 
+def denser(V: np.ndarray, F: np.ndarray, num_vertices: int):
+    """``V``'s surface re-triangulated at ``num_vertices`` vertices, each new vertex moved
+    by the barycentric coordinates of its source point (a soft capture at 15k vertices:
+    the 15k figure's parts are rigid, and rigid clusters skip most of the work)."""
+    from rigidseg.datasets import remesh
+    from rigidseg.datasets.remesh_truth import true_positions
+
+    frame = remesh.retriangulate(V[0], F, num_vertices, seed=7, lloyd_steps=2, oversample=2)
+    return np.stack([true_positions(frame, v, F) for v in V]), frame.faces
+
+
 def bench_in_memory(name, V, F, repeats, rows, dem_bones=True):
     import rigidseg
 
@@ -202,6 +214,8 @@ def main(argv=None) -> int:
             if args.quick:
                 V = V[:frames]
             bench_in_memory(name, V, F, repeats, rows, not args.no_dem_bones)
+            if name == "pdance" and not args.quick:
+                bench_in_memory("pdance-15k", *denser(V, F, 15500), repeats, rows, not args.no_dem_bones)
     fig = articulated_figure(num_vertices=15000, num_frames=frames, seed=0)
     bench_in_memory("figure-15k", fig.vertices, fig.faces, repeats, rows, not args.no_dem_bones)
     with tempfile.TemporaryDirectory(prefix="rigidseg-bench-") as scratch:

@@ -240,19 +240,26 @@ KabschMoments kabsch_moments(const Eigen::Ref<const RowMatrixX3d>& source, const
   }
   RowMatrixX3d centroid(K, 3);
   for (Index c = 0; c < K; ++c) centroid.row(c) = m.source_sum.row(c) / (m.mass[c] > 0.0 ? m.mass[c] : 1.0);
-  // pass 2: target sums and the cross moments of the centred source
+  RowMatrixX3d centred(n, 3);  // w (p - c_p) of every point
   for (Index i = 0; i < n; ++i) {
     const Index c = labels[i];
     const double w = weighted ? weights[i] : 1.0;
-    double pw[3];
-    for (int a = 0; a < 3; ++a) pw[a] = (source(i, a) - centroid(c, a)) * w;
-    for (Index f = 0; f < F; ++f)
+    for (int a = 0; a < 3; ++a) centred(i, a) = (source(i, a) - centroid(c, a)) * w;
+  }
+  // pass 2: target sums and the cross moments, frame by frame. Each frame's sums are its
+  // own columns and still run over the points in order, so the frames can go in
+  // parallel with the same result; under about 1e5 point-frames a team costs more.
+#pragma omp parallel for schedule(static) if (n * F > 100000)
+  for (Index f = 0; f < F; ++f)
+    for (Index i = 0; i < n; ++i) {
+      const Index c = labels[i];
+      const double w = weighted ? weights[i] : 1.0;
       for (int b = 0; b < 3; ++b) {
         const double q = targets(f * n + i, b);
         m.target_sum(c, 3 * f + b) += w * q;
-        for (int a = 0; a < 3; ++a) m.cross(3 * c + a, 3 * f + b) += pw[a] * q;
+        for (int a = 0; a < 3; ++a) m.cross(3 * c + a, 3 * f + b) += centred(i, a) * q;
       }
-  }
+    }
   return m;
 }
 
