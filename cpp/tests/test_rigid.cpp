@@ -163,6 +163,38 @@ TEST_CASE("kabsch_moments equal the sums they are defined by", "[rigid]") {
   CHECK_THROWS_AS(kabsch_moments(p, q, lab, K, w.head(3)), std::invalid_argument);
 }
 
+TEST_CASE("kabsch_moments summed frame by frame in parallel equal the in-order sums", "[rigid]") {
+  // 2,500 points x 50 frames: over the size at which the frames run in parallel
+  std::mt19937 rng(8);
+  std::normal_distribution<double> N(0.0, 1.0);
+  const Index n = 2500, F = 50, K = 6;
+  RowMatrixX3d p(n, 3), q(F * n, 3);
+  VectorXi lab(n);
+  Eigen::VectorXd w(n);
+  for (Index i = 0; i < n; ++i) {
+    for (int a = 0; a < 3; ++a) p(i, a) = 1e3 + N(rng);
+    lab[i] = static_cast<Index>(rng() % K);
+    w[i] = 0.5 + std::abs(N(rng));
+  }
+  for (Index r = 0; r < F * n; ++r)
+    for (int a = 0; a < 3; ++a) q(r, a) = 1e3 + N(rng);
+  const KabschMoments m = kabsch_moments(p, q, lab, K, w);
+  // the same sums, point by point in order: equal to the last bit
+  Eigen::MatrixXd cross = Eigen::MatrixXd::Zero(3 * K, 3 * F), target = Eigen::MatrixXd::Zero(K, 3 * F);
+  for (Index i = 0; i < n; ++i) {
+    const Index c = lab[i];
+    for (Index f = 0; f < F; ++f)
+      for (int b = 0; b < 3; ++b) {
+        const double qb = q(f * n + i, b);
+        target(c, 3 * f + b) += w[i] * qb;
+        for (int a = 0; a < 3; ++a)
+          cross(3 * c + a, 3 * f + b) += (p(i, a) - m.source_sum(c, a) / m.mass[c]) * w[i] * qb;
+      }
+  }
+  CHECK(m.target_sum == target);
+  CHECK(m.cross == cross);
+}
+
 TEST_CASE("kabsch_motions recover each cluster's known motion in every frame", "[rigid]") {
   const Index n = 60, F = 4, K = 3;
   const RowMatrixX3d p = random_points(static_cast<int>(n), 11);
