@@ -25,6 +25,27 @@ Eigen::Matrix4d make_transform(double angle, Eigen::Vector3d axis, Eigen::Vector
   T.topRightCorner<3, 1>() = t;
   return T;
 }
+
+// Kabsch moments' inputs: n points about `offset`, F frames of targets, labels i % K and
+// weights in [0.5, inf).
+struct MomentInput {
+  RowMatrixX3d p, q;
+  VectorXi lab;
+  Eigen::VectorXd w;
+};
+MomentInput random_moment_input(Index n, Index F, Index K, unsigned seed, double offset) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> N(0.0, 1.0);
+  MomentInput in{RowMatrixX3d(n, 3), RowMatrixX3d(F * n, 3), VectorXi(n), Eigen::VectorXd(n)};
+  for (Index i = 0; i < n; ++i) {
+    for (int a = 0; a < 3; ++a) in.p(i, a) = offset + N(rng);
+    in.lab[i] = i % K;
+    in.w[i] = 0.5 + std::abs(N(rng));
+  }
+  for (Index r = 0; r < F * n; ++r)
+    for (int a = 0; a < 3; ++a) in.q(r, a) = offset + N(rng);
+  return in;
+}
 }  // namespace
 
 TEST_CASE("fit_rigid recovers a known transform to 1e-9", "[rigid]") {
@@ -121,19 +142,8 @@ TEST_CASE("the affine rank is the eigenvalue test's on nearly planar and nearly 
 }
 
 TEST_CASE("kabsch_moments equal the sums they are defined by", "[rigid]") {
-  std::mt19937 rng(3);
-  std::normal_distribution<double> N(0.0, 1.0);
   const Index n = 40, F = 3, K = 4;
-  RowMatrixX3d p(n, 3), q(F * n, 3);
-  VectorXi lab(n);
-  Eigen::VectorXd w(n);
-  for (Index i = 0; i < n; ++i) {
-    for (int a = 0; a < 3; ++a) p(i, a) = N(rng);
-    lab[i] = i % K;
-    w[i] = 0.5 + std::abs(N(rng));
-  }
-  for (Index r = 0; r < F * n; ++r)
-    for (int a = 0; a < 3; ++a) q(r, a) = N(rng);
+  const auto [p, q, lab, w] = random_moment_input(n, F, K, 3, 0.0);
   const KabschMoments m = kabsch_moments(p, q, lab, K, w);
   for (Index c = 0; c < K; ++c) {
     double mass = 0.0;
@@ -165,19 +175,8 @@ TEST_CASE("kabsch_moments equal the sums they are defined by", "[rigid]") {
 
 TEST_CASE("kabsch_moments summed frame by frame in parallel equal the in-order sums", "[rigid]") {
   // 2,500 points x 50 frames: over the size at which the frames run in parallel
-  std::mt19937 rng(8);
-  std::normal_distribution<double> N(0.0, 1.0);
   const Index n = 2500, F = 50, K = 6;
-  RowMatrixX3d p(n, 3), q(F * n, 3);
-  VectorXi lab(n);
-  Eigen::VectorXd w(n);
-  for (Index i = 0; i < n; ++i) {
-    for (int a = 0; a < 3; ++a) p(i, a) = 1e3 + N(rng);
-    lab[i] = static_cast<Index>(rng() % K);
-    w[i] = 0.5 + std::abs(N(rng));
-  }
-  for (Index r = 0; r < F * n; ++r)
-    for (int a = 0; a < 3; ++a) q(r, a) = 1e3 + N(rng);
+  const auto [p, q, lab, w] = random_moment_input(n, F, K, 8, 1e3);
   const KabschMoments m = kabsch_moments(p, q, lab, K, w);
   // the same sums, point by point in order: equal to the last bit
   Eigen::MatrixXd cross = Eigen::MatrixXd::Zero(3 * K, 3 * F), target = Eigen::MatrixXd::Zero(K, 3 * F);
