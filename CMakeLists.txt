@@ -49,6 +49,7 @@ add_library(rigidseg_core STATIC
   cpp/src/graph_cut.cpp
   cpp/src/blend_weights.cpp
   cpp/src/window_merge.cpp
+  cpp/src/motion_costs.cpp
 )
 add_library(rigidseg::core ALIAS rigidseg_core)
 set_target_properties(rigidseg_core PROPERTIES
@@ -67,6 +68,8 @@ if(OpenMP_CXX_FOUND)
 endif()
 if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   target_compile_options(rigidseg_core PRIVATE -Wall -Wextra)
+  # the data costs' kernels do the same operations on every machine and in every clone
+  set_source_files_properties(cpp/src/motion_costs.cpp PROPERTIES COMPILE_OPTIONS -ffp-contract=off)
 endif()
 
 # ---------------------------------------------------------------- install + package config

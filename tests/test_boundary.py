@@ -55,6 +55,33 @@ def test_motion_costs_match_brute_force():
     np.testing.assert_allclose(cost, brute, atol=1e-9)
 
 
+def test_vertex_costs_reuse_a_motion_s_column_only_for_the_same_motion():
+    """Rounds of a refinement evaluate the same frames again with some motions changed:
+    the reused columns, the new ones and each vertex's own cost are exactly a fresh
+    evaluation's, and a changed motion is never served from the last call."""
+    from rigidseg.dynamic.data_cost import VertexCosts
+    rng = np.random.default_rng(3)
+    v = rng.normal(size=(6, 40, 3)) + 1e3  # far from the origin: the costs do not cancel
+    lab = rng.integers(0, 4, 40)
+    costs = VertexCosts(v)
+    r, t = bd.cluster_motions(v, lab)
+    first = costs(r, t)
+    lab2 = lab.copy()
+    lab2[:5] = (lab2[:5] + 1) % 4  # some clusters change
+    r2, t2 = bd.cluster_motions(v, lab2)
+    again = costs(r2, t2)
+    fresh = VertexCosts(v)(r2, t2)
+    assert np.array_equal(again, fresh)
+    changed = [c for c in range(4) if not (np.array_equal(r[:, c], r2[:, c]) and np.array_equal(t[:, c], t2[:, c]))]
+    assert changed and all(not np.array_equal(again[:, c], first[:, c]) for c in changed)
+    assert np.array_equal(costs.own(r2, t2, lab2), fresh[np.arange(40), lab2])
+    brute = np.zeros((40, 4))
+    for c in range(4):
+        for f in range(6):
+            brute[:, c] += ((v[0] @ r2[f, c].T + t2[f, c] - v[f]) ** 2).sum(axis=1)
+    np.testing.assert_allclose(again, brute, rtol=1e-9)
+
+
 def test_expansion_move_is_exact():
     rng = np.random.default_rng(1)
     n = 9

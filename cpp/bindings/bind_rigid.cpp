@@ -2,6 +2,7 @@
 
 #include "bindings.hpp"
 #include "rigidseg/blend_weights.hpp"
+#include "rigidseg/motion_costs.hpp"
 #include "rigidseg/rigid.hpp"
 
 namespace py = pybind11;
@@ -49,6 +50,25 @@ void bind_rigid(py::module_& m) {
       },
       py::arg("mass"), py::arg("source_sum"), py::arg("target_sum"), py::arg("cross"), py::arg("num_frames"),
       "Rigid motions from Kabsch moments -> (rotations (F*K, 9), translations (F*K, 3)).");
+  m.def(
+      "motion_costs",
+      [](const Eigen::Ref<const RowMatrixX3d>& frames, Index num_vertices, Index reference,
+         const Eigen::Ref<const RowMatrixXd>& rotations, const Eigen::Ref<const RowMatrixX3d>& translations) {
+        py::gil_scoped_release release;
+        return motion_costs(frames, num_vertices, reference, rotations, translations);
+      },
+      py::arg("frames"), py::arg("num_vertices"), py::arg("reference"), py::arg("rotations"), py::arg("translations"),
+      "Each vertex's summed squared residual under each motion -> (n, C); see rigidseg/motion_costs.hpp.");
+  m.def(
+      "own_motion_costs",
+      [](const Eigen::Ref<const RowMatrixX3d>& frames, Index num_vertices, Index reference,
+         const Eigen::Ref<const RowMatrixXd>& rotations, const Eigen::Ref<const RowMatrixX3d>& translations,
+         const Eigen::Ref<const VectorXi>& labels) {
+        py::gil_scoped_release release;
+        return own_motion_costs(frames, num_vertices, reference, rotations, translations, labels);
+      },
+      py::arg("frames"), py::arg("num_vertices"), py::arg("reference"), py::arg("rotations"), py::arg("translations"),
+      py::arg("labels"), "Each vertex's summed squared residual under its own cluster's motion -> (n,).");
   m.def(
       "blend_weights",
       [](const Eigen::Ref<const RowMatrixX3d>& rest, const Eigen::Ref<const RowMatrixX3d>& targets,

@@ -21,6 +21,7 @@ rigidseg_cpp_test(test_window_merge)
 rigidseg_cpp_test(test_knn)
 rigidseg_cpp_test(test_transfer)
 rigidseg_cpp_test(test_surface_fit)
+rigidseg_cpp_test(test_motion_costs)
 
 # The installed package works for a consumer: install into a scratch prefix, then
 # configure and build tests/consumer against it with find_package(rigidseg).

@@ -8,10 +8,11 @@ under its clusters' own motions.
 
 from __future__ import annotations
 
-from typing import Optional, Tuple
+from typing import Dict, Optional, Tuple
 
 import numpy as np
 
+from .. import _core
 from .motions import best_rigid_motions, vertex_frames
 
 __all__ = ["cluster_motions", "motion_costs", "VertexCosts", "cluster_cost", "labelling_cost"]
@@ -39,37 +40,61 @@ def motion_costs(vertices: np.ndarray, rotations: np.ndarray, translations: np.n
                  reference: int = 0) -> np.ndarray:
     """Data cost ``D[v, c] = sum_f ||R_fc x_v(ref) + t_fc - x_v(f)||^2``, ``(n, K)``.
 
-    Computed in closed form with two matrix products (no ``(F, K, n, 3)`` temporary).
+    Each entry is summed over the frames in order from its own residuals (C++,
+    ``_core.motion_costs``), so it does not depend on which other motions are evaluated
+    with it.
     """
     return VertexCosts(vertices, reference)(rotations, translations)
 
 
 class VertexCosts:
     """:func:`motion_costs` of one set of frames under several sets of motions (the
-    rounds of a boundary refinement): the frames' vertex-major layout and squared norms
-    are made once."""
+    rounds of a boundary refinement). A round refits every cluster, but only the clusters
+    whose members changed get a new motion: the columns of the motions the last call
+    already evaluated are reused (an entry depends only on its vertex and its motion, so
+    a reused column is the one a new evaluation would give, to the bit)."""
 
     def __init__(self, vertices: np.ndarray, reference: int = 0):
-        q = np.asarray(vertices, dtype=np.float64)
+        q = np.ascontiguousarray(vertices, dtype=np.float64)
         self.n_frames, self.n = q.shape[0], q.shape[1]
-        self.p = q[reference]
-        self.qm = np.transpose(q, (1, 0, 2)).reshape(self.n, self.n_frames * 3)  # [v, (f, a)]
-        self.pp = (self.p * self.p).sum(axis=1)
-        self.qq = (self.qm * self.qm).sum(axis=1)
+        self.reference = int(reference)
+        self._frames = q.reshape(-1, 3)
+        self._columns: Dict[bytes, np.ndarray] = {}  # motion -> its costs, from the last call
+
+    def _motions(self, rotations: np.ndarray, translations: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+        r = np.asarray(rotations, dtype=np.float64)
+        k = r.shape[1]
+        return r.reshape(self.n_frames, k, 9), np.asarray(translations, dtype=np.float64).reshape(self.n_frames, k, 3)
 
     def __call__(self, rotations: np.ndarray, translations: np.ndarray) -> np.ndarray:
         """``D (n, K)`` under ``rotations (F, K, 3, 3)`` and ``translations (F, K, 3)``."""
-        r = np.asarray(rotations, dtype=np.float64)
-        t = np.asarray(translations, dtype=np.float64)
-        n_frames, n, k = self.n_frames, self.n, r.shape[1]
-        rm = np.transpose(r, (0, 2, 1, 3)).reshape(n_frames * 3, k * 3)  # [(f, a), (c, b)]
-        tm = np.transpose(t, (0, 2, 1)).reshape(n_frames * 3, k)         # [(f, a), c]
-        q_rp = np.einsum("vcb,vb->vc", (self.qm @ rm).reshape(n, k, 3), self.p)  # sum_f q . R p
-        q_t = self.qm @ tm                                                     # sum_f q . t
-        rt = np.einsum("fcab,fca->cb", r, t)                                   # sum_f R^T t
-        cost = (n_frames * self.pp[:, None] + (t * t).sum(axis=(0, 2))[None, :]
-                + self.qq[:, None] + 2.0 * self.p @ rt.T - 2.0 * q_rp - 2.0 * q_t)
-        return np.maximum(cost, 0.0)
+        r, t = self._motions(rotations, translations)
+        k = r.shape[1]
+        keys = [r[:, c].tobytes() + t[:, c].tobytes() for c in range(k)]
+        fresh: Dict[bytes, int] = {}
+        for c, key in enumerate(keys):
+            if key not in self._columns and key not in fresh:
+                fresh[key] = c
+        cost = np.empty((self.n, k))
+        if fresh:
+            todo = list(fresh.values())
+            computed = _core.motion_costs(self._frames, self.n, self.reference,
+                                          np.ascontiguousarray(r[:, todo]).reshape(-1, 9),
+                                          np.ascontiguousarray(t[:, todo]).reshape(-1, 3))
+            for j, key in enumerate(fresh):
+                fresh[key] = j
+        for c, key in enumerate(keys):
+            cost[:, c] = self._columns[key] if key in self._columns else computed[:, fresh[key]]
+        self._columns = {key: cost[:, c].copy() for c, key in enumerate(keys)}
+        return cost
+
+    def own(self, rotations: np.ndarray, translations: np.ndarray, labels: np.ndarray) -> np.ndarray:
+        """``D[v, labels[v]]`` ``(n,)``: each vertex's cost under its own cluster's motion
+        (the same bits as that entry of a call)."""
+        r, t = self._motions(rotations, translations)
+        return _core.own_motion_costs(self._frames, self.n, self.reference, np.ascontiguousarray(r).reshape(-1, 9),
+                                      np.ascontiguousarray(t).reshape(-1, 3),
+                                      np.ascontiguousarray(labels, dtype=np.int64))
 
 
 def cluster_cost(v: np.ndarray, mask: np.ndarray, reference: int) -> float:
@@ -85,4 +110,4 @@ def labelling_cost(v: np.ndarray, lab: np.ndarray, reference: int, costs: Option
     and ``reference`` already made."""
     r, t = cluster_motions(v, lab, reference)
     costs = VertexCosts(v, reference) if costs is None else costs
-    return float(costs(r, t)[np.arange(lab.size), lab].sum())
+    return float(costs.own(r, t, lab).sum())

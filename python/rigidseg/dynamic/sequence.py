@@ -57,11 +57,10 @@ __all__ = ["absorb_small", "sliver_islands", "split_by_gain", "interior_gain", "
 ISLAND_FRACTION = 0.1
 
 
-def _own_costs(frames: np.ndarray, dense: np.ndarray, k: int, costs: VertexCosts) -> Tuple[np.ndarray, np.ndarray]:
+def _own_costs(frames: np.ndarray, dense: np.ndarray, k: int, costs: VertexCosts) -> np.ndarray:
+    """Each cluster's summed data cost under its own best motion, ``(k,)``."""
     r, t = cluster_motions(frames, dense)
-    cost = costs(r, t)
-    own = np.bincount(dense, weights=cost[np.arange(dense.size), dense], minlength=k)
-    return cost, own
+    return np.bincount(dense, weights=costs.own(r, t, dense), minlength=k)
 
 
 def absorb_small(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, min_size: float,
@@ -172,7 +171,7 @@ def split_by_gain(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, min
     sigma = None if callable(noise) else float(noise)
     while True:
         ids, dense = dense_labels(labels)
-        _, own = _own_costs(frames, dense, ids.size, costs)
+        own = _own_costs(frames, dense, ids.size, costs)
         accepted = False
         for c in np.argsort(-own, kind="stable"):
             cid = int(ids[c])
@@ -316,8 +315,8 @@ def merge_by_fit(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, gain
     numpy.ndarray ``(n,)`` labels (merged clusters are connected: only adjacent pairs merge).
     """
     labels = np.asarray(labels, dtype=np.int64).copy()
-    # the closed-form costs cancel terms of the size of the squared coordinates: their
-    # round-off, per vertex over the frames, is the floor under which costs mean nothing
+    # a rigid union's costs are the fits' round-off, which grows with the squared
+    # coordinates: under this floor per vertex over the frames, costs mean nothing
     floor = 1e-12 * float(np.max(np.sum(frames * frames, axis=2))) * frames.shape[0]
     factors: Dict[Tuple[int, int], float] = {}  # by cluster ids: a merge only changes the kept one's pairs
     costs = VertexCosts(frames)
@@ -333,7 +332,7 @@ def merge_by_fit(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, gain
             key = (int(ids[p]), int(ids[q]))
             if key not in factors:
                 if own is None:
-                    own = _own_costs(frames, dense, k, costs)[1]
+                    own = _own_costs(frames, dense, k, costs)
                 factors[key] = union_fit_factor(frames, dense, int(p), int(q), own[p], own[q], floor)
             factor = factors[key]
             if factor < gain and (best is None or factor < best[0]):

@@ -73,8 +73,8 @@ def swap_candidates(v, lab, k, edges, reference, max_splits=4, costs=None):
     cluster, vertices of its second part)`` rows and the labelling's summed data cost.
     """
     r, t = cluster_motions(v, lab, reference)
-    cost = (VertexCosts(v, reference) if costs is None else costs)(r, t)
-    own = np.bincount(lab, weights=cost[np.arange(lab.size), lab], minlength=k)
+    own = np.bincount(lab, weights=(VertexCosts(v, reference) if costs is None else costs).own(r, t, lab),
+                      minlength=k)
     a, b = lab[edges[:, 0]], lab[edges[:, 1]]
     cross = a != b
     pairs = np.unique(np.sort(np.stack([a[cross], b[cross]], axis=1), axis=1), axis=0)
