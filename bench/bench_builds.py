@@ -9,7 +9,9 @@ disturbs less than wall time), their ratio, and whether the two builds' labels a
 identical.
 
 Cases (default parameters, both modes): horse-gallop and pdance from the shared data,
-and the procedural figure at 15k vertices (200 frames, seed 0).
+pdance re-triangulated at 15,500 vertices (``bench_speed.py``'s ``pdance-15k``, made
+once by this process and read by both builds) and the procedural figure at 15k
+vertices (200 frames, seed 0).
 
 The other build is a directory holding an installed ``rigidseg`` (``--against``);
 ``--build REV DIR`` makes one from a git revision of this repository:
@@ -41,11 +43,16 @@ HERE = pathlib.Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 from bench_common import machine_info, write_json  # noqa: E402
 
-CASES = [(name, mode) for name in ("horse-gallop", "pdance", "figure-15k") for mode in ("time-varying", "global")]
+NAMES = ("horse-gallop", "pdance", "pdance-15k", "figure-15k")
+CASES = [(name, mode) for name in NAMES for mode in ("time-varying", "global")]
 
 
 def load_case(name: str, data: pathlib.Path):
-    """(vertices (F, n, 3), faces) of one case."""
+    """(vertices (F, n, 3), faces) of one case (pdance-15k: ``data`` is the file
+    :func:`made_cases` wrote)."""
+    if name == "pdance-15k":
+        with np.load(data) as saved:
+            return saved["vertices"], saved["faces"]
     if name == "figure-15k":
         from rigidseg.datasets.synthetic import articulated_figure
 
@@ -72,6 +79,20 @@ def child(name: str, mode: str, data: str) -> None:
     labels = hashlib.sha256(b"".join(np.ascontiguousarray(l).tobytes() for l in seg.labels)).hexdigest()[:16]
     print(json.dumps({"wall": wall, "cpu": seconds, "labels": labels, "package": rigidseg.__file__,
                       "stages": {k: round(v, 3) for k, v in seg.timings.items()}}))
+
+
+def made_cases(names, data: pathlib.Path, scratch: pathlib.Path) -> dict:
+    """The data argument of each case: the shared folder, or for pdance-15k a file made
+    here with this build's re-triangulation, so that both builds segment the same mesh."""
+    where = {name: data for name in names}
+    if "pdance-15k" in names:
+        from bench_quality import read_horse
+        from bench_speed import denser
+
+        V, F = denser(*read_horse(data / "pdance")[:2], 15500)
+        where["pdance-15k"] = scratch / "pdance-15k.npz"
+        np.savez(where["pdance-15k"], vertices=V, faces=F)
+    return where
 
 
 def run_child(name: str, mode: str, data: pathlib.Path, pythonpath) -> dict:
@@ -131,7 +152,7 @@ def main(argv=None) -> int:
     ap.add_argument("--build", nargs=2, metavar=("REV", "DIR"), help="install git revision REV into DIR and stop")
     ap.add_argument("--data", default=os.environ.get("RIGIDSEG_DATA", str(HERE.parent.parent / "shared" / "data")))
     ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--cases", nargs="*", help="case names to keep (horse-gallop, pdance, figure-15k)")
+    ap.add_argument("--cases", nargs="*", help=f"case names to keep ({', '.join(NAMES)})")
     ap.add_argument("--json", default=str(HERE / "results" / "builds.json"))
     ap.add_argument("--busy", type=int, default=0, help="processes that keep a core busy meanwhile")
     ap.add_argument("--child", nargs=3, help=argparse.SUPPRESS)
@@ -147,11 +168,13 @@ def main(argv=None) -> int:
     data = pathlib.Path(args.data)
     cases = [c for c in CASES if not args.cases or c[0] in args.cases]
     runs = {}
-    with busy_neighbours(args.busy):
-        for _ in range(args.repeats):
-            for case in cases:
-                for build, path in (("other", args.against), ("this", None)):
-                    runs.setdefault((case, build), []).append(run_child(*case, data, path))
+    with tempfile.TemporaryDirectory() as scratch:
+        where = made_cases({name for name, _ in cases}, data, pathlib.Path(scratch))
+        with busy_neighbours(args.busy):
+            for _ in range(args.repeats):
+                for case in cases:
+                    for build, path in (("other", args.against), ("this", None)):
+                        runs.setdefault((case, build), []).append(run_child(*case, where[case[0]], path))
     rows = []
     for case in cases:
         row = {"case": case[0], "mode": case[1]}
