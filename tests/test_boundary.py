@@ -75,11 +75,13 @@ def test_vertex_costs_reuse_a_motion_s_column_only_for_the_same_motion():
     changed = [c for c in range(4) if not (np.array_equal(r[:, c], r2[:, c]) and np.array_equal(t[:, c], t2[:, c]))]
     assert changed and all(not np.array_equal(again[:, c], first[:, c]) for c in changed)
     assert np.array_equal(costs.own(r2, t2, lab2), fresh[np.arange(40), lab2])
+    again[:] = -1.0  # a caller's change to a result does not reach the reused columns
+    assert np.array_equal(costs(r2, t2), fresh)
     brute = np.zeros((40, 4))
     for c in range(4):
         for f in range(6):
             brute[:, c] += ((v[0] @ r2[f, c].T + t2[f, c] - v[f]) ** 2).sum(axis=1)
-    np.testing.assert_allclose(again, brute, rtol=1e-9)
+    np.testing.assert_allclose(fresh, brute, rtol=1e-9)
 
 
 def test_expansion_move_is_exact():

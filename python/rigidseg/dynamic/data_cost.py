@@ -71,22 +71,20 @@ class VertexCosts:
         r, t = self._motions(rotations, translations)
         k = r.shape[1]
         keys = [r[:, c].tobytes() + t[:, c].tobytes() for c in range(k)]
-        fresh: Dict[bytes, int] = {}
+        new: Dict[bytes, int] = {}  # a motion the last call did not have -> its first column
         for c, key in enumerate(keys):
-            if key not in self._columns and key not in fresh:
-                fresh[key] = c
-        cost = np.empty((self.n, k))
-        if fresh:
-            todo = list(fresh.values())
+            if key not in self._columns:
+                new.setdefault(key, c)
+        columns = dict(self._columns)
+        if new:
+            todo = list(new.values())
             computed = _core.motion_costs(self._frames, self.n, self.reference,
                                           np.ascontiguousarray(r[:, todo]).reshape(-1, 9),
                                           np.ascontiguousarray(t[:, todo]).reshape(-1, 3))
-            for j, key in enumerate(fresh):
-                fresh[key] = j
-        for c, key in enumerate(keys):
-            cost[:, c] = self._columns[key] if key in self._columns else computed[:, fresh[key]]
-        self._columns = {key: cost[:, c].copy() for c, key in enumerate(keys)}
-        return cost
+            columns.update(zip(new, computed.T))
+        # kept apart from the returned matrix, which callers may change
+        self._columns = {key: columns[key] for key in keys}
+        return np.stack([columns[key] for key in keys], axis=1)
 
     def own(self, rotations: np.ndarray, translations: np.ndarray, labels: np.ndarray) -> np.ndarray:
         """``D[v, labels[v]]`` ``(n,)``: each vertex's cost under its own cluster's motion
