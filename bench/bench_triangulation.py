@@ -24,7 +24,10 @@ Per dataset, weights and mode the summary gives the original mesh's FAE and clus
 count, the copies' mean and worst FAE (each copy's mean over frames) and cluster counts
 (time-varying: mean per frame), against the targets: copies' mean FAE within 2 points
 of the original's, the worst within 4, cluster counts within max(1, 10%), ERMS (horse,
-pdance) within 10%. JSON with machine info in ``results/triangulation.json``.
+pdance) within 10%. For ERMS, the original mesh's own labels carried onto each copy are
+scored too (mean / worst over the copies): ERMS counts vertices, so the same cut of the
+surface scores differently on another sampling of it, and that column is the copies'
+reference for the labels alone. JSON with machine info in ``results/triangulation.json``.
 
     python bench/bench_triangulation.py
     python bench/bench_triangulation.py --only wolf --modes global
@@ -102,7 +105,9 @@ def copies_of(V: np.ndarray, faces: np.ndarray, names, seeds: int = 1):
 
 
 def datasets(data: pathlib.Path, only, names, seeds: int = 1):
-    """Yield (dataset, weights, mesh name, frames, faces, global truth, tv truth, scored mask)."""
+    """Yield (dataset, weights, mesh name, frames, faces, global truth, tv truth, scored mask,
+    carry): ``carry`` maps labels of the original mesh onto a copy's vertices (None on the
+    original)."""
     from rigidseg.datasets import remesh
     from rigidseg.io import load_sequence
     from rigidseg.datasets.skinning import make_animation, read_character
@@ -119,23 +124,24 @@ def datasets(data: pathlib.Path, only, names, seeds: int = 1):
             truth, tv = np.asarray(gt.global_labels), np.asarray(gt.tv_labels)
             label = f"{character}/{poses}"
             weights = "rigid" if rigid else "smooth"
-            yield label, weights, "original", V, F, truth, tv, np.ones(V.shape[1], bool)
+            yield label, weights, "original", V, F, truth, tv, np.ones(V.shape[1], bool), None
             for name, fr in copies_of(V, F, names, seeds):
                 frames = np.stack([remesh.true_positions(fr, v) for v in V])
                 corners = F[fr.face]
                 single = (truth[corners[:, 0]] == truth[corners[:, 1]]) & (truth[corners[:, 1]] == truth[corners[:, 2]])
                 tv_copy = np.stack([remesh.carry_labels(fr, t) for t in tv])
-                yield label, weights, name, frames, fr.faces, remesh.carry_labels(fr, truth), tv_copy, single
+                yield (label, weights, name, frames, fr.faces, remesh.carry_labels(fr, truth), tv_copy, single,
+                       lambda lab, fr=fr: remesh.carry_labels(fr, lab))
     for capture, frames in CAPTURES.items():
         if only and not any(o in capture for o in only):
             continue
         seq = load_sequence(str(data / capture), frames=frames)
         V = np.stack([seq.read(i)[0] for i in range(len(seq))])
         F = seq.read(0)[1]
-        yield capture, "-", "original", V, F, None, None, None
+        yield capture, "-", "original", V, F, None, None, None, None
         for name, fr in copies_of(V, F, names, seeds):
             yield capture, "-", name, np.stack([remesh.true_positions(fr, v) for v in V]), fr.faces, \
-                None, None, None
+                None, None, None, lambda lab, fr=fr: remesh.carry_labels(fr, lab)
 
 
 def segment_one(job):
@@ -157,6 +163,7 @@ def segment_one(job):
                    left_out=int((~mask).sum()))
     elif mode == "global":
         out["erms"] = float(rigid_reconstruction_error(frames, labels[0]))
+        out["labels"] = labels[0]
     return out
 
 
@@ -165,16 +172,30 @@ def collect(meshes, modes, configs_for, workers: int, captures_time_varying: boo
     ``configs_for(mode)`` (name -> overrides), printing a line per mesh and mode; the rows.
     The sequences without truth are segmented in time-varying mode too if
     ``captures_time_varying`` (scored by cluster count and events only)."""
+    from rigidseg.evaluation import rigid_reconstruction_error
+
     rows = []
+    original_labels: dict = {}  # (dataset, mode, set) -> the original mesh's labels, for ERMS rows
     print(f"{'dataset':22s} {'weights':7s} {'mesh':13s} {'mode':13s} results", flush=True)
     with ProcessPoolExecutor(workers) as pool:
-        for label, weights, name, frames, faces, truth, tv, mask in meshes:
+        for label, weights, name, frames, faces, truth, tv, mask, carry in meshes:
             for mode in modes:
                 configs = configs_for(mode)
                 if (truth is None and mode != "global" and not captures_time_varying) or not configs:
                     continue
                 jobs = [(frames, faces, truth, tv, mask, mode, over) for over in configs.values()]
                 results = list(pool.map(segment_one, jobs))
+                for set_name, r in zip(configs, results):
+                    if "labels" not in r:
+                        continue
+                    labels = r.pop("labels")
+                    if carry is None:
+                        original_labels[label, mode, set_name] = labels
+                    elif (label, mode, set_name) in original_labels:
+                        # the same surface cut as on the original mesh: how much of the ERMS
+                        # change is the copy's sampling of the surface rather than its labels
+                        r["erms_carried"] = float(rigid_reconstruction_error(
+                            frames, carry(original_labels[label, mode, set_name])))
                 row = {"dataset": label, "weights": weights, "mesh": name, "mode": mode,
                        "vertices": int(frames.shape[1]), "results": dict(zip(configs, results))}
                 if truth is not None:
@@ -184,6 +205,8 @@ def collect(meshes, modes, configs_for, workers: int, captures_time_varying: boo
                 for r in results:
                     score = (f"{100 * r['fae']:5.1f}%" if "fae" in r else f"E{r['erms']:5.2f}" if "erms" in r
                              else f"v{r['events_per_frame']:5.2f}")
+                    if "erms_carried" in r:
+                        score += f" (carried {r['erms_carried']:.2f})"
                     cells.append(f"{score} K{r['clusters']:5.1f} {r['seconds']:5.1f}s")
                 print(f"{label:22s} {weights:7s} {name:13s} {mode:13s} " + " ".join(f"{c:>24s}" for c in cells),
                       flush=True)
@@ -254,6 +277,9 @@ def group_scores(group, name):
         e0, es = o["erms"], [c["erms"] for c in cs]
         out.update(erms=True, original=e0, mean=float(np.mean(es)), worst=max(es), met=bool(max(es) <= 1.1 * e0 and k_ok),
                    left_out=None)
+        carried = [c["erms_carried"] for c in cs if "erms_carried" in c]
+        if len(carried) == len(cs):
+            out.update(carried_mean=float(np.mean(carried)), carried_worst=max(carried))
     else:  # a capture in time-varying mode: its cluster counts only
         out.update(erms=None, original=k0, mean=float(np.mean(ks)), worst=max(ks), met=bool(k_ok), left_out=None)
     return out
@@ -262,7 +288,7 @@ def group_scores(group, name):
 def summary_table(rows, names) -> str:
     """Per dataset, weights, mode and parameter set: the original against its copies."""
     lines = ["| dataset | weights | mode | set | original | copies mean | worst copy | K original | K copies | "
-             "left out | targets |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "left out | original's labels on the copies | targets |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for key, group in row_groups(rows):
         for n in names:
             g = group_scores(group, n)
@@ -275,8 +301,9 @@ def summary_table(rows, names) -> str:
                 cells = (f"{g['original']:.1f}", f"{g['mean']:.1f}", f"{g['worst']:.1f}")
                 left = f"{100 * g['left_out']:.1f}%"
             ks = g["k_copies"]
+            carried = f"{g['carried_mean']:.2f} / {g['carried_worst']:.2f}" if "carried_mean" in g else "-"
             lines.append(f"| {key[0]} | {key[1]} | {key[2]} | {n} | {cells[0]} | {cells[1]} | {cells[2]} | "
-                         f"{g['k_original']:.1f} | {min(ks):.1f}-{max(ks):.1f} | {left} | "
+                         f"{g['k_original']:.1f} | {min(ks):.1f}-{max(ks):.1f} | {left} | {carried} | "
                          f"{'met' if g['met'] else 'not met'} |")
     return "\n".join(lines)
 
