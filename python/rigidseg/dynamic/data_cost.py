@@ -15,7 +15,7 @@ import numpy as np
 from .. import _core
 from .motions import best_rigid_motions, vertex_frames
 
-__all__ = ["cluster_motions", "motion_costs", "VertexCosts", "cluster_cost", "labelling_cost"]
+__all__ = ["cluster_motions", "motion_costs", "VertexCosts", "cluster_cost", "cluster_own_costs", "labelling_cost"]
 
 
 def cluster_motions(vertices: np.ndarray, labels: np.ndarray,
@@ -100,6 +100,16 @@ def cluster_cost(v: np.ndarray, mask: np.ndarray, reference: int) -> float:
     sub = vertex_frames(v, mask)
     r, t = best_rigid_motions(sub[reference], sub, np.zeros(sub.shape[1], dtype=np.int64))
     return float(motion_costs(sub, r, t, reference).sum())
+
+
+def cluster_own_costs(v: np.ndarray, lab: np.ndarray, k: int, reference: int = 0,
+                      costs: Optional[VertexCosts] = None) -> np.ndarray:
+    """Each cluster's summed data cost under its own best rigid motion, ``(k,)`` (labels
+    ``lab`` 0..k-1); ``costs``: a :class:`VertexCosts` of ``v`` and ``reference`` already
+    made."""
+    r, t = cluster_motions(v, lab, reference)
+    costs = VertexCosts(v, reference) if costs is None else costs
+    return np.bincount(lab, weights=costs.own(r, t, lab), minlength=k)
 
 
 def labelling_cost(v: np.ndarray, lab: np.ndarray, reference: int, costs: Optional[VertexCosts] = None) -> float:

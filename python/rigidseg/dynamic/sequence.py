@@ -43,7 +43,7 @@ import numpy as np
 
 from .. import _core
 from .boundary import cluster_cost, split_two, cluster_motions, motion_costs
-from .data_cost import VertexCosts
+from .data_cost import VertexCosts, cluster_own_costs
 from .clustering import cluster_adjacency, dense_labels
 from .motions import vertex_frames
 from .noise import noise_excess
@@ -55,12 +55,6 @@ __all__ = ["absorb_small", "sliver_islands", "split_by_gain", "interior_gain", "
 #: absorb_small: a mesh component smaller than this share of the minimum cluster size is
 #: a sliver, not a part
 ISLAND_FRACTION = 0.1
-
-
-def _own_costs(frames: np.ndarray, dense: np.ndarray, k: int, costs: VertexCosts) -> np.ndarray:
-    """Each cluster's summed data cost under its own best motion, ``(k,)``."""
-    r, t = cluster_motions(frames, dense)
-    return np.bincount(dense, weights=costs.own(r, t, dense), minlength=k)
 
 
 def absorb_small(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, min_size: float,
@@ -171,7 +165,7 @@ def split_by_gain(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, min
     sigma = None if callable(noise) else float(noise)
     while True:
         ids, dense = dense_labels(labels)
-        own = _own_costs(frames, dense, ids.size, costs)
+        own = cluster_own_costs(frames, dense, ids.size, costs=costs)
         accepted = False
         for c in np.argsort(-own, kind="stable"):
             cid = int(ids[c])
@@ -332,7 +326,7 @@ def merge_by_fit(frames: np.ndarray, labels: np.ndarray, edges: np.ndarray, gain
             key = (int(ids[p]), int(ids[q]))
             if key not in factors:
                 if own is None:
-                    own = _own_costs(frames, dense, k, costs)
+                    own = cluster_own_costs(frames, dense, k, costs=costs)
                 factors[key] = union_fit_factor(frames, dense, int(p), int(q), own[p], own[q], floor)
             factor = factors[key]
             if factor < gain and (best is None or factor < best[0]):

@@ -14,7 +14,7 @@ from typing import Optional
 
 import numpy as np
 
-from .data_cost import VertexCosts, cluster_cost, cluster_motions
+from .data_cost import VertexCosts, cluster_cost, cluster_own_costs
 from .label_graph import compact_labels, enforce_connected
 from .motions import best_rigid_motions, vertex_frames
 
@@ -72,9 +72,7 @@ def swap_candidates(v, lab, k, edges, reference, max_splits=4, costs=None):
     Returns ``(merges, splits, total)``: ``(added cost, a, b)`` rows, ``(saved cost,
     cluster, vertices of its second part)`` rows and the labelling's summed data cost.
     """
-    r, t = cluster_motions(v, lab, reference)
-    own = np.bincount(lab, weights=(VertexCosts(v, reference) if costs is None else costs).own(r, t, lab),
-                      minlength=k)
+    own = cluster_own_costs(v, lab, k, reference, costs)
     a, b = lab[edges[:, 0]], lab[edges[:, 1]]
     cross = a != b
     pairs = np.unique(np.sort(np.stack([a[cross], b[cross]], axis=1), axis=1), axis=0)
